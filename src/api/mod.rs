@@ -1,0 +1,1 @@
+//! api (see the README and docs/design.md).

@@ -1,0 +1,1 @@
+//! doe (see the README and docs/design.md).

@@ -1,0 +1,1 @@
+//! gap (see the README and docs/design.md).

@@ -1,0 +1,23 @@
+//! Virtual laboratory experiments built on the [`crate::dem`] engine.
+//!
+//! Every experiment takes a spec (the object `demcal run FILE` reads and `POST /api/v1/jobs`
+//! carries), validates it into a checked type before anything runs, runs it with a
+//! [`RunContext`] (progress, cancellation, thread count) and returns one JSON result that always
+//! carries `seed`, `input_hash` and `engine_version`.
+//!
+//! | experiment | module |
+//! | --- | --- |
+//! | `scene` | [`scene`]: a generic scene file (particles, walls, probes) |
+//! | `repose` | angle of repose by funnel pour |
+//! | `tensile` | bonded film strip pulled between jaws |
+//! | `mixture_repose` | layered soil–film mixture, then a repose test |
+
+pub mod context;
+pub mod error;
+pub mod replicates;
+pub mod scene;
+pub mod spec;
+
+pub use context::RunContext;
+pub use error::LabError;
+pub use spec::{ExperimentKind, run_experiment, plot_svg, validate_spec};

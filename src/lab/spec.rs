@@ -1,0 +1,70 @@
+//! Dispatch from a spec object (`experiment = "..."`) to the experiment that runs it.
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+use super::{LabError, RunContext};
+
+/// The experiments `demcal run` and the job server know.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ExperimentKind {
+    Scene,
+    Repose,
+    Tensile,
+    MixtureRepose,
+}
+
+impl ExperimentKind {
+    pub const ALL: [ExperimentKind; 4] =
+        [ExperimentKind::Scene, ExperimentKind::Repose, ExperimentKind::Tensile, ExperimentKind::MixtureRepose];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ExperimentKind::Scene => "scene",
+            ExperimentKind::Repose => "repose",
+            ExperimentKind::Tensile => "tensile",
+            ExperimentKind::MixtureRepose => "mixture_repose",
+        }
+    }
+
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.as_str() == name)
+    }
+
+    /// The kind named by a spec's `experiment` field (default `scene`).
+    pub fn of_spec(spec: &Value) -> Result<Self, LabError> {
+        match spec.get("experiment") {
+            None => Ok(ExperimentKind::Scene),
+            Some(Value::String(s)) => Self::parse(s).ok_or_else(|| {
+                LabError::invalid("experiment", format!("unknown experiment {s:?}; expected one of scene, repose, tensile, mixture_repose"))
+            }),
+            Some(_) => Err(LabError::invalid("experiment", "must be a string")),
+        }
+    }
+}
+
+/// Check a spec completely without running it (the server's 422 path).
+pub fn validate_spec(spec: &Value) -> Result<ExperimentKind, LabError> {
+    let kind = ExperimentKind::of_spec(spec)?;
+    match kind {
+        ExperimentKind::Scene => super::scene::validate(spec).map(|_| kind),
+        other => Err(LabError::invalid("experiment", format!("{} is not available in this build", other.as_str()))),
+    }
+}
+
+/// Run a spec and return its result JSON (the object `demcal run` prints).
+pub fn run_experiment(spec: &Value, ctx: &RunContext) -> Result<Value, LabError> {
+    match ExperimentKind::of_spec(spec)? {
+        ExperimentKind::Scene => super::scene::run(spec, ctx),
+        other => Err(LabError::invalid("experiment", format!("{} is not available in this build", other.as_str()))),
+    }
+}
+
+/// The SVG plot that belongs to a result (pile profile, force–displacement curve, …), if any.
+pub fn plot_svg(kind: ExperimentKind, result: &Value) -> Option<String> {
+    match kind {
+        ExperimentKind::Scene => super::scene::plot_svg(result),
+        _ => None,
+    }
+}

@@ -1,0 +1,1 @@
+//! plot (see the README and docs/design.md).

@@ -14,6 +14,7 @@
 
 pub mod context;
 pub mod error;
+pub mod generate;
 pub mod replicates;
 pub mod scene;
 pub mod spec;

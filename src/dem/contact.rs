@@ -1,0 +1,296 @@
+//! One contact evaluation, composed from fixed parts per material pair (design.md "Engine shape"):
+//! geometry → normal (Hertz or JKR) + restitution damping → Mindlin tangential with Coulomb cap →
+//! rolling resistance. Formulas: physics.md §1–§3; sign conventions §0 (n points from j to i,
+//! δ > 0 is overlap, `F_n > 0` is repulsion).
+//!
+//! Invariant: with every optional part off the arithmetic is exactly the plain Hertz–Mindlin
+//! model (no extra terms are added, not even zeros that could change rounding).
+
+use super::bond::BondParams;
+use super::material::{CdtForm, FrictionCap, Interaction, Material, RollingModel};
+use super::{Vec3, jkr};
+
+/// Effective, precomputed parameters of one material pair (§1.1, §1.2).
+#[derive(Debug, Clone)]
+pub struct PairLaw {
+    pub e_star: f64,
+    pub g_star: f64,
+    /// `−2√(5/6)·β ≥ 0`, with `β = ln e/√(ln²e + π²)`; `γ_n = damping·√(S m*)`.
+    pub damping: f64,
+    pub mu_s: f64,
+    pub mu_r: f64,
+    pub rolling: RollingModel,
+    pub cdt_form: CdtForm,
+    pub eta_r: f64,
+    /// JKR surface energy; 0 = Hertz.
+    pub gamma: f64,
+    pub limit_force: bool,
+    pub friction_cap: FrictionCap,
+    pub rescale: bool,
+    pub bond: Option<BondParams>,
+}
+
+impl PairLaw {
+    pub fn new(a: &Material, b: &Material, it: &Interaction) -> PairLaw {
+        let (ea, eb) = (a.youngs_modulus_pa(), b.youngs_modulus_pa());
+        let e_star =
+            1.0 / ((1.0 - a.poisson * a.poisson) / ea + (1.0 - b.poisson * b.poisson) / eb);
+        let g_star =
+            1.0 / ((2.0 - a.poisson) / a.shear_modulus_pa + (2.0 - b.poisson) / b.shear_modulus_pa);
+        let ln_e = it.restitution.ln();
+        let beta = ln_e / (ln_e * ln_e + std::f64::consts::PI * std::f64::consts::PI).sqrt();
+        PairLaw {
+            e_star,
+            g_star,
+            damping: -2.0 * (5.0f64 / 6.0).sqrt() * beta,
+            mu_s: it.static_friction,
+            mu_r: it.rolling_friction,
+            rolling: it.rolling_model,
+            cdt_form: it.cdt_form,
+            eta_r: it.rolling_damping_ratio,
+            gamma: it.surface_energy_j_m2,
+            limit_force: it.limit_force,
+            friction_cap: it.friction_cap,
+            rescale: it.tangential_rescale,
+            bond: it.bond.clone(),
+        }
+    }
+
+    /// Extra gap beyond touching within which this law acts (|δ_c| for JKR, §3.1), for a pair
+    /// whose effective radius is at most `r_star_max`.
+    pub fn range_m(&self, r_star_max: f64) -> f64 {
+        if self.gamma > 0.0 {
+            -jkr::cutoff_overlap(self.gamma, self.e_star, r_star_max)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Per-contact history ("state"), keyed by the ordered pair (min id, max id) and carried across
+/// neighbour-list rebuilds (§0).
+#[derive(Debug, Clone, Default)]
+pub struct ContactHistory {
+    /// Tangential spring ξ (m), in the current contact plane (§1.3).
+    pub xi: Vec3,
+    /// EPSD accumulated spring torque `M_k` (N·m, §2.2).
+    pub roll: Vec3,
+    /// JKR warm start: √a of the previous step (§3.1).
+    pub jkr_x: f64,
+    /// The contact is live (δ > 0, or within the JKR range).
+    pub active: bool,
+    pub bond: Option<super::bond::BondState>,
+    /// Set by the pair kernel when the bond broke this step; collected serially.
+    pub bond_broken: bool,
+}
+
+impl ContactHistory {
+    /// Contact ended: forget the springs (the bond, if any, is kept).
+    #[inline]
+    pub fn end(&mut self) {
+        self.xi = Vec3::zeros();
+        self.roll = Vec3::zeros();
+        self.jkr_x = 0.0;
+        self.active = false;
+    }
+}
+
+/// Geometry and kinematics of one contact (§0). For a wall, `j` is the wall: `l_j = 0`,
+/// `ω_j = 0`, `v_rel = v_i − v_wall`, infinite mass and inertia.
+#[derive(Debug, Clone, Copy)]
+pub struct Geometry {
+    pub n: Vec3,
+    pub delta: f64,
+    pub r_star: f64,
+    pub m_star: f64,
+    pub l_i: f64,
+    pub l_j: f64,
+    /// `v_i − v_j` (centre velocities).
+    pub v_rel: Vec3,
+    pub omega_i: Vec3,
+    pub omega_j: Vec3,
+    pub inertia_i: f64,
+    /// `f64::INFINITY` for a wall.
+    pub inertia_j: f64,
+    /// Rolling inertia `I_r` of §2.2.
+    pub inertia_roll: f64,
+}
+
+/// Force on i (j gets −force), torques on i and j, and the pure couple on i (for wall reactions).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ContactForce {
+    pub force: Vec3,
+    pub torque_i: Vec3,
+    pub torque_j: Vec3,
+    pub couple_i: Vec3,
+}
+
+/// Evaluate one contact and advance its history by `dt`. Returns `None` (history ended) when the
+/// pair is out of range: δ ≤ 0 without cohesion, δ < δ_c with JKR.
+#[inline]
+pub fn evaluate(
+    law: &PairLaw,
+    g: &Geometry,
+    h: &mut ContactHistory,
+    dt: f64,
+) -> Option<ContactForce> {
+    let delta = g.delta;
+    // Normal elastic part (§1.2 Hertz or §3.1 JKR V1) and the JKR contact radius.
+    let (f_e, jkr_a) = if law.gamma > 0.0 {
+        if delta < 0.0 && delta < jkr::cutoff_overlap(law.gamma, law.e_star, g.r_star) {
+            h.end();
+            return None;
+        }
+        let x = jkr::contact_radius_sqrt(delta, law.gamma, law.e_star, g.r_star, h.jkr_x);
+        h.jkr_x = x;
+        let a = x * x;
+        (jkr::force(a, law.gamma, law.e_star, g.r_star), a)
+    } else {
+        if delta <= 0.0 {
+            h.end();
+            return None;
+        }
+        (
+            4.0 / 3.0 * law.e_star * g.r_star.sqrt() * delta * delta.sqrt(),
+            0.0,
+        )
+    };
+    h.active = true;
+    if delta <= 0.0 {
+        // JKR in the gap: no dashpot, no tangential spring (§3.1, UNVERIFIED choice).
+        h.xi = Vec3::zeros();
+        h.roll = Vec3::zeros();
+        return Some(ContactForce {
+            force: f_e * g.n,
+            ..Default::default()
+        });
+    }
+    let n = g.n;
+    let v_c = g.v_rel - (g.l_i * g.omega_i + g.l_j * g.omega_j).cross(&n);
+    let v_n = v_c.dot(&n);
+    let v_t = v_c - v_n * n;
+    let sqrt_rd = (g.r_star * delta).sqrt();
+
+    let s_n = 2.0 * law.e_star * sqrt_rd;
+    let mut f_n = f_e - law.damping * (s_n * g.m_star).sqrt() * v_n;
+    if law.limit_force {
+        f_n = f_n.max(f_e.min(0.0));
+    }
+
+    // Tangential, §1.3 steps 1–5.
+    let s_t = 8.0 * law.g_star * sqrt_rd;
+    let old = h.xi;
+    let mut xi = old - old.dot(&n) * n;
+    if law.rescale {
+        let (m_old, m_new) = (old.norm(), xi.norm());
+        if m_new > 0.0 {
+            xi *= m_old / m_new;
+        }
+    }
+    xi += v_t * dt;
+    let f_te = -s_t * xi;
+    let cap_normal = if law.gamma > 0.0 {
+        4.0 * law.e_star * jkr_a * jkr_a * jkr_a / (3.0 * g.r_star)
+    } else {
+        match law.friction_cap {
+            FrictionCap::PositiveNormal => f_n.max(0.0),
+            FrictionCap::AbsNormal => f_n.abs(),
+        }
+    };
+    let f_lim = law.mu_s * cap_normal;
+    let f_te2 = f_te.norm_squared();
+    let f_t = if f_te2 > f_lim * f_lim {
+        let f_t = f_te * (f_lim / f_te2.sqrt());
+        xi = -f_t / s_t;
+        f_t
+    } else {
+        f_te - law.damping * (s_t * g.m_star).sqrt() * v_t
+    };
+    h.xi = xi;
+
+    let force = f_n * n + f_t;
+    let nxft = n.cross(&f_t);
+    let mut out = ContactForce {
+        force,
+        torque_i: -g.l_i * nxft,
+        torque_j: -g.l_j * nxft,
+        couple_i: Vec3::zeros(),
+    };
+    if law.rolling != RollingModel::None && f_e > 0.0 {
+        rolling(law, g, h, f_e, delta, dt, &mut out);
+    }
+    Some(out)
+}
+
+/// Rolling resistance (§2.1 CDT, §2.2 EPSD); adds couples to `out`.
+#[inline]
+fn rolling(
+    law: &PairLaw,
+    g: &Geometry,
+    h: &mut ContactHistory,
+    f_e: f64,
+    delta: f64,
+    dt: f64,
+    out: &mut ContactForce,
+) {
+    let n = g.n;
+    match law.rolling {
+        RollingModel::None => {}
+        RollingModel::Cdt => match law.cdt_form {
+            CdtForm::Edem => {
+                // τ_i = −μ_r F_n^e l_i ω̂_i, limited so it cannot reverse the spin in one step.
+                let ci = cdt_couple(law.mu_r * f_e * g.l_i, g.omega_i, g.inertia_i, dt);
+                let cj = cdt_couple(law.mu_r * f_e * g.l_j, g.omega_j, g.inertia_j, dt);
+                out.torque_i += ci;
+                out.torque_j += cj;
+                out.couple_i += ci;
+            }
+            CdtForm::Relative => {
+                let w = g.omega_i - g.omega_j;
+                let w_t = w - w.dot(&n) * n;
+                let c = cdt_couple(law.mu_r * f_e * g.r_star, w_t, g.inertia_roll, dt);
+                out.torque_i += c;
+                out.torque_j -= c;
+                out.couple_i += c;
+            }
+        },
+        RollingModel::Epsd => {
+            let w = g.omega_i - g.omega_j;
+            let w_t = w - w.dot(&n) * n;
+            let k_n = f_e / delta;
+            let k_r = 2.25 * k_n * law.mu_r * law.mu_r * g.r_star * g.r_star;
+            // rot⊥: project the stored torque on the new plane, keep its magnitude.
+            let old = h.roll;
+            let mut m_k = old - old.dot(&n) * n;
+            let m_new = m_k.norm();
+            if m_new > 0.0 {
+                m_k *= old.norm() / m_new;
+            }
+            m_k += k_r * dt * w_t;
+            let m_m = law.mu_r * g.r_star * f_e;
+            let m_k2 = m_k.norm_squared();
+            let m_d = if m_k2 > m_m * m_m {
+                m_k *= m_m / m_k2.sqrt();
+                Vec3::zeros()
+            } else {
+                law.eta_r * 2.0 * (g.inertia_roll * k_r).sqrt() * w_t
+            };
+            h.roll = m_k;
+            let c = -(m_k + m_d);
+            out.torque_i += c;
+            out.torque_j -= c;
+            out.couple_i += c;
+        }
+    }
+}
+
+/// `−M ω̂`, with |M| reduced so that `|M| dt ≤ I |ω|` (§2.1 moment limiter).
+#[inline]
+fn cdt_couple(magnitude: f64, omega: Vec3, inertia: f64, dt: f64) -> Vec3 {
+    let w = omega.norm();
+    if w == 0.0 {
+        return Vec3::zeros();
+    }
+    let m = magnitude.min(inertia * w / dt);
+    -(m / w) * omega
+}

@@ -1,0 +1,77 @@
+//! The scene runner: validation errors name the field; a small scene runs and reports.
+
+use demcal::lab::{self, LabError, RunContext};
+use serde_json::{Value, json};
+
+fn base() -> Value {
+    json!({
+        "experiment": "scene",
+        "seed": 3,
+        "duration_s": 0.02,
+        "time_step_fraction": 0.2,
+        "materials": { "a": { "density_kg_m3": 2500.0, "shear_modulus_pa": 1e7, "poisson": 0.3 } },
+        "interactions": [ { "pair": ["a", "a"], "restitution": 0.5, "static_friction": 0.5 } ],
+        "particles": [
+            { "material": "a", "radius_m": 0.001, "position_m": [0.0, 0.0, 0.001] },
+            { "material": "a", "radius_m": 0.001, "position_m": [0.0, 0.0, 0.004], "velocity_m_s": [0.0, 0.0, -0.2] }
+        ],
+        "walls": [ { "shape": "plane", "material": "a", "point_m": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0] } ],
+        "probes": [ { "kind": "particle", "index": 1, "every_s": 0.005 }, { "kind": "wall", "index": 0, "every_s": 0.01 } ]
+    })
+}
+
+fn field_of(spec: &Value) -> String {
+    match lab::validate_spec(spec) {
+        Err(LabError::Invalid { field, .. }) => field,
+        other => panic!("expected an invalid-input error, got {other:?}"),
+    }
+}
+
+#[test]
+fn invalid_scenes_name_the_field() {
+    let mut s = base();
+    s["interactions"][0]["restitution"] = json!(1.5);
+    assert_eq!(field_of(&s), "interactions[0].restitution");
+    let mut s = base();
+    s["materials"]["a"]["poisson"] = json!(0.5);
+    assert_eq!(field_of(&s), "materials.a.poisson");
+    let mut s = base();
+    s["particles"][1]["radius_m"] = json!(0.0);
+    assert_eq!(field_of(&s), "particles[1].radius_m");
+    let mut s = base();
+    s["particles"][1]["material"] = json!("b");
+    assert_eq!(field_of(&s), "particles[1].material");
+    let mut s = base();
+    s["particles"][1]["position_m"] = json!([0.0, 0.0, 0.00295]);
+    assert_eq!(field_of(&s), "particles[0]");
+    let mut s = base();
+    s["materials"]["b"] =
+        json!({ "density_kg_m3": 2500.0, "shear_modulus_pa": 1e7, "poisson": 0.3 });
+    s["walls"][0]["material"] = json!("b");
+    assert_eq!(field_of(&s), "interactions");
+    let mut s = base();
+    s["probes"][0]["index"] = json!(2);
+    assert_eq!(field_of(&s), "probes[0].index");
+    let mut s = base();
+    s["duration"] = json!(1.0);
+    assert_eq!(field_of(&s), "duration");
+}
+
+#[test]
+fn a_small_scene_runs_and_reports_probes_and_provenance() {
+    let spec = base();
+    let r = lab::run_experiment(&spec, &RunContext::serial()).unwrap();
+    assert_eq!(r["particles"].as_array().unwrap().len(), 2);
+    let dt = r["time_step_s"].as_f64().unwrap();
+    assert_eq!(r["steps"].as_u64().unwrap(), (0.02 / dt).round() as u64);
+    let p = &r["probes"][0];
+    let n = p["t_s"].as_array().unwrap().len();
+    assert!(n >= 4, "{n} probe samples");
+    assert_eq!(p["force_n"].as_array().unwrap().len(), n);
+    assert_eq!(r["seed"], 3);
+    assert_eq!(r["input_hash"], demcal::provenance::input_hash(&spec));
+    assert_eq!(r["engine_version"], demcal::provenance::ENGINE_VERSION);
+    // Same input, same numbers.
+    let again = lab::run_experiment(&spec, &RunContext::serial()).unwrap();
+    assert_eq!(r["particles"], again["particles"]);
+}

@@ -1,0 +1,488 @@
+//! The `jobs` and `runs` tables: submission (with idempotency keys), the claim, heartbeats,
+//! fenced completion, cancellation and crash recovery.
+
+use serde::Serialize;
+use serde_json::Value;
+use sqlx::sqlite::SqliteRow;
+use sqlx::{QueryBuilder, Row, Sqlite};
+
+use super::{Store, StoreError, now_ms, parse_json};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JobStatus {
+    Queued,
+    Running,
+    Succeeded,
+    Failed,
+    Cancelled,
+}
+
+impl JobStatus {
+    pub const ALL: [JobStatus; 5] =
+        [JobStatus::Queued, JobStatus::Running, JobStatus::Succeeded, JobStatus::Failed, JobStatus::Cancelled];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            JobStatus::Queued => "queued",
+            JobStatus::Running => "running",
+            JobStatus::Succeeded => "succeeded",
+            JobStatus::Failed => "failed",
+            JobStatus::Cancelled => "cancelled",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<JobStatus> {
+        Self::ALL.into_iter().find(|k| k.as_str() == s)
+    }
+
+    pub fn is_terminal(self) -> bool {
+        matches!(self, JobStatus::Succeeded | JobStatus::Failed | JobStatus::Cancelled)
+    }
+}
+
+/// A job to insert. `request_hash` identifies the request body for idempotency checks.
+#[derive(Debug, Clone)]
+pub struct NewJob {
+    pub id: String,
+    pub kind: String,
+    pub spec: Value,
+    pub input_hash: String,
+    pub priority: i64,
+    pub idempotency_key: Option<String>,
+    pub request_hash: String,
+    pub campaign_id: Option<String>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct JobRow {
+    #[serde(skip)]
+    pub seq: i64,
+    pub id: String,
+    pub kind: String,
+    #[serde(skip)]
+    pub spec: Value,
+    pub input_hash: String,
+    pub status: JobStatus,
+    pub priority: i64,
+    pub progress: f64,
+    pub attempt: i64,
+    pub crash_count: i64,
+    #[serde(skip)]
+    pub lease_owner: Option<String>,
+    #[serde(skip)]
+    pub lease_expires_at: Option<i64>,
+    pub cancel_requested: bool,
+    #[serde(skip)]
+    pub idempotency_key: Option<String>,
+    #[serde(skip)]
+    pub request_hash: String,
+    pub campaign_id: Option<String>,
+    pub error: Option<String>,
+    pub created_at: i64,
+    pub started_at: Option<i64>,
+    pub finished_at: Option<i64>,
+    pub updated_at: i64,
+}
+
+/// The fence of a claimed job: every later write names all three.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Lease {
+    pub id: String,
+    pub owner: String,
+    pub attempt: i64,
+}
+
+#[derive(Debug, Clone)]
+pub struct RunRow {
+    pub job_id: String,
+    pub result: Value,
+    pub seed: Option<i64>,
+    pub input_hash: Option<String>,
+    pub engine_version: Option<String>,
+    pub wall_time_s: f64,
+    pub created_at: i64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HeartbeatOutcome {
+    /// The lease was renewed; `cancel_requested` mirrors the job's column.
+    Held { cancel_requested: bool },
+    /// The job is no longer ours (requeued after an expired lease, or finished elsewhere).
+    Lost,
+}
+
+#[derive(Debug, Clone)]
+pub enum CancelOutcome {
+    /// The job was queued and is now cancelled; it will never start.
+    Cancelled(JobRow),
+    /// The job is running; its worker has been asked to stop.
+    Requested(JobRow),
+    /// The job had already finished; nothing changed.
+    AlreadyFinished(JobRow),
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RecoveryReport {
+    pub requeued: u64,
+    pub failed: u64,
+    pub cancelled: u64,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct JobFilter {
+    pub status: Option<JobStatus>,
+    pub kind: Option<String>,
+    pub campaign_id: Option<String>,
+}
+
+fn job_from_row(row: &SqliteRow) -> Result<JobRow, StoreError> {
+    let status: String = row.try_get("status")?;
+    let spec: String = row.try_get("spec")?;
+    Ok(JobRow {
+        seq: row.try_get("seq")?,
+        id: row.try_get("id")?,
+        kind: row.try_get("kind")?,
+        spec: parse_json("jobs.spec", &spec)?,
+        input_hash: row.try_get("input_hash")?,
+        status: JobStatus::parse(&status).ok_or(StoreError::BadEnum { column: "jobs.status", value: status })?,
+        priority: row.try_get("priority")?,
+        progress: row.try_get("progress")?,
+        attempt: row.try_get("attempt")?,
+        crash_count: row.try_get("crash_count")?,
+        lease_owner: row.try_get("lease_owner")?,
+        lease_expires_at: row.try_get("lease_expires_at")?,
+        cancel_requested: row.try_get::<i64, _>("cancel_requested")? != 0,
+        idempotency_key: row.try_get("idempotency_key")?,
+        request_hash: row.try_get("request_hash")?,
+        campaign_id: row.try_get("campaign_id")?,
+        error: row.try_get("error")?,
+        created_at: row.try_get("created_at")?,
+        started_at: row.try_get("started_at")?,
+        finished_at: row.try_get("finished_at")?,
+        updated_at: row.try_get("updated_at")?,
+    })
+}
+
+/// Insert one job inside an open transaction (shared with campaign transitions).
+pub(super) async fn insert_job_in(
+    conn: &mut sqlx::SqliteConnection,
+    job: &NewJob,
+    now: i64,
+) -> Result<(), StoreError> {
+    sqlx::query(
+        "INSERT INTO jobs (id, kind, spec, input_hash, status, priority, idempotency_key, request_hash, \
+         campaign_id, created_at, updated_at) VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?)",
+    )
+    .bind(&job.id)
+    .bind(&job.kind)
+    .bind(job.spec.to_string())
+    .bind(&job.input_hash)
+    .bind(job.priority)
+    .bind(&job.idempotency_key)
+    .bind(&job.request_hash)
+    .bind(&job.campaign_id)
+    .bind(now)
+    .bind(now)
+    .execute(&mut *conn)
+    .await?;
+    Ok(())
+}
+
+impl Store {
+    /// Insert a job. With an idempotency key that was seen before, return the first job instead
+    /// (`created == false`), or [`StoreError::IdempotencyConflict`] if the body differed.
+    pub async fn submit_job(&self, job: &NewJob) -> Result<(JobRow, bool), StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        if let Some(key) = &job.idempotency_key {
+            let existing = sqlx::query("SELECT * FROM jobs WHERE idempotency_key = ?")
+                .bind(key)
+                .fetch_optional(&mut *tx)
+                .await?;
+            if let Some(row) = existing {
+                let row = job_from_row(&row)?;
+                tx.rollback().await?;
+                if row.request_hash != job.request_hash {
+                    return Err(StoreError::IdempotencyConflict);
+                }
+                return Ok((row, false));
+            }
+        }
+        insert_job_in(&mut tx, job, now_ms()).await?;
+        let row = sqlx::query("SELECT * FROM jobs WHERE id = ?").bind(&job.id).fetch_one(&mut *tx).await?;
+        let row = job_from_row(&row)?;
+        tx.commit().await?;
+        Ok((row, true))
+    }
+
+    pub async fn job(&self, id: &str) -> Result<Option<JobRow>, StoreError> {
+        let row = sqlx::query("SELECT * FROM jobs WHERE id = ?").bind(id).fetch_optional(&self.pool).await?;
+        row.as_ref().map(job_from_row).transpose()
+    }
+
+    /// Jobs matching `filter`, newest first, with the total count of matches.
+    pub async fn list_jobs(&self, filter: &JobFilter, limit: i64, offset: i64) -> Result<(Vec<JobRow>, i64), StoreError> {
+        fn push_where<'a>(qb: &mut QueryBuilder<'a, Sqlite>, filter: &'a JobFilter) {
+            qb.push(" WHERE 1 = 1");
+            if let Some(s) = filter.status {
+                qb.push(" AND status = ").push_bind(s.as_str());
+            }
+            if let Some(k) = &filter.kind {
+                qb.push(" AND kind = ").push_bind(k.as_str());
+            }
+            if let Some(c) = &filter.campaign_id {
+                qb.push(" AND campaign_id = ").push_bind(c.as_str());
+            }
+        }
+        let mut count = QueryBuilder::new("SELECT COUNT(*) FROM jobs");
+        push_where(&mut count, filter);
+        let total: i64 = count.build_query_scalar().fetch_one(&self.pool).await?;
+        let mut qb = QueryBuilder::new("SELECT * FROM jobs");
+        push_where(&mut qb, filter);
+        qb.push(" ORDER BY seq DESC LIMIT ").push_bind(limit).push(" OFFSET ").push_bind(offset);
+        let rows = qb.build().fetch_all(&self.pool).await?;
+        let jobs = rows.iter().map(job_from_row).collect::<Result<Vec<_>, _>>()?;
+        Ok((jobs, total))
+    }
+
+    /// Claim the oldest queued job of the highest priority for `owner`, with a lease of
+    /// `lease_ms`. The attempt counter is incremented: it is the claim's fencing token.
+    pub async fn claim_next(&self, owner: &str, lease_ms: i64) -> Result<Option<JobRow>, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let seq: Option<i64> =
+            sqlx::query_scalar("SELECT seq FROM jobs WHERE status = 'queued' ORDER BY priority DESC, seq LIMIT 1")
+                .fetch_optional(&mut *tx)
+                .await?;
+        let Some(seq) = seq else {
+            tx.rollback().await?;
+            return Ok(None);
+        };
+        let now = now_ms();
+        let row = sqlx::query(
+            "UPDATE jobs SET status = 'running', attempt = attempt + 1, lease_owner = ?, lease_expires_at = ?, \
+             progress = 0, started_at = COALESCE(started_at, ?), updated_at = ? \
+             WHERE seq = ? AND status = 'queued' RETURNING *",
+        )
+        .bind(owner)
+        .bind(now + lease_ms)
+        .bind(now)
+        .bind(now)
+        .bind(seq)
+        .fetch_one(&mut *tx)
+        .await?;
+        let job = job_from_row(&row)?;
+        tx.commit().await?;
+        Ok(Some(job))
+    }
+
+    /// Renew the lease and record progress (0–1).
+    pub async fn heartbeat(&self, lease: &Lease, progress: f64, lease_ms: i64) -> Result<HeartbeatOutcome, StoreError> {
+        let now = now_ms();
+        let flag: Option<i64> = sqlx::query_scalar(
+            "UPDATE jobs SET progress = ?, lease_expires_at = ?, updated_at = ? \
+             WHERE id = ? AND lease_owner = ? AND attempt = ? AND status = 'running' RETURNING cancel_requested",
+        )
+        .bind(progress.clamp(0.0, 1.0))
+        .bind(now + lease_ms)
+        .bind(now)
+        .bind(&lease.id)
+        .bind(&lease.owner)
+        .bind(lease.attempt)
+        .fetch_optional(&self.pool)
+        .await?;
+        Ok(match flag {
+            Some(f) => HeartbeatOutcome::Held { cancel_requested: f != 0 },
+            None => HeartbeatOutcome::Lost,
+        })
+    }
+
+    /// Mark the job succeeded and store its result, in one transaction. `false` if the lease was lost.
+    pub async fn complete_job(&self, lease: &Lease, result: &Value, wall_time_s: f64) -> Result<bool, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let now = now_ms();
+        let done = sqlx::query(
+            "UPDATE jobs SET status = 'succeeded', progress = 1, error = NULL, lease_expires_at = NULL, \
+             finished_at = ?, updated_at = ? WHERE id = ? AND lease_owner = ? AND attempt = ? AND status = 'running'",
+        )
+        .bind(now)
+        .bind(now)
+        .bind(&lease.id)
+        .bind(&lease.owner)
+        .bind(lease.attempt)
+        .execute(&mut *tx)
+        .await?;
+        if done.rows_affected() != 1 {
+            tx.rollback().await?;
+            return Ok(false);
+        }
+        sqlx::query(
+            "INSERT INTO runs (job_id, result, seed, input_hash, engine_version, wall_time_s, created_at) \
+             VALUES (?, ?, ?, ?, ?, ?, ?)",
+        )
+        .bind(&lease.id)
+        .bind(result.to_string())
+        .bind(result.get("seed").and_then(Value::as_i64))
+        .bind(result.get("input_hash").and_then(Value::as_str))
+        .bind(result.get("engine_version").and_then(Value::as_str))
+        .bind(wall_time_s)
+        .bind(now)
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(true)
+    }
+
+    /// Finish the job as `failed` or `cancelled` with a reason. `false` if the lease was lost.
+    pub async fn finish_job(&self, lease: &Lease, status: JobStatus, error: Option<&str>) -> Result<bool, StoreError> {
+        debug_assert!(matches!(status, JobStatus::Failed | JobStatus::Cancelled));
+        let now = now_ms();
+        let done = sqlx::query(
+            "UPDATE jobs SET status = ?, error = ?, lease_expires_at = NULL, finished_at = ?, updated_at = ? \
+             WHERE id = ? AND lease_owner = ? AND attempt = ? AND status = 'running'",
+        )
+        .bind(status.as_str())
+        .bind(error)
+        .bind(now)
+        .bind(now)
+        .bind(&lease.id)
+        .bind(&lease.owner)
+        .bind(lease.attempt)
+        .execute(&self.pool)
+        .await?;
+        Ok(done.rows_affected() == 1)
+    }
+
+    /// Hand a running job back to the queue without counting a crash (graceful shutdown).
+    pub async fn release_job(&self, lease: &Lease) -> Result<bool, StoreError> {
+        let now = now_ms();
+        let done = sqlx::query(
+            "UPDATE jobs SET status = 'queued', lease_owner = NULL, lease_expires_at = NULL, progress = 0, \
+             updated_at = ? WHERE id = ? AND lease_owner = ? AND attempt = ? AND status = 'running'",
+        )
+        .bind(now)
+        .bind(&lease.id)
+        .bind(&lease.owner)
+        .bind(lease.attempt)
+        .execute(&self.pool)
+        .await?;
+        Ok(done.rows_affected() == 1)
+    }
+
+    /// Cancel a job: a queued job is cancelled at once, a running one gets `cancel_requested`.
+    pub async fn cancel_job(&self, id: &str) -> Result<Option<CancelOutcome>, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let now = now_ms();
+        let Some(row) = sqlx::query("SELECT * FROM jobs WHERE id = ?").bind(id).fetch_optional(&mut *tx).await? else {
+            tx.rollback().await?;
+            return Ok(None);
+        };
+        let job = job_from_row(&row)?;
+        let outcome = match job.status {
+            JobStatus::Queued => {
+                let row = sqlx::query(
+                    "UPDATE jobs SET status = 'cancelled', cancel_requested = 1, error = 'cancelled before it started', \
+                     finished_at = ?, updated_at = ? WHERE id = ? AND status = 'queued' RETURNING *",
+                )
+                .bind(now)
+                .bind(now)
+                .bind(id)
+                .fetch_one(&mut *tx)
+                .await?;
+                CancelOutcome::Cancelled(job_from_row(&row)?)
+            }
+            JobStatus::Running => {
+                let row = sqlx::query(
+                    "UPDATE jobs SET cancel_requested = 1, updated_at = ? WHERE id = ? AND status = 'running' RETURNING *",
+                )
+                .bind(now)
+                .bind(id)
+                .fetch_one(&mut *tx)
+                .await?;
+                CancelOutcome::Requested(job_from_row(&row)?)
+            }
+            _ => CancelOutcome::AlreadyFinished(job),
+        };
+        tx.commit().await?;
+        Ok(Some(outcome))
+    }
+
+    /// Put back jobs whose worker died: every `running` job (at start-up, `expired_before = None`)
+    /// or those whose lease expired before the given time. Each counts as a crash; a job at
+    /// `max_crashes` fails with the reason, a job whose cancel was requested is cancelled.
+    pub async fn recover_orphans(&self, max_crashes: i64, expired_before: Option<i64>) -> Result<RecoveryReport, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let now = now_ms();
+        let cutoff = expired_before.unwrap_or(i64::MAX);
+        let orphan = "status = 'running' AND (lease_expires_at IS NULL OR lease_expires_at < ?)";
+        let cancelled = sqlx::query(&format!(
+            "UPDATE jobs SET status = 'cancelled', crash_count = crash_count + 1, lease_expires_at = NULL, \
+             error = 'cancelled (its worker stopped)', finished_at = ?, updated_at = ? WHERE {orphan} AND cancel_requested = 1"
+        ))
+        .bind(now)
+        .bind(now)
+        .bind(cutoff)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        let failed = sqlx::query(&format!(
+            "UPDATE jobs SET status = 'failed', crash_count = crash_count + 1, lease_expires_at = NULL, \
+             error = 'the worker running this job crashed ' || (crash_count + 1) || ' times (cap ' || ? || ')', \
+             finished_at = ?, updated_at = ? WHERE {orphan} AND crash_count + 1 >= ?"
+        ))
+        .bind(max_crashes)
+        .bind(now)
+        .bind(now)
+        .bind(cutoff)
+        .bind(max_crashes)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        let requeued = sqlx::query(&format!(
+            "UPDATE jobs SET status = 'queued', crash_count = crash_count + 1, lease_owner = NULL, \
+             lease_expires_at = NULL, progress = 0, updated_at = ? WHERE {orphan}"
+        ))
+        .bind(now)
+        .bind(cutoff)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        tx.commit().await?;
+        Ok(RecoveryReport { requeued, failed, cancelled })
+    }
+
+    pub async fn run(&self, job_id: &str) -> Result<Option<RunRow>, StoreError> {
+        let row = sqlx::query("SELECT * FROM runs WHERE job_id = ?").bind(job_id).fetch_optional(&self.pool).await?;
+        row.map(|row| {
+            let result: String = row.try_get("result")?;
+            Ok(RunRow {
+                job_id: row.try_get("job_id")?,
+                result: parse_json("runs.result", &result)?,
+                seed: row.try_get("seed")?,
+                input_hash: row.try_get("input_hash")?,
+                engine_version: row.try_get("engine_version")?,
+                wall_time_s: row.try_get("wall_time_s")?,
+                created_at: row.try_get("created_at")?,
+            })
+        })
+        .transpose()
+    }
+
+    /// Number of jobs in each state and kind (for `/metrics`).
+    pub async fn job_counts(&self) -> Result<Vec<(String, JobStatus, i64)>, StoreError> {
+        let rows = sqlx::query("SELECT kind, status, COUNT(*) AS n FROM jobs GROUP BY kind, status ORDER BY kind, status")
+            .fetch_all(&self.pool)
+            .await?;
+        rows.iter()
+            .map(|r| {
+                let status: String = r.try_get("status")?;
+                let s = JobStatus::parse(&status).ok_or(StoreError::BadEnum { column: "jobs.status", value: status })?;
+                Ok((r.try_get("kind")?, s, r.try_get("n")?))
+            })
+            .collect()
+    }
+
+    /// Total rows in `jobs` (tests check that rejected payloads wrote nothing).
+    pub async fn job_total(&self) -> Result<i64, StoreError> {
+        Ok(sqlx::query_scalar("SELECT COUNT(*) FROM jobs").fetch_one(&self.pool).await?)
+    }
+}

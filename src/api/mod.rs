@@ -1,1 +1,89 @@
-//! api (see the README and docs/design.md).
+//! The HTTP API: axum routes under `/api/v1` plus `/health` and `/metrics`, described by
+//! `api/openapi.yaml`.
+//!
+//! Shape (after mini-redis): [`app`] builds the router from a [`ROUTES`] table (so tests can check
+//! the table, the router and the OpenAPI file against each other), and [`server::run`] serves it
+//! on a given listener until a shutdown future resolves, with the worker pool and the campaign
+//! driver running beside it. Every handler validates its input into checked types before the store
+//! is touched; every failure is an [`error::ApiError`].
+
+pub mod auth;
+pub mod config;
+pub mod error;
+pub mod extract;
+pub mod jobs;
+pub mod ops;
+pub mod records;
+pub mod server;
+pub mod state;
+
+use axum::Router;
+use axum::extract::DefaultBodyLimit;
+use axum::http::Method;
+use axum::routing::{MethodRouter, delete, get, post};
+
+pub use config::ServerConfig;
+pub use error::ApiError;
+pub use state::AppState;
+
+/// Every route: method and path (axum syntax, which is also OpenAPI's).
+pub const ROUTES: &[(&str, &str)] = &[
+    ("GET", "/health"),
+    ("GET", "/metrics"),
+    ("POST", "/api/v1/jobs"),
+    ("GET", "/api/v1/jobs"),
+    ("GET", "/api/v1/jobs/{id}"),
+    ("DELETE", "/api/v1/jobs/{id}"),
+    ("GET", "/api/v1/jobs/{id}/result"),
+    ("GET", "/api/v1/jobs/{id}/plot.svg"),
+    ("POST", "/api/v1/parameter-sets"),
+    ("GET", "/api/v1/parameter-sets"),
+    ("GET", "/api/v1/parameter-sets/{id}"),
+    ("POST", "/api/v1/measurements"),
+    ("GET", "/api/v1/measurements"),
+    ("POST", "/api/v1/tokens"),
+    ("GET", "/api/v1/tokens"),
+    ("DELETE", "/api/v1/tokens/{id}"),
+];
+
+fn handler(method: &str, path: &str) -> MethodRouter<AppState> {
+    match (method, path) {
+        ("GET", "/health") => get(ops::health),
+        ("GET", "/metrics") => get(ops::metrics),
+        ("POST", "/api/v1/jobs") => post(jobs::submit),
+        ("GET", "/api/v1/jobs") => get(jobs::list),
+        ("GET", "/api/v1/jobs/{id}") => get(jobs::get),
+        ("DELETE", "/api/v1/jobs/{id}") => delete(jobs::cancel),
+        ("GET", "/api/v1/jobs/{id}/result") => get(jobs::result),
+        ("GET", "/api/v1/jobs/{id}/plot.svg") => get(jobs::plot),
+        ("POST", "/api/v1/parameter-sets") => post(records::create_parameter_set),
+        ("GET", "/api/v1/parameter-sets") => get(records::list_parameter_sets),
+        ("GET", "/api/v1/parameter-sets/{id}") => get(records::get_parameter_set),
+        ("POST", "/api/v1/measurements") => post(records::create_measurements),
+        ("GET", "/api/v1/measurements") => get(records::list_measurements),
+        ("POST", "/api/v1/tokens") => post(records::create_token),
+        ("GET", "/api/v1/tokens") => get(records::list_tokens),
+        ("DELETE", "/api/v1/tokens/{id}") => delete(records::revoke_token),
+        _ => unreachable!("ROUTES and handler() list the same routes"),
+    }
+}
+
+/// The router with all routes, auth on `/api`, the body limit and request tracing.
+pub fn app(state: AppState) -> Router {
+    let mut api = Router::new();
+    let mut open = Router::new();
+    for (method, path) in ROUTES {
+        debug_assert!(method.parse::<Method>().is_ok());
+        if path.starts_with("/api/") {
+            api = api.route(path, handler(method, path));
+        } else {
+            open = open.route(path, handler(method, path));
+        }
+    }
+    let api = api.route_layer(axum::middleware::from_fn_with_state(state.clone(), auth::require_token));
+    open.merge(api)
+        .fallback(|uri: axum::http::Uri| async move { ApiError::NotFound(format!("route {}", uri.path())) })
+        .layer(DefaultBodyLimit::max(state.config.limits.max_body_bytes))
+        .layer(tower_http::trace::TraceLayer::new_for_http())
+        .with_state(state)
+}

@@ -1,0 +1,112 @@
+//! The one error type of the HTTP layer and its mapping to status codes. Internal details (store
+//! and I/O errors) are logged with a reference and never sent; clients get a code, a message and,
+//! for invalid input, one entry per offending field.
+
+use axum::Json;
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use serde_json::json;
+
+use crate::jobs::FieldError;
+use crate::store::StoreError;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ApiError {
+    /// The body is not JSON (400).
+    #[error("malformed JSON: {0}")]
+    MalformedJson(String),
+    /// The body parsed but some fields are wrong (422).
+    #[error("invalid request")]
+    Invalid(Vec<FieldError>),
+    /// A query parameter or header is wrong (400).
+    #[error("{field}: {message}")]
+    BadParameter { field: String, message: String },
+    #[error("{0} not found")]
+    NotFound(String),
+    /// The request conflicts with the resource's state (409).
+    #[error("{0}")]
+    Conflict(String),
+    #[error("request body larger than {limit} bytes")]
+    PayloadTooLarge { limit: usize },
+    #[error("missing or unknown bearer token")]
+    Unauthorized,
+    #[error("this token's role ({have}) cannot do this; needs {need}")]
+    Forbidden { have: &'static str, need: &'static str },
+    /// Anything else: logged, answered with 500 and no detail.
+    #[error("internal error")]
+    Internal(String),
+}
+
+impl From<StoreError> for ApiError {
+    fn from(e: StoreError) -> Self {
+        match e {
+            StoreError::IdempotencyConflict => {
+                ApiError::Conflict("Idempotency-Key was already used with a different request body".into())
+            }
+            other => ApiError::Internal(other.to_string()),
+        }
+    }
+}
+
+impl ApiError {
+    pub fn invalid(field: impl Into<String>, message: impl Into<String>) -> Self {
+        ApiError::Invalid(vec![FieldError::new(field, message)])
+    }
+
+    fn status(&self) -> StatusCode {
+        match self {
+            ApiError::MalformedJson(_) | ApiError::BadParameter { .. } => StatusCode::BAD_REQUEST,
+            ApiError::Invalid(_) => StatusCode::UNPROCESSABLE_ENTITY,
+            ApiError::NotFound(_) => StatusCode::NOT_FOUND,
+            ApiError::Conflict(_) => StatusCode::CONFLICT,
+            ApiError::PayloadTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
+            ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
+            ApiError::Forbidden { .. } => StatusCode::FORBIDDEN,
+            ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        }
+    }
+
+    fn code(&self) -> &'static str {
+        match self {
+            ApiError::MalformedJson(_) => "malformed_json",
+            ApiError::Invalid(_) => "invalid",
+            ApiError::BadParameter { .. } => "bad_parameter",
+            ApiError::NotFound(_) => "not_found",
+            ApiError::Conflict(_) => "conflict",
+            ApiError::PayloadTooLarge { .. } => "payload_too_large",
+            ApiError::Unauthorized => "unauthorized",
+            ApiError::Forbidden { .. } => "forbidden",
+            ApiError::Internal(_) => "internal",
+        }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let status = self.status();
+        let (message, fields) = match &self {
+            ApiError::Internal(detail) => {
+                let reference = uuid::Uuid::new_v4().simple().to_string();
+                tracing::error!(reference = %reference, detail = %detail, "internal error");
+                (format!("internal error (reference {reference})"), Vec::new())
+            }
+            ApiError::Invalid(fields) => {
+                let summary = fields.iter().map(|f| format!("{}: {}", f.field, f.message)).collect::<Vec<_>>().join("; ");
+                (summary, fields.clone())
+            }
+            ApiError::BadParameter { field, message } => {
+                (self.to_string(), vec![FieldError::new(field.clone(), message.clone())])
+            }
+            other => (other.to_string(), Vec::new()),
+        };
+        let mut body = json!({ "error": { "code": self.code(), "message": message } });
+        if !fields.is_empty() {
+            body["error"]["fields"] = json!(fields);
+        }
+        let mut resp = (status, Json(body)).into_response();
+        if status == StatusCode::UNAUTHORIZED {
+            resp.headers_mut().insert("www-authenticate", axum::http::HeaderValue::from_static("Bearer"));
+        }
+        resp
+    }
+}

@@ -1,0 +1,133 @@
+//! `/api/v1/jobs`: submit, list, inspect, cancel, fetch the result and its plot.
+
+use axum::Json;
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{Path, Query, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::Deserialize;
+use serde_json::{Value, json};
+
+use super::error::ApiError;
+use super::extract::{Page, idempotency_key, json_body, opt_timestamp, timestamp};
+use super::state::AppState;
+use crate::jobs::check_job;
+use crate::store::{CancelOutcome, JobFilter, JobRow, JobStatus};
+
+/// The public view of a job (`spec` only when `with_spec`).
+pub fn job_view(job: &JobRow, with_spec: bool) -> Value {
+    let base = format!("/api/v1/jobs/{}", job.id);
+    let mut v = json!({
+        "id": job.id,
+        "kind": job.kind,
+        "status": job.status,
+        "progress": job.progress,
+        "priority": job.priority,
+        "attempt": job.attempt,
+        "crash_count": job.crash_count,
+        "cancel_requested": job.cancel_requested,
+        "campaign_id": job.campaign_id,
+        "input_hash": job.input_hash,
+        "error": job.error,
+        "created_at": timestamp(job.created_at),
+        "started_at": opt_timestamp(job.started_at),
+        "finished_at": opt_timestamp(job.finished_at),
+        "updated_at": timestamp(job.updated_at),
+        "links": { "self": base, "result": format!("{base}/result"), "plot": format!("{base}/plot.svg") },
+    });
+    if with_spec {
+        v["spec"] = job.spec.clone();
+    }
+    v
+}
+
+pub async fn submit(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Response, ApiError> {
+    let key = idempotency_key(&headers)?;
+    let body = json_body(body, state.config.limits.max_body_bytes)?;
+    let checked = match check_job(&body, &state.queue.registry, &state.config.limits) {
+        Ok(c) => c,
+        Err(fields) => {
+            state.queue.metrics.count_submission(false);
+            return Err(ApiError::Invalid(fields));
+        }
+    };
+    let (job, created) = state.queue.submit(checked, key).await?;
+    state.queue.metrics.count_submission(true);
+    let status = if created { StatusCode::CREATED } else { StatusCode::OK };
+    Ok((status, [(header::LOCATION, format!("/api/v1/jobs/{}", job.id))], Json(job_view(&job, false))).into_response())
+}
+
+#[derive(Debug, Deserialize)]
+pub struct ListQuery {
+    status: Option<String>,
+    kind: Option<String>,
+    campaign_id: Option<String>,
+    #[serde(flatten)]
+    page: Page,
+}
+
+pub async fn list(State(state): State<AppState>, Query(q): Query<ListQuery>) -> Result<Json<Value>, ApiError> {
+    let (limit, offset) = q.page.checked(state.config.limits.max_page_size)?;
+    let status = q
+        .status
+        .as_deref()
+        .map(|s| {
+            JobStatus::parse(s).ok_or_else(|| ApiError::BadParameter {
+                field: "status".into(),
+                message: "one of queued, running, succeeded, failed, cancelled".into(),
+            })
+        })
+        .transpose()?;
+    let filter = JobFilter { status, kind: q.kind, campaign_id: q.campaign_id };
+    let (jobs, total) = state.store().list_jobs(&filter, limit, offset).await?;
+    Ok(Json(json!({
+        "items": jobs.iter().map(|j| job_view(j, false)).collect::<Vec<_>>(),
+        "total": total, "limit": limit, "offset": offset,
+    })))
+}
+
+async fn find(state: &AppState, id: &str) -> Result<JobRow, ApiError> {
+    state.store().job(id).await?.ok_or_else(|| ApiError::NotFound(format!("job {id}")))
+}
+
+pub async fn get(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<Value>, ApiError> {
+    Ok(Json(job_view(&find(&state, &id).await?, true)))
+}
+
+pub async fn cancel(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+    match state.queue.cancel(&id).await? {
+        None => Err(ApiError::NotFound(format!("job {id}"))),
+        Some(CancelOutcome::Cancelled(job)) => Ok((StatusCode::OK, Json(job_view(&job, false))).into_response()),
+        Some(CancelOutcome::Requested(job)) => Ok((StatusCode::ACCEPTED, Json(job_view(&job, false))).into_response()),
+        Some(CancelOutcome::AlreadyFinished(job)) => {
+            Err(ApiError::Conflict(format!("job {id} already finished ({})", job.status.as_str())))
+        }
+    }
+}
+
+/// The stored result of a succeeded job, exactly as `demcal run` prints it.
+pub async fn result(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<Value>, ApiError> {
+    let job = find(&state, &id).await?;
+    if job.status != JobStatus::Succeeded {
+        let why = job.error.as_deref().map(|e| format!(": {e}")).unwrap_or_default();
+        return Err(ApiError::Conflict(format!("job {id} is {}; no result{why}", job.status.as_str())));
+    }
+    let run = state.store().run(&id).await?.ok_or_else(|| ApiError::Internal(format!("succeeded job {id} has no run row")))?;
+    Ok(Json(run.result))
+}
+
+pub async fn plot(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+    let job = find(&state, &id).await?;
+    if job.status != JobStatus::Succeeded {
+        return Err(ApiError::Conflict(format!("job {id} is {}; nothing to plot yet", job.status.as_str())));
+    }
+    let run = state.store().run(&id).await?.ok_or_else(|| ApiError::Internal(format!("succeeded job {id} has no run row")))?;
+    let kind = state.queue.registry.get(&job.kind).ok_or_else(|| ApiError::NotFound(format!("plot for kind {}", job.kind)))?;
+    let svg = (kind.plot)(&run.result).ok_or_else(|| ApiError::NotFound(format!("plot for job {id} (its kind draws none)")))?;
+    Ok(([(header::CONTENT_TYPE, "image/svg+xml")], svg).into_response())
+}

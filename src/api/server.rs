@@ -1,0 +1,69 @@
+//! Running the server: open the store, recover jobs a crash left running, start the worker pool
+//! and the campaign driver, serve HTTP until `shutdown` resolves, then stop claiming, hand running
+//! jobs back to the queue and close the store.
+
+use std::future::Future;
+
+use tokio::net::TcpListener;
+use tokio::sync::watch;
+use tracing::info;
+
+use super::config::ServerConfig;
+use super::state::AppState;
+use crate::jobs::{Queue, QueueError, Registry};
+use crate::store::{Store, StoreError, StoreOptions};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ServerError {
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error(transparent)]
+    Queue(#[from] QueueError),
+    #[error(
+        "refusing to serve {addr} (not a loopback address) without API tokens: create one with \
+         `demcal token create --role admin`, or set auth.allow_unauthenticated_remote = true"
+    )]
+    InsecureBind { addr: std::net::SocketAddr },
+    #[error("I/O: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// Serve with the standard job kinds.
+pub async fn run(config: ServerConfig, listener: TcpListener, shutdown: impl Future<Output = ()> + Send + 'static) -> Result<(), ServerError> {
+    run_with(config, Registry::standard(), listener, shutdown).await
+}
+
+/// Serve with a given registry of job kinds (tests add their own).
+pub async fn run_with(
+    config: ServerConfig,
+    registry: Registry,
+    listener: TcpListener,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServerError> {
+    let addr = listener.local_addr()?;
+    let store = Store::open(&StoreOptions::new(config.server.database_url.clone())).await?;
+    if !addr.ip().is_loopback()
+        && !config.auth.allow_unauthenticated_remote
+        && !config.auth.required
+        && store.active_token_count().await? == 0
+    {
+        store.close().await;
+        return Err(ServerError::InsecureBind { addr });
+    }
+    let queue = Queue::new(store.clone(), registry, config.queue.clone())?;
+    queue.recover().await?;
+    let state = AppState::new(queue.clone(), config);
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let tasks = queue.spawn(stop_rx.clone());
+    // CAMPAIGN tasks.push(crate::jobs::campaign::spawn_driver(queue.clone(), state.config.server.campaign_poll_ms, stop_rx));
+    info!(%addr, workers = queue.config.worker_count(), "demcal server listening");
+    let served = axum::serve(listener, super::app(state)).with_graceful_shutdown(shutdown).await;
+    info!("shutting down: stopping workers");
+    let _ = stop_tx.send(true);
+    for t in tasks {
+        let _ = t.await;
+    }
+    store.close().await;
+    served?;
+    Ok(())
+}

@@ -1,0 +1,366 @@
+//! The persistent queue and its worker pool, bridging tokio (claims, heartbeats, store writes) and
+//! a dedicated rayon pool (the simulations).
+//!
+//! Invariants (design.md, "Queue rules"):
+//! - one tokio task per worker slot claims a job, hands the simulation to the rayon pool and then
+//!   only waits: the tokio runtime never runs simulation code;
+//! - while a job runs its slot renews the lease and writes progress every `heartbeat` — a tokio
+//!   timer, so a busy simulation thread cannot starve it;
+//! - every write after the claim is fenced on the claim's [`Lease`]; a worker that lost its lease
+//!   stops the simulation and writes nothing;
+//! - a panic inside a simulation is caught at the job boundary and fails that job only;
+//! - cancel: a queued job is cancelled in the store and never starts; a running job gets its
+//!   [`RunContext`] cancel flag set at once (in this process) or at its next heartbeat (from the
+//!   store's `cancel_requested`), and stops at the experiment's next progress check;
+//! - shutdown: slots stop claiming, running simulations are stopped and their jobs handed back to
+//!   the queue uncounted; jobs left `running` by a crash are requeued at start-up
+//!   ([`Queue::recover`]), counting a crash, up to `max_crashes`.
+
+use std::collections::HashMap;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use tokio::sync::{Notify, oneshot, watch};
+use tokio::task::JoinHandle;
+use tracing::{error, info, warn};
+
+use super::metrics::Metrics;
+use super::registry::{JobKind, Registry};
+use super::submission::CheckedJob;
+use crate::lab::{LabError, RunContext};
+use crate::store::{CancelOutcome, JobRow, JobStatus, Lease, NewJob, RecoveryReport, Store, StoreError};
+
+/// Worker-pool settings (`[queue]` in `configs/default.toml`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct QueueConfig {
+    /// Concurrent simulations (rayon threads); 0 = number of cores.
+    pub workers: usize,
+    /// Threads each simulation may use inside itself (`RunContext::threads`).
+    pub threads_per_job: usize,
+    /// Lease length; a job whose lease is not renewed for this long goes back to the queue.
+    pub lease_ms: u64,
+    /// Heartbeat (lease renewal + progress write) period; well under `lease_ms` and ≤ 2 s.
+    pub heartbeat_ms: u64,
+    /// How often idle slots look for work without a wake-up.
+    pub poll_ms: u64,
+    /// Crashes of the process while running a job before the job is failed.
+    pub max_crashes: i64,
+}
+
+impl Default for QueueConfig {
+    fn default() -> Self {
+        QueueConfig { workers: 0, threads_per_job: 1, lease_ms: 30_000, heartbeat_ms: 500, poll_ms: 500, max_crashes: 3 }
+    }
+}
+
+impl QueueConfig {
+    pub fn worker_count(&self) -> usize {
+        if self.workers == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { self.workers }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum QueueError {
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error("could not start the simulation thread pool: {0}")]
+    Pool(String),
+}
+
+/// The queue shared by the API, the worker slots and the campaign driver.
+pub struct Queue {
+    pub store: Store,
+    pub registry: Arc<Registry>,
+    pub config: QueueConfig,
+    pub metrics: Arc<Metrics>,
+    /// Wakes one idle worker slot when a job is queued.
+    wake: Notify,
+    /// Wakes the campaign driver when a campaign's job finished.
+    pub campaign_wake: Notify,
+    /// Cancel flags of the jobs running in this process, by job id.
+    running: Mutex<HashMap<String, Arc<AtomicBool>>>,
+    pool: rayon::ThreadPool,
+    /// Distinguishes this process's lease owners from an earlier process's.
+    instance: String,
+}
+
+impl Queue {
+    pub fn new(store: Store, registry: Registry, config: QueueConfig) -> Result<Arc<Queue>, QueueError> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(config.worker_count())
+            .thread_name(|i| format!("demcal-sim-{i}"))
+            .build()
+            .map_err(|e| QueueError::Pool(e.to_string()))?;
+        Ok(Arc::new(Queue {
+            store,
+            registry: Arc::new(registry),
+            config,
+            metrics: Arc::new(Metrics::default()),
+            wake: Notify::new(),
+            campaign_wake: Notify::new(),
+            running: Mutex::new(HashMap::new()),
+            pool,
+            instance: uuid::Uuid::new_v4().simple().to_string()[..12].to_string(),
+        }))
+    }
+
+    /// At start-up: every job a crash left `running` goes back to the queue (or fails at the cap).
+    pub async fn recover(&self) -> Result<RecoveryReport, StoreError> {
+        let report = self.store.recover_orphans(self.config.max_crashes, None).await?;
+        if report != RecoveryReport::default() {
+            warn!(requeued = report.requeued, failed = report.failed, cancelled = report.cancelled, "recovered jobs left running by a crash");
+        }
+        Ok(report)
+    }
+
+    /// Store a checked job and wake a worker. A repeated idempotency key returns the first job.
+    pub async fn submit(&self, job: CheckedJob, idempotency_key: Option<String>) -> Result<(JobRow, bool), StoreError> {
+        let new = NewJob {
+            id: uuid::Uuid::new_v4().to_string(),
+            kind: job.kind,
+            spec: job.spec,
+            input_hash: job.input_hash,
+            priority: job.priority,
+            idempotency_key,
+            request_hash: job.request_hash,
+            campaign_id: None,
+        };
+        let out = self.store.submit_job(&new).await?;
+        if out.1 {
+            self.wake.notify_one();
+        }
+        Ok(out)
+    }
+
+    /// Wake workers after jobs were inserted elsewhere (campaign transitions).
+    pub fn wake_workers(&self) {
+        for _ in 0..self.config.worker_count() {
+            self.wake.notify_one();
+        }
+    }
+
+    /// Cancel a job (see the module header for what that means in each state).
+    pub async fn cancel(&self, id: &str) -> Result<Option<CancelOutcome>, StoreError> {
+        let out = self.store.cancel_job(id).await?;
+        if let Some(CancelOutcome::Requested(_)) = &out {
+            self.flag_running(std::slice::from_ref(&id.to_string()));
+        }
+        Ok(out)
+    }
+
+    /// Set the cancel flag of those of `ids` that run in this process.
+    pub fn flag_running(&self, ids: &[String]) {
+        if let Ok(running) = self.running.lock() {
+            for id in ids {
+                if let Some(flag) = running.get(id) {
+                    flag.store(true, Ordering::Relaxed);
+                }
+            }
+        }
+    }
+
+    /// Start the worker slots and the lease reaper; they stop when `shutdown` turns true.
+    pub fn spawn(self: &Arc<Self>, shutdown: watch::Receiver<bool>) -> Vec<JoinHandle<()>> {
+        let mut handles: Vec<JoinHandle<()>> = (0..self.config.worker_count())
+            .map(|slot| {
+                let q = Arc::clone(self);
+                let rx = shutdown.clone();
+                tokio::spawn(async move { q.worker_slot(slot, rx).await })
+            })
+            .collect();
+        let q = Arc::clone(self);
+        handles.push(tokio::spawn(async move { q.reap_expired(shutdown).await }));
+        handles
+    }
+
+    async fn worker_slot(self: Arc<Self>, slot: usize, mut shutdown: watch::Receiver<bool>) {
+        let owner = format!("{}-{slot}", self.instance);
+        let poll = Duration::from_millis(self.config.poll_ms.max(10));
+        while !*shutdown.borrow() {
+            match self.store.claim_next(&owner, self.config.lease_ms as i64).await {
+                Ok(Some(job)) => self.execute(job, &owner, &mut shutdown).await,
+                Ok(None) => {
+                    tokio::select! {
+                        _ = self.wake.notified() => {}
+                        _ = tokio::time::sleep(poll) => {}
+                        _ = shutdown.changed() => {}
+                    }
+                }
+                Err(e) => {
+                    error!(error = %e, "claiming a job failed");
+                    tokio::time::sleep(poll).await;
+                }
+            }
+        }
+    }
+
+    async fn reap_expired(self: Arc<Self>, mut shutdown: watch::Receiver<bool>) {
+        let period = Duration::from_millis((self.config.lease_ms / 2).max(100));
+        while !*shutdown.borrow() {
+            tokio::select! {
+                _ = tokio::time::sleep(period) => {}
+                _ = shutdown.changed() => break,
+            }
+            match self.store.recover_orphans(self.config.max_crashes, Some(crate::store::now_ms())).await {
+                Ok(r) if r != RecoveryReport::default() => {
+                    warn!(requeued = r.requeued, failed = r.failed, "requeued jobs whose lease expired");
+                    self.wake_workers();
+                }
+                Ok(_) => {}
+                Err(e) => error!(error = %e, "lease reaper failed"),
+            }
+        }
+    }
+
+    async fn execute(&self, job: JobRow, owner: &str, shutdown: &mut watch::Receiver<bool>) {
+        let lease = Lease { id: job.id.clone(), owner: owner.to_string(), attempt: job.attempt };
+        let Some(kind) = self.registry.get(&job.kind).cloned() else {
+            let msg = format!("this server cannot run jobs of kind {:?}", job.kind);
+            self.write_with_retry(|| self.store.finish_job(&lease, JobStatus::Failed, Some(&msg))).await;
+            return;
+        };
+        info!(job = %job.id, kind = %job.kind, attempt = job.attempt, "job started");
+        let cancel = Arc::new(AtomicBool::new(job.cancel_requested));
+        if let Ok(mut running) = self.running.lock() {
+            running.insert(job.id.clone(), Arc::clone(&cancel));
+        }
+        let progress = Arc::new(AtomicU64::new(0f64.to_bits()));
+        let rx = self.start_simulation(&kind, job.spec.clone(), Arc::clone(&cancel), Arc::clone(&progress));
+        let (outcome, lost, stopping) = self.supervise(&lease, rx, &cancel, &progress, shutdown).await;
+        if let Ok(mut running) = self.running.lock() {
+            running.remove(&job.id);
+        }
+        let Some((outcome, seconds)) = outcome else { return };
+        if lost {
+            warn!(job = %job.id, "lease lost while running; result discarded");
+            return;
+        }
+        let label = match outcome {
+            Ok(Ok(result)) => {
+                let stored = self.write_with_retry(|| self.store.complete_job(&lease, &result, seconds)).await;
+                if stored { "succeeded" } else { "lost" }
+            }
+            Ok(Err(LabError::Cancelled)) if stopping => {
+                self.write_with_retry(|| self.store.release_job(&lease)).await;
+                "released"
+            }
+            Ok(Err(LabError::Cancelled)) => {
+                self.write_with_retry(|| self.store.finish_job(&lease, JobStatus::Cancelled, Some("cancelled while running"))).await;
+                "cancelled"
+            }
+            Ok(Err(e)) => {
+                let msg = e.to_string();
+                self.write_with_retry(|| self.store.finish_job(&lease, JobStatus::Failed, Some(&msg))).await;
+                "failed"
+            }
+            Err(panic) => {
+                let msg = format!("the simulation panicked: {panic}");
+                error!(job = %job.id, "{msg}");
+                self.write_with_retry(|| self.store.finish_job(&lease, JobStatus::Failed, Some(&msg))).await;
+                "panicked"
+            }
+        };
+        info!(job = %job.id, outcome = label, seconds, "job finished");
+        self.metrics.record_run(&job.kind, label, seconds);
+        if job.campaign_id.is_some() {
+            self.campaign_wake.notify_one();
+        }
+    }
+
+    /// Hand the simulation to the rayon pool; the answer (or the panic message) comes back on the channel.
+    fn start_simulation(
+        &self,
+        kind: &JobKind,
+        spec: Value,
+        cancel: Arc<AtomicBool>,
+        progress: Arc<AtomicU64>,
+    ) -> oneshot::Receiver<(Result<Result<Value, LabError>, String>, f64)> {
+        let (tx, rx) = oneshot::channel();
+        let run = Arc::clone(&kind.run);
+        let threads = self.config.threads_per_job;
+        self.pool.spawn(move || {
+            let started = Instant::now();
+            let outcome = catch_unwind(AssertUnwindSafe(|| {
+                let report = |f: f64| progress.store(f.to_bits(), Ordering::Relaxed);
+                let ctx = RunContext::new(threads, Some(&report), Some(&cancel));
+                run(&spec, &ctx)
+            }))
+            .map_err(|payload| {
+                payload
+                    .downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| payload.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "unknown panic payload".into())
+            });
+            let _ = tx.send((outcome, started.elapsed().as_secs_f64()));
+        });
+        rx
+    }
+
+    /// Heartbeat until the simulation answers. Returns the answer (None if the simulation thread
+    /// vanished), whether the lease was lost, and whether the server is shutting down.
+    #[allow(clippy::type_complexity)]
+    async fn supervise(
+        &self,
+        lease: &Lease,
+        mut rx: oneshot::Receiver<(Result<Result<Value, LabError>, String>, f64)>,
+        cancel: &AtomicBool,
+        progress: &AtomicU64,
+        shutdown: &mut watch::Receiver<bool>,
+    ) -> (Option<(Result<Result<Value, LabError>, String>, f64)>, bool, bool) {
+        let mut tick = tokio::time::interval(Duration::from_millis(self.config.heartbeat_ms.clamp(10, 2_000)));
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        let (mut lost, mut stopping) = (false, *shutdown.borrow());
+        if stopping {
+            cancel.store(true, Ordering::Relaxed);
+        }
+        loop {
+            tokio::select! {
+                answer = &mut rx => {
+                    return (answer.ok(), lost, stopping);
+                }
+                _ = tick.tick() => {
+                    if lost { continue; }
+                    let p = f64::from_bits(progress.load(Ordering::Relaxed));
+                    match self.store.heartbeat(lease, p, self.config.lease_ms as i64).await {
+                        Ok(crate::store::HeartbeatOutcome::Held { cancel_requested }) => {
+                            if cancel_requested { cancel.store(true, Ordering::Relaxed); }
+                        }
+                        Ok(crate::store::HeartbeatOutcome::Lost) => {
+                            lost = true;
+                            cancel.store(true, Ordering::Relaxed);
+                        }
+                        Err(e) => warn!(job = %lease.id, error = %e, "heartbeat failed"),
+                    }
+                }
+                _ = shutdown.changed(), if !stopping => {
+                    stopping = true;
+                    cancel.store(true, Ordering::Relaxed);
+                }
+            }
+        }
+    }
+
+    /// A fenced write, retried on database errors (busy past the timeout, I/O) a few times.
+    async fn write_with_retry<F, Fut>(&self, write: F) -> bool
+    where
+        F: Fn() -> Fut,
+        Fut: std::future::Future<Output = Result<bool, StoreError>>,
+    {
+        for attempt in 0..5u32 {
+            match write().await {
+                Ok(done) => return done,
+                Err(e) => {
+                    error!(error = %e, attempt, "writing a job's outcome failed; retrying");
+                    tokio::time::sleep(Duration::from_millis(200 << attempt)).await;
+                }
+            }
+        }
+        false
+    }
+}

@@ -52,7 +52,7 @@ fn an_explicit_step_above_the_stable_limit_is_rejected() {
         m,
         Interaction::default(),
         Vec3::zeros(),
-        TimeStepRule::Fixed(0.6 * t_r),
+        TimeStepRule::Fixed(0.45 * t_r),
     );
     w.add_particle(ParticleInit::new(0, 1e-3, Vec3::zeros()))
         .unwrap();

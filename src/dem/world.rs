@@ -25,8 +25,12 @@ use super::material::{InteractionTable, Material};
 use super::wall::{Wall, WallGeom};
 use super::{DemError, Vec3};
 
-/// Upper bound on `time_step_fraction` and on an explicit step, as a fraction of the Rayleigh step.
-pub const MAX_TIME_STEP_FRACTION: f64 = 0.5;
+/// Upper bound on `time_step_fraction` and on an explicit step, as a fraction of the Rayleigh
+/// step: the top of the usual range 0.1–0.4 (physics.md §5.2). Dense frictional packs already
+/// jitter at 0.4 (the tangential–rotational contact mode is stiffer than the normal one); the
+/// settling test measured a kinetic-energy plateau of 7e-5 of the potential drop at 0.4 against
+/// < 1e-7 at 0.2, so keep the default 0.2.
+pub const MAX_TIME_STEP_FRACTION: f64 = 0.4;
 
 /// How the time step is chosen (physics.md §5.2).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -50,11 +50,13 @@
 //! | [`confirm`](mod@confirm) | confirmation of an optimum by verification runs |
 //! | [`centre`] | centre-point diagnostic: curvature vs a centre offset |
 //! | [`report`] | the `demcal fit` JSON report and text table |
+//! | [`contour`](mod@contour) | SVG contour plot of a fitted response over two factors |
 
 pub mod anova;
 pub mod centre;
 pub mod coding;
 pub mod confirm;
+pub mod contour;
 pub mod dataset;
 pub mod design;
 mod error;

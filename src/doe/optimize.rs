@@ -8,7 +8,7 @@
 //!
 //! Desirability (Derringer & Suich 1980): for a target T with limits L < T < U,
 //! `d = ((y − L)/(T − L))^s` below T, `((U − y)/(U − T))^t` above T, 0 outside [L, U]; maximise:
-//! `((y − L)/(U − L))^s`; minimise: `((U − y)/(U − L))^t`; overall `D = (Π dᵢ^{rᵢ})^{1/Σrᵢ}` with
+//! `((y − L)/(U − L))^s` (1 above U); minimise: `((U − y)/(U − L))^t` (1 below L); overall `D = (Π dᵢ^{rᵢ})^{1/Σrᵢ}` with
 //! importance rᵢ ∈ 1…5. Default limits are the observed range of the response (Design-Expert),
 //! widened to include the target.
 
@@ -142,8 +142,11 @@ impl<'a> Objective<'a> {
     /// Individual desirability of a response value.
     pub fn desirability_of(&self, y: f64) -> f64 {
         let (l, u) = (self.lower, self.upper);
-        if !(y >= l && y <= u) {
-            return 0.0;
+        match self.goal {
+            Goal::Maximize if y >= u => return 1.0,
+            Goal::Minimize if y <= l => return 1.0,
+            _ if !(y >= l && y <= u) => return 0.0,
+            _ => {}
         }
         match self.goal {
             Goal::Target { target } => {
@@ -164,7 +167,17 @@ impl<'a> Objective<'a> {
     /// Distance outside the limits relative to their width (0 inside): guides the search where
     /// every desirability is 0.
     fn violation(&self, y: f64) -> f64 {
-        ((self.lower - y).max(0.0) + (y - self.upper).max(0.0)) / (self.upper - self.lower)
+        let below = if self.goal == Goal::Minimize {
+            0.0
+        } else {
+            (self.lower - y).max(0.0)
+        };
+        let above = if self.goal == Goal::Maximize {
+            0.0
+        } else {
+            (y - self.upper).max(0.0)
+        };
+        (below + above) / (self.upper - self.lower)
     }
 }
 
@@ -582,7 +595,10 @@ pub fn target_set(
     let covers = matching > 0 && least >= 0.5;
     let what: Vec<String> = targets
         .iter()
-        .map(|t| format!("{} = {} ± {}", t.fit.response, t.target, t.tolerance))
+        .map(|t| {
+            let v = crate::plot::format_value;
+            format!("{} = {} ± {}", t.fit.response, v(t.target), v(t.tolerance))
+        })
         .collect();
     let summary = if matching == 0 {
         format!(

@@ -96,16 +96,16 @@ fn num(v: f64) -> String {
 
 fn p_text(p: f64) -> String {
     let star = if p < 0.01 {
-        " **"
+        "**"
     } else if p < 0.05 {
-        " *"
+        "* "
     } else {
-        ""
+        "  "
     };
     if p < 0.0001 {
-        format!("< 0.0001{star}")
+        format!("< 0.0001 {star}")
     } else {
-        format!("{p:.4}{star}")
+        format!("{p:.4} {star}")
     }
 }
 

@@ -864,6 +864,7 @@ impl World {
             &self.mass,
             &self.inertia,
         );
+        let id_of = &self.id_of;
         let pair_kernel = |pr: &PairIdx, h: &mut ContactHistory, o: &mut PairOut| {
             let (i, j) = (pr.i as usize, pr.j as usize);
             let law = &laws[pr.law as usize];
@@ -917,6 +918,8 @@ impl World {
                     angular_velocity_j_rad_s: omega[j],
                     mass_i_kg: mi,
                     mass_j_kg: mj,
+                    id_i: id_of[i] as usize,
+                    id_j: id_of[j] as usize,
                 };
                 let b = bond::apply(params, state, &kin, dt);
                 o.force += b.force_i;
@@ -1089,6 +1092,8 @@ impl World {
                 angular_velocity_j_rad_s: self.omega[j],
                 mass_i_kg: self.mass[i],
                 mass_j_kg: self.mass[j],
+                id_i: self.id_of[i] as usize,
+                id_j: self.id_of[j] as usize,
             };
             if let Some(state) = bond::form(params, &kin) {
                 h.bond = Some(state);

@@ -14,10 +14,13 @@
 
 pub mod context;
 pub mod error;
+pub mod film;
 pub mod generate;
 pub mod replicates;
+pub mod scaling;
 pub mod scene;
 pub mod spec;
+pub mod tensile;
 
 pub use context::RunContext;
 pub use error::LabError;

@@ -49,6 +49,7 @@ pub fn validate_spec(spec: &Value) -> Result<ExperimentKind, LabError> {
     let kind = ExperimentKind::of_spec(spec)?;
     match kind {
         ExperimentKind::Scene => super::scene::validate(spec).map(|_| kind),
+        ExperimentKind::Tensile => super::tensile::validate(spec).map(|_| kind),
         other => Err(LabError::invalid("experiment", format!("{} is not available in this build", other.as_str()))),
     }
 }
@@ -57,6 +58,7 @@ pub fn validate_spec(spec: &Value) -> Result<ExperimentKind, LabError> {
 pub fn run_experiment(spec: &Value, ctx: &RunContext) -> Result<Value, LabError> {
     match ExperimentKind::of_spec(spec)? {
         ExperimentKind::Scene => super::scene::run(spec, ctx),
+        ExperimentKind::Tensile => super::tensile::run(spec, ctx),
         other => Err(LabError::invalid("experiment", format!("{} is not available in this build", other.as_str()))),
     }
 }
@@ -65,6 +67,7 @@ pub fn run_experiment(spec: &Value, ctx: &RunContext) -> Result<Value, LabError>
 pub fn plot_svg(kind: ExperimentKind, result: &Value) -> Option<String> {
     match kind {
         ExperimentKind::Scene => super::scene::plot_svg(result),
+        ExperimentKind::Tensile => super::tensile::plot_svg(result),
         _ => None,
     }
 }

@@ -162,14 +162,24 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
         .map(|f| f.to_string_lossy().to_string())
         .unwrap_or_default();
     let report = FitReport::new(&file, &data.factors, &fits);
-    let mut extra = serde_json::Map::new();
+    let mut out = Output {
+        report,
+        reduction: None,
+        optimum: None,
+        target_set: None,
+        confirmation: None,
+        centre_diagnostic: None,
+        seed: args.seed,
+        input_hash: String::new(),
+        engine_version: provenance::ENGINE_VERSION,
+    };
     let mut text = String::new();
     for f in &fits {
         text.push_str(&doe::report::anova_table(f));
         text.push('\n');
     }
     if !reductions.is_empty() {
-        extra.insert("reduction".into(), Value::Object(reductions));
+        out.reduction = Some(Value::Object(reductions));
     }
 
     let mut optimum_coded: Option<Vec<f64>> = None;
@@ -222,8 +232,8 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
             ));
         }
         text.push_str(&format!("  Non-uniqueness: {}\n\n", spread.summary));
-        extra.insert("optimum".into(), serde_json::to_value(&best)?);
-        extra.insert("target_set".into(), serde_json::to_value(&spread)?);
+        out.optimum = Some(serde_json::to_value(&best)?);
+        out.target_set = Some(serde_json::to_value(&spread)?);
         optimum_coded = Some(best.coded.clone());
     }
 
@@ -264,7 +274,7 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
             checks.push(c);
         }
         text.push('\n');
-        extra.insert("confirmation".into(), serde_json::to_value(&checks)?);
+        out.confirmation = Some(serde_json::to_value(&checks)?);
     }
 
     if args.centre {
@@ -278,7 +288,7 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
             diags.insert(f.response.clone(), serde_json::to_value(&d)?);
         }
         text.push('\n');
-        extra.insert("centre_diagnostic".into(), Value::Object(diags));
+        out.centre_diagnostic = Some(Value::Object(diags));
     }
 
     if let (Some(path), false) = (&args.out, args.plot.is_empty()) {
@@ -304,17 +314,7 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
         "csv": csv_text, "factors": args.factors, "responses": args.responses, "optimize": args.optimize,
         "tolerance": args.tolerance, "reduce": args.reduce, "at": args.at, "confirm": args.confirm, "seed": args.seed,
     });
-    let out = Output {
-        report,
-        reduction: extra.remove("reduction"),
-        optimum: extra.remove("optimum"),
-        target_set: extra.remove("target_set"),
-        confirmation: extra.remove("confirmation"),
-        centre_diagnostic: extra.remove("centre_diagnostic"),
-        seed: args.seed,
-        input_hash: provenance::input_hash(&spec),
-        engine_version: provenance::ENGINE_VERSION,
-    };
+    out.input_hash = provenance::input_hash(&spec);
     if args.table {
         print!("{text}");
     } else {

@@ -128,8 +128,7 @@ pub fn anova_table(fit: &Fit) -> String {
         let ms = r.ms.map(num).unwrap_or_default();
         let f = r.f.map(|f| format!("{f:.4}")).unwrap_or_default();
         let p = r.p.map(p_text).unwrap_or_default();
-        let _ = writeln!(
-            s,
+        let line = format!(
             "{:<14} {:>14} {:>4} {:>14} {:>10} {:>12}",
             name,
             num(r.ss),
@@ -138,6 +137,7 @@ pub fn anova_table(fit: &Fit) -> String {
             f,
             p
         );
+        let _ = writeln!(s, "{}", line.trim_end());
     };
     row(&mut s, "Model", &a.model);
     for (name, r) in a.anova_terms.iter() {

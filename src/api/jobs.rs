@@ -49,6 +49,9 @@ pub async fn submit(
 ) -> Result<Response, ApiError> {
     let key = idempotency_key(&headers)?;
     let body = json_body(body, state.config.limits.max_body_bytes)?;
+    if body.get("kind").and_then(Value::as_str) == Some("campaign") {
+        return super::campaigns::create_from_job_body(&state, key, &body).await;
+    }
     let checked = match check_job(&body, &state.queue.registry, &state.config.limits) {
         Ok(c) => c,
         Err(fields) => {
@@ -67,12 +70,12 @@ pub struct ListQuery {
     status: Option<String>,
     kind: Option<String>,
     campaign_id: Option<String>,
-    #[serde(flatten)]
-    page: Page,
+    limit: Option<i64>,
+    offset: Option<i64>,
 }
 
 pub async fn list(State(state): State<AppState>, Query(q): Query<ListQuery>) -> Result<Json<Value>, ApiError> {
-    let (limit, offset) = q.page.checked(state.config.limits.max_page_size)?;
+    let (limit, offset) = Page { limit: q.limit, offset: q.offset }.checked(state.config.limits.max_page_size)?;
     let status = q
         .status
         .as_deref()

@@ -8,12 +8,14 @@
 //! is touched; every failure is an [`error::ApiError`].
 
 pub mod auth;
+pub mod campaigns;
 pub mod config;
 pub mod error;
 pub mod extract;
 pub mod jobs;
 pub mod ops;
 pub mod records;
+pub mod report;
 pub mod server;
 pub mod state;
 
@@ -36,6 +38,11 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("DELETE", "/api/v1/jobs/{id}"),
     ("GET", "/api/v1/jobs/{id}/result"),
     ("GET", "/api/v1/jobs/{id}/plot.svg"),
+    ("POST", "/api/v1/campaigns"),
+    ("GET", "/api/v1/campaigns"),
+    ("GET", "/api/v1/campaigns/{id}"),
+    ("DELETE", "/api/v1/campaigns/{id}"),
+    ("GET", "/api/v1/campaigns/{id}/report"),
     ("POST", "/api/v1/parameter-sets"),
     ("GET", "/api/v1/parameter-sets"),
     ("GET", "/api/v1/parameter-sets/{id}"),
@@ -56,6 +63,11 @@ fn handler(method: &str, path: &str) -> MethodRouter<AppState> {
         ("DELETE", "/api/v1/jobs/{id}") => delete(jobs::cancel),
         ("GET", "/api/v1/jobs/{id}/result") => get(jobs::result),
         ("GET", "/api/v1/jobs/{id}/plot.svg") => get(jobs::plot),
+        ("POST", "/api/v1/campaigns") => post(campaigns::submit),
+        ("GET", "/api/v1/campaigns") => get(campaigns::list),
+        ("GET", "/api/v1/campaigns/{id}") => get(campaigns::get),
+        ("DELETE", "/api/v1/campaigns/{id}") => delete(campaigns::cancel),
+        ("GET", "/api/v1/campaigns/{id}/report") => get(campaigns::report),
         ("POST", "/api/v1/parameter-sets") => post(records::create_parameter_set),
         ("GET", "/api/v1/parameter-sets") => get(records::list_parameter_sets),
         ("GET", "/api/v1/parameter-sets/{id}") => get(records::get_parameter_set),

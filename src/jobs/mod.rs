@@ -9,6 +9,7 @@
 //! To add a job kind (e.g. `gap`), register it in [`registry::Registry::standard`] — one line; see
 //! the header of [`registry`].
 
+pub mod campaign;
 pub mod metrics;
 pub mod queue;
 pub mod registry;

@@ -70,8 +70,67 @@ pub fn sleep_kind() -> JobKind {
     )
 }
 
+/// The response surface the `surface` kind evaluates (actual units), before its noise.
+pub fn surface_truth(x: &[f64]) -> f64 {
+    40.0 + 3.0 * x[0] + 10.0 * x[1] - 20.0 * x[1] * x[1] + 50.0 * x[0] * x[2] + x[2]
+}
+
+/// Noise of amplitude 1e-4 that depends only on the seed (distinct seeds, distinct replicates).
+pub fn surface_noise(seed: u64) -> f64 {
+    let h = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 11;
+    1e-4 * ((h as f64 / (1u64 << 53) as f64) * 2.0 - 1.0)
+}
+
+/// `{"experiment": "surface", "x": [a, b, c], "seed": s}` → `{"y": surface_truth(x) + noise(s)}`:
+/// a campaign on it must recover the known quadratic.
+pub fn surface_kind() -> JobKind {
+    let mut k = JobKind::new(
+        "surface",
+        |spec: &Value| match spec.get("x").and_then(Value::as_array) {
+            Some(a) if a.len() == 3 && a.iter().all(|v| v.as_f64().is_some_and(f64::is_finite)) => Ok(()),
+            _ => Err(LabError::invalid("x", "must be an array of 3 finite numbers")),
+        },
+        |spec: &Value, ctx: &RunContext| {
+            let x: Vec<f64> = spec["x"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+            let seed = spec.get("seed").and_then(Value::as_u64).unwrap_or(0);
+            ctx.progress(1.0);
+            Ok(json!({"y": surface_truth(&x) + surface_noise(seed), "seed": seed,
+                      "input_hash": demcal::provenance::input_hash(spec), "engine_version": demcal::provenance::ENGINE_VERSION}))
+        },
+        |_| None,
+    );
+    k.experiment_field = true;
+    k
+}
+
 pub fn test_registry() -> Registry {
-    Registry::standard().with(sleep_kind())
+    Registry::standard().with(sleep_kind()).with(surface_kind())
+}
+
+/// A 20-sphere drop into a cylinder (a few ms of wall time per run).
+pub fn tiny_scene() -> Value {
+    json!({"experiment": "scene", "seed": 3, "duration_s": 0.1, "gravity_m_s2": [0.0, 0.0, -9.81], "time_step_fraction": 0.2,
+        "materials": {"soil": {"density_kg_m3": 2600.0, "shear_modulus_pa": 1e7, "poisson": 0.3}},
+        "interactions": [{"pair": ["soil", "soil"], "restitution": 0.4, "static_friction": 0.5, "rolling_friction": 0.1}],
+        "generators": [{"material": "soil", "count": 20,
+            "region": {"shape": "cylinder", "center_m": [0.0, 0.0, 0.02], "radius_m": 0.01, "height_m": 0.02},
+            "radius": {"distribution": "uniform", "min_m": 0.0015, "max_m": 0.002}}],
+        "walls": [{"shape": "plane", "material": "soil", "point_m": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]},
+                  {"shape": "cylinder", "material": "soil", "center_m": [0.0, 0.0, 0.0], "axis": [0.0, 0.0, 1.0], "radius_m": 0.012, "height_m": 0.05}]})
+}
+
+/// Poll a campaign until it leaves `running`.
+pub async fn wait_campaign(s: &TestServer, id: &str, timeout: Duration) -> Value {
+    let start = std::time::Instant::now();
+    loop {
+        let (code, c) = s.get(&format!("/api/v1/campaigns/{id}")).await;
+        assert_eq!(code, 200, "{c}");
+        if c["status"] != "running" {
+            return c;
+        }
+        assert!(start.elapsed() < timeout, "campaign {id} still at stage {} after {timeout:?}", c["stage"]);
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
 }
 
 impl TestServer {

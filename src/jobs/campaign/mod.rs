@@ -1,0 +1,10 @@
+//! Calibration campaigns: the paper's workflow run unattended. A [`plan::CampaignPlan`] names an
+//! experiment template, the factors (JSON pointers into it), the responses with measured targets
+//! and the stages; [`driver`] expands it into jobs stage by stage and stores every run, fit,
+//! optimum and verification. See `docs/server.md` for the plan format.
+
+pub mod driver;
+pub mod plan;
+
+pub use driver::{CampaignError, advance, new_campaign, response_value, spawn_driver};
+pub use plan::{CampaignPlan, check_plan};

@@ -1,1 +1,44 @@
-//! gap (see the README and docs/design.md).
+//! Model-gap analysis: what a calibrated model still gets wrong on measured data, which physical
+//! mechanism is the cause, the extended model, and how much better it predicts held-out data.
+//!
+//! | module | role |
+//! | --- | --- |
+//! | [`measurements`], [`korla`] | the measurements file (and the Korla data file read as one) |
+//! | [`model`] | the model file: templates, calibrated parameters with spec paths, noise, options |
+//! | [`mechanism`] | the registry of candidate mechanisms (θ = 0 is the baseline bit for bit) |
+//! | [`params`] | refittable slots and their resolution into per-condition values |
+//! | [`simulator`] | the `Simulator` trait and the lab implementation |
+//! | [`problem`] | residual entries, fixed noise weights, cached parallel prediction |
+//! | [`discrepancy`] | lack-of-fit test, residual trends, residuals along curves |
+//! | [`attribution`] | signatures, score test, confounding, discriminating measurement |
+//! | [`refit`] | Levenberg–Marquardt over simulations |
+//! | [`gain`] | before/after and held-out errors, AIC/BIC, nested test |
+//! | [`analysis`] | the pipeline and the report |
+//! | [`synth`] | synthetic measurements from any model |
+//! | [`svg`] | the report plot |
+//!
+//! The method and its statistics are described in `docs/gap.md`.
+
+pub mod analysis;
+pub mod attribution;
+pub mod discrepancy;
+pub mod error;
+pub mod gain;
+pub mod korla;
+pub mod measurements;
+pub mod mechanism;
+pub mod model;
+pub mod params;
+pub mod problem;
+pub mod refit;
+pub mod simulator;
+pub mod spec_path;
+pub mod stats;
+pub mod svg;
+pub mod synth;
+
+pub use analysis::{Report, analyze};
+pub use error::GapError;
+pub use measurements::MeasurementsFile;
+pub use model::Model;
+pub use simulator::{LabSimulator, SimCase, SimOutput, Simulator};

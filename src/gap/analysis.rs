@@ -1,0 +1,333 @@
+//! The whole analysis, in the order of issue #7: what the baseline gets wrong → candidate
+//! ranking by signatures and score test → refits of the leading candidates together with the
+//! calibrated parameters → held-out gain → a named cause only when the gain is significant,
+//! the extension predicts held-out conditions better, and no other candidate explains the data
+//! as well (otherwise: confounded, with the measurement that would separate them).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use serde::Serialize;
+use serde_json::Value;
+
+use super::attribution::{self, Candidate, CandidateFit, Discriminator};
+use super::discrepancy::{self, Discrepancy};
+use super::gain::{self, Gain, GainInputs};
+use super::measurements::MeasurementsFile;
+use super::params::Point;
+use super::problem::{Prediction, Problem};
+use super::refit::{FitResult, FitVars, refit};
+use super::simulator::Simulator;
+use super::{GapError, Model, stats};
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Cause {
+    pub mechanism: String,
+    pub parameter: String,
+    pub value: f64,
+    /// 95 % interval (normal approximation at the optimum, clipped to the bounds).
+    pub interval: [f64; 2],
+    pub explanation: String,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    pub seed: u64,
+    pub input_hash: String,
+    pub engine_version: String,
+    pub model: String,
+    pub discrepancy: Discrepancy,
+    pub candidates: Vec<Candidate>,
+    pub cause: Option<Cause>,
+    pub confounded_with: Vec<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub discriminating_measurement: Option<Discriminator>,
+    pub extended_model: Option<Value>,
+    pub gain: Option<Gain>,
+    /// Every refit: the recalibrated baseline first, then each leading candidate.
+    pub refits: Vec<FitResult>,
+    pub verdict: String,
+    pub simulations: usize,
+    #[serde(skip)]
+    pub plot: PlotData,
+}
+
+/// What the SVG needs beyond the report.
+#[derive(Debug, Clone, Default)]
+pub struct PlotData {
+    /// (measurement id, entry label, measured, baseline, extended or NaN)
+    pub points: Vec<(String, String, f64, f64, f64, f64)>,
+    pub curves: Vec<(String, Vec<[f64; 2]>, Vec<[f64; 2]>, Option<Vec<[f64; 2]>>)>,
+}
+
+/// Progress: fraction done and the stage's name.
+pub type Progress<'a> = &'a (dyn Fn(f64, &str) + Sync);
+
+pub fn analyze(
+    model: &Model,
+    data: &MeasurementsFile,
+    sim: &dyn Simulator,
+    progress: Option<Progress>,
+    cancel: Option<&AtomicBool>,
+) -> Result<Report, GapError> {
+    let say = |f: f64, s: &str| {
+        if let Some(p) = progress {
+            p(f, s)
+        }
+    };
+    say(0.0, "baseline");
+    let p = Problem::new(model, data, sim, cancel)?;
+    let base = p.layout.baseline(model);
+    let all = p.all();
+    let base_pred = p.predict(&base, &all)?;
+    let disc = discrepancy::assess(&p, &base_pred);
+    say(0.1, "signatures");
+    let sig = attribution::signatures(&p, &base, &base_pred)?;
+    let mut candidates = attribution::rank(&p, &sig);
+    let alpha = model.analysis.alpha;
+    let input_hash = crate::provenance::input_hash(&serde_json::json!({
+        "measurements": serde_json::to_value(data).unwrap_or(Value::Null),
+        "model": serde_json::to_value(model).unwrap_or(Value::Null),
+    }));
+    let mut report = Report {
+        seed: model.seed0,
+        input_hash,
+        engine_version: crate::provenance::ENGINE_VERSION.to_string(),
+        model: model.name.clone(),
+        discrepancy: disc,
+        candidates: Vec::new(),
+        cause: None,
+        confounded_with: Vec::new(),
+        discriminating_measurement: None,
+        extended_model: None,
+        gain: None,
+        refits: Vec::new(),
+        verdict: String::new(),
+        simulations: 0,
+        plot: PlotData::default(),
+    };
+    if !report.discrepancy.significant {
+        report.verdict = format!(
+            "the model is adequate: no misfit beyond noise (lack-of-fit p = {:.3} ≥ α = {alpha}); no cause named",
+            report.discrepancy.p_value
+        );
+        report.candidates = candidates;
+        report.plot = plot_data(&p, &base_pred, None);
+        report.simulations = p.simulations.load(Ordering::Relaxed);
+        say(1.0, "done");
+        return Ok(report);
+    }
+    say(0.25, "recalibrating baseline");
+    let nuisance: Vec<usize> = (0..p.layout.slots.len()).collect();
+    let iters = model.analysis.refit_iterations;
+    let recal = refit(&p, &base, &FitVars { slots: nuisance.clone(), mechanism: None }, &all, iters)?;
+    let leading: Vec<usize> = candidates
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| c.p_value < alpha && c.explained_fraction > 0.0)
+        .map(|(i, _)| i)
+        .take(model.analysis.max_refit)
+        .collect();
+    if leading.is_empty() {
+        report.verdict = "misfit beyond noise, but no registered mechanism explains it (all score tests non-significant): \
+                          no cause named"
+            .into();
+        report.candidates = candidates;
+        report.refits.push(recal);
+        report.plot = plot_data(&p, &base_pred, None);
+        report.simulations = p.simulations.load(Ordering::Relaxed);
+        say(1.0, "done");
+        return Ok(report);
+    }
+    let mut fits: Vec<(usize, FitResult)> = Vec::new();
+    for (n, &ci) in leading.iter().enumerate() {
+        say(0.3 + 0.4 * n as f64 / leading.len() as f64, &format!("refitting {}", candidates[ci].mechanism));
+        let c = &candidates[ci];
+        let mech = p.registry.get(&c.mechanism).ok_or_else(|| GapError::invalid("candidates", "unknown mechanism"))?;
+        let theta0 = if c.linear_estimate != 0.0 { c.linear_estimate.clamp(mech.lower, mech.upper) } else { mech.step };
+        let start = recal.point.with_mechanism(&c.mechanism, theta0);
+        let vars = FitVars { slots: nuisance.clone(), mechanism: Some(c.mechanism.clone()) };
+        let fit = refit(&p, &start, &vars, &all, iters)?;
+        // The start at the linear estimate may be worse than the recalibrated baseline for a very
+        // nonlinear mechanism; never report an extension that fits worse than θ = 0.
+        let fit = if fit.sse > recal.sse { refit(&p, &recal.point.with_mechanism(&c.mechanism, mech.step), &vars, &all, iters)? } else { fit };
+        let k = fit.values.len() - 1;
+        let (v, s) = (fit.values[k], fit.sd[k]);
+        candidates[ci].refit = Some(CandidateFit {
+            value: v,
+            interval: [(v - 1.96 * s).max(mech.lower), (v + 1.96 * s).min(mech.upper)],
+            sse: fit.sse,
+            p_value: stats::nested_p((recal.sse - fit.sse).max(0.0), p.noise_df),
+        });
+        fits.push((ci, fit));
+    }
+    for (ci, f) in &fits {
+        let c = &mut candidates[*ci];
+        c.explained_fraction = ((recal.sse - f.sse) / recal.sse.max(1e-300)).clamp(0.0, 1.0);
+        c.explained_by = "refit".into();
+    }
+    let best_idx = fits.iter().enumerate().min_by(|a, b| a.1.1.sse.total_cmp(&b.1.1.sse)).map(|(i, _)| i).unwrap_or(0);
+    let (best_ci, best_fit) = (fits[best_idx].0, fits[best_idx].1.clone());
+    let best_name = candidates[best_ci].mechanism.clone();
+    let crit = stats::chi2_quantile(0.95, 1.0);
+    let mut confounded: Vec<String> = Vec::new();
+    let mut alternatives: Vec<(String, Point)> = vec![(best_name.clone(), best_fit.point.clone())];
+    for (ci, f) in &fits {
+        let c = &candidates[*ci];
+        let sig_gain = c.refit.as_ref().is_some_and(|r| r.p_value < alpha);
+        if *ci != best_ci && sig_gain && f.sse - best_fit.sse < crit {
+            confounded.push(c.mechanism.clone());
+            alternatives.push((c.mechanism.clone(), f.point.clone()));
+        }
+    }
+    let best_expl = candidates[best_ci].explained_fraction;
+    for c in &candidates {
+        if c.mechanism != best_name
+            && c.refit.is_none()
+            && c.explained_fraction >= 0.5 * best_expl
+            && attribution::cosine(&sig, &best_name, &c.mechanism).abs() >= model.analysis.confounding_cosine
+        {
+            confounded.push(c.mechanism.clone());
+        }
+    }
+    say(0.7, "held-out gain");
+    let exact = model.analysis.heldout == "exact";
+    let vars_best = FitVars { slots: nuisance.clone(), mechanism: Some(best_name.clone()) };
+    let ho_after = gain::heldout(&p, &base, &best_fit, &vars_best, exact)?;
+    let ho_before = gain::heldout(&p, &base, &recal, &FitVars { slots: nuisance.clone(), mechanism: None }, exact)?;
+    let g = gain::measure(
+        &p,
+        GainInputs {
+            baseline_pred: &base_pred,
+            recalibrated: &recal,
+            extended: &best_fit,
+            heldout_before: &ho_before,
+            heldout_after: &ho_after,
+            exact,
+        },
+    );
+    let bonferroni = alpha / leading.len() as f64;
+    let best = &candidates[best_ci];
+    let bf = best.refit.clone().ok_or_else(|| GapError::invalid("internal", "best candidate without refit"))?;
+    let gain_significant = g.p_value < bonferroni;
+    let predicts_better = g.heldout_rmse_after < g.heldout_rmse_before;
+    if !confounded.is_empty() {
+        say(0.9, "discriminating measurement");
+        report.discriminating_measurement = attribution::discriminating_measurement(&p, &alternatives)?;
+        let d = report.discriminating_measurement.as_ref().map_or(String::new(), |d| {
+            format!(
+                "; measuring {} at {} would separate them by {:.1} sd",
+                d.response,
+                serde_json::to_string(&d.conditions).unwrap_or_default(),
+                d.separation_sigma
+            )
+        });
+        report.verdict = format!(
+            "misfit beyond noise; {best_name} and {} explain these data equally well (confounded): no cause named{d}",
+            confounded.join(", ")
+        );
+    } else if gain_significant && predicts_better {
+        let mech = p.registry.get(&best_name).ok_or_else(|| GapError::invalid("internal", "unknown mechanism"))?;
+        let explanation = format!(
+            "{}: {} = {:.4} {} (95 % interval {:.4} to {:.4}) explains {:.0} % of the misfit; held-out rmse {:.2} → {:.2} \
+             (noise {:.2}), nested test p = {:.1e}",
+            mech.physics,
+            mech.parameter,
+            bf.value,
+            mech.unit,
+            bf.interval[0],
+            bf.interval[1],
+            100.0 * best.explained_fraction,
+            g.heldout_rmse_before,
+            g.heldout_rmse_after,
+            g.noise_sd,
+            g.p_value
+        );
+        report.cause = Some(Cause {
+            mechanism: best_name.clone(),
+            parameter: mech.parameter.clone(),
+            value: bf.value,
+            interval: bf.interval,
+            explanation: explanation.clone(),
+        });
+        report.extended_model = Some(extended_model(model, &p, &best_fit.point));
+        report.verdict = format!("cause named: {best_name}. {explanation}");
+    } else {
+        report.verdict = format!(
+            "misfit beyond noise; the best candidate {best_name} does not give a significant, held-out gain \
+             (nested p = {:.2e} vs α/{} = {bonferroni:.1e}; held-out rmse {:.2} → {:.2}): no cause named",
+            g.p_value,
+            leading.len(),
+            g.heldout_rmse_before,
+            g.heldout_rmse_after
+        );
+    }
+    report.confounded_with = confounded;
+    report.gain = Some(g);
+    report.plot = plot_data(&p, &base_pred, Some(&best_fit.pred));
+    report.refits.push(recal);
+    report.refits.extend(fits.into_iter().map(|(_, f)| f));
+    let mut order: Vec<usize> = (0..candidates.len()).collect();
+    order.sort_by(|&a, &b| {
+        let (ca, cb) = (&candidates[a], &candidates[b]);
+        cb.refit.is_some().cmp(&ca.refit.is_some()).then(cb.explained_fraction.total_cmp(&ca.explained_fraction))
+    });
+    report.candidates = order.into_iter().map(|i| candidates[i].clone()).collect();
+    report.simulations = p.simulations.load(Ordering::Relaxed);
+    say(1.0, "done");
+    Ok(report)
+}
+
+/// The model file of the extension (same shape as the input; `parent` = the baseline's name).
+fn extended_model(model: &Model, p: &Problem, point: &Point) -> Value {
+    let mut m = model.clone();
+    m.parent = Some(model.name.clone());
+    let names: Vec<&str> = point.mechanisms.iter().filter(|(_, v)| **v != 0.0).map(|(k, _)| k.as_str()).collect();
+    m.name = format!("{}+{}", model.name, names.join("+"));
+    for (s, v) in p.layout.slots.iter().zip(&point.slots) {
+        if let Some(def) = m.parameters.get_mut(&s.param) {
+            match &s.group {
+                Some(g) => {
+                    def.values.insert(g.clone(), *v);
+                }
+                None => def.value = Some(*v),
+            }
+        }
+    }
+    m.mechanism_values = point.mechanisms.iter().filter(|(_, v)| **v != 0.0).map(|(k, v)| (k.clone(), *v)).collect();
+    // Mechanism references fixed from these data travel with the model.
+    for mech in &p.registry.mechanisms {
+        if let super::mechanism::Mapping::ParameterShift { reference: Some(r), .. } = &mech.mapping
+            && m.mechanism_values.contains_key(&mech.name)
+        {
+            m.mechanisms.entry(mech.name.clone()).or_default().reference = Some(*r);
+        }
+    }
+    serde_json::to_value(&m).unwrap_or(Value::Null)
+}
+
+fn plot_data(p: &Problem, base: &Prediction, ext: Option<&Prediction>) -> PlotData {
+    let mut d = PlotData::default();
+    for (i, e) in p.entries.iter().enumerate() {
+        if let super::problem::EntryKind::Response(_) = e.kind {
+            d.points.push((
+                p.data.measurements[e.measurement].id.clone(),
+                e.label(),
+                e.y,
+                base.mean[i],
+                ext.map_or(f64::NAN, |x| x.mean[i]),
+                p.sd[i],
+            ));
+        }
+    }
+    for (mi, m) in p.data.measurements.iter().enumerate() {
+        if let Some(c) = &m.curve {
+            d.curves.push((
+                m.id.clone(),
+                c.points.clone(),
+                base.curves.get(&mi).cloned().unwrap_or_default(),
+                ext.and_then(|x| x.curves.get(&mi).cloned()),
+            ));
+        }
+    }
+    d
+}

@@ -1,0 +1,130 @@
+//! Measuring the gain of an extension: error before and after on the fitted data and on held-out
+//! conditions (leave-one-condition-out), information criteria, and the nested-model test.
+//!
+//! Held-out folds leave one measurement out, refit on the rest and simulate the left-out
+//! condition for real. `linearised` folds take one Gauss–Newton step from the full-data optimum
+//! with the full-data Jacobian; `exact` folds rerun Levenberg–Marquardt. In both, a variable
+//! that only the left-out measurement informs is reset to its starting (baseline) value, so the
+//! held-out prediction never sees the held-out data.
+//! AIC = χ² + 2k and BIC = χ² + k ln N for Gaussian residuals of known scale (constants dropped).
+
+use nalgebra::DVector;
+use serde::Serialize;
+
+use super::GapError;
+use super::discrepancy::rmse_in_noise_units;
+use super::params::Point;
+use super::problem::{Prediction, Problem};
+use super::refit::{FitResult, FitVars, refit};
+use super::stats::{self, pinv_sym};
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Gain {
+    /// The baseline as given.
+    pub rmse_before: f64,
+    /// The baseline with its calibrated parameters refitted to these data.
+    pub rmse_recalibrated: f64,
+    pub rmse_after: f64,
+    pub heldout_rmse_before: f64,
+    pub heldout_rmse_after: f64,
+    pub noise_sd: f64,
+    pub aic_before: f64,
+    pub aic_after: f64,
+    pub bic_before: f64,
+    pub bic_after: f64,
+    /// Nested test: extended vs recalibrated baseline (χ²₁, or F(1, ν) with estimated noise).
+    pub p_value: f64,
+    pub heldout_method: String,
+}
+
+/// Held-out seed-mean predictions of every entry (each from the fold that left it out).
+pub fn heldout(p: &Problem, start: &Point, fit: &FitResult, vars: &FitVars, exact: bool) -> Result<Prediction, GapError> {
+    let n_m = p.data.measurements.len();
+    let mut out = Prediction { mean: vec![f64::NAN; p.entries.len()], var: vec![f64::NAN; p.entries.len()], curves: Default::default() };
+    let x_star = vars.get(&fit.point);
+    let x_start = vars.get(start);
+    let z = p.z(&fit.pred);
+    for k in 0..n_m {
+        let keep: Vec<usize> = (0..fit.rows.len()).filter(|&r| p.entries[fit.rows[r]].measurement != k).collect();
+        let col_norm = |rows: &[usize], c: usize| rows.iter().map(|&r| fit.jacobian[(r, c)].powi(2)).sum::<f64>().sqrt();
+        let all_rows: Vec<usize> = (0..fit.rows.len()).collect();
+        let ident: Vec<bool> =
+            (0..vars.len()).map(|c| { let full = col_norm(&all_rows, c); full > 0.0 && col_norm(&keep, c) > 1e-6 * full }).collect();
+        let mut x = x_star.clone();
+        for c in 0..vars.len() {
+            if !ident[c] {
+                x[c] = x_start[c];
+            }
+        }
+        let point = if exact {
+            let others: Vec<usize> = (0..n_m).filter(|&m| m != k).collect();
+            let sub = FitVars {
+                slots: vars.slots.iter().enumerate().filter(|(c, _)| ident[*c]).map(|(_, s)| *s).collect(),
+                mechanism: vars.mechanism.clone().filter(|_| ident[vars.len() - 1]),
+            };
+            refit(p, &vars.set(&fit.point, &x), &sub, &others, p.model.analysis.refit_iterations)?.point
+        } else {
+            let cols: Vec<usize> = (0..vars.len()).filter(|&c| ident[c]).collect();
+            if !cols.is_empty() && !keep.is_empty() {
+                let j = nalgebra::DMatrix::from_fn(keep.len(), cols.len(), |r, c| fit.jacobian[(keep[r], cols[c])]);
+                let zr = DVector::from_iterator(keep.len(), keep.iter().map(|&r| z[fit.rows[r]]));
+                let step = pinv_sym(&(j.transpose() * &j), 1e-12) * (j.transpose() * zr);
+                for (c, &col) in cols.iter().enumerate() {
+                    x[col] += step[c];
+                }
+                let bounds = vars_bounds(p, vars);
+                for (c, v) in x.iter_mut().enumerate() {
+                    *v = v.clamp(bounds[c].0, bounds[c].1);
+                }
+            }
+            vars.set(&fit.point, &x)
+        };
+        let pred = p.predict(&point, &[k])?;
+        for (i, e) in p.entries.iter().enumerate() {
+            if e.measurement == k {
+                out.mean[i] = pred.mean[i];
+                out.var[i] = pred.var[i];
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn vars_bounds(p: &Problem, vars: &FitVars) -> Vec<(f64, f64)> {
+    let mut b: Vec<(f64, f64)> = vars.slots.iter().map(|&s| (p.layout.slots[s].lower, p.layout.slots[s].upper)).collect();
+    if let Some(m) = vars.mechanism.as_deref().and_then(|m| p.registry.get(m)) {
+        b.push((m.lower, m.upper));
+    }
+    b
+}
+
+pub struct GainInputs<'a> {
+    pub baseline_pred: &'a Prediction,
+    pub recalibrated: &'a FitResult,
+    pub extended: &'a FitResult,
+    pub heldout_before: &'a Prediction,
+    pub heldout_after: &'a Prediction,
+    pub exact: bool,
+}
+
+pub fn measure(p: &Problem, g: GainInputs) -> Gain {
+    let (rmse_before, noise_sd) = rmse_in_noise_units(p, g.baseline_pred, |_| true);
+    let n = p.entries.len() as f64;
+    let k0 = g.recalibrated.names.len() as f64;
+    let k1 = g.extended.names.len() as f64;
+    let delta = (g.recalibrated.sse - g.extended.sse).max(0.0);
+    Gain {
+        rmse_before,
+        rmse_recalibrated: rmse_in_noise_units(p, &g.recalibrated.pred, |_| true).0,
+        rmse_after: rmse_in_noise_units(p, &g.extended.pred, |_| true).0,
+        heldout_rmse_before: rmse_in_noise_units(p, g.heldout_before, |_| true).0,
+        heldout_rmse_after: rmse_in_noise_units(p, g.heldout_after, |_| true).0,
+        noise_sd,
+        aic_before: g.recalibrated.sse + 2.0 * k0,
+        aic_after: g.extended.sse + 2.0 * k1,
+        bic_before: g.recalibrated.sse + k0 * n.ln(),
+        bic_after: g.extended.sse + k1 * n.ln(),
+        p_value: stats::nested_p(delta, p.noise_df),
+        heldout_method: if g.exact { "exact".into() } else { "linearised".into() },
+    }
+}

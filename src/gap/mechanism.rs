@@ -1,0 +1,326 @@
+//! The registry of candidate mechanisms: model extensions with one parameter θ where θ = 0 is the
+//! baseline bit for bit (the spec is not touched at θ = 0, so nested models are exact).
+//!
+//! A mechanism maps θ onto a simulation in one of two ways:
+//! * [`Mapping::Spec`]: θ is written to spec paths — an optional engine part (bond plasticity,
+//!   bond viscosity, film anisotropy, soil–film JKR adhesion) that is off at 0;
+//! * [`Mapping::ParameterShift`]: a calibrated parameter is shifted by θ·(c − c_ref) with c a
+//!   condition covariate — `moisture_cohesion` is the JKR surface energy varying linearly with
+//!   moisture, built on the baseline's own surface-energy parameter.
+//!
+//! Paths, steps and bounds of the built-in mechanisms can be overridden per model file
+//! (`[mechanisms.NAME]`), so a registry entry adapts to an experiment's spec layout.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use super::measurements::{Measurement, numeric_covariate};
+use super::{GapError, Model, spec_path};
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Mapping {
+    Spec { paths: Vec<String> },
+    ParameterShift { parameter: String, covariate: String, reference: Option<f64> },
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Mechanism {
+    pub name: String,
+    /// Name of θ with its unit, e.g. `plastic_stretch` (dimensionless).
+    pub parameter: String,
+    pub unit: String,
+    /// The physical mechanism in one sentence (used in the report's explanation).
+    pub physics: String,
+    pub experiments: Vec<String>,
+    pub mapping: Mapping,
+    /// Finite-difference step for the signature (a physically noticeable amount of θ).
+    pub step: f64,
+    pub lower: f64,
+    pub upper: f64,
+}
+
+/// Per-model adjustments of a registered mechanism (or a new one with `physics` given).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MechanismOverride {
+    #[serde(default)]
+    pub enabled: Option<bool>,
+    #[serde(default)]
+    pub paths: Option<Vec<String>>,
+    #[serde(default)]
+    pub shift_parameter: Option<String>,
+    #[serde(default)]
+    pub covariate: Option<String>,
+    #[serde(default)]
+    pub reference: Option<f64>,
+    #[serde(default)]
+    pub step: Option<f64>,
+    #[serde(default)]
+    pub lower: Option<f64>,
+    #[serde(default)]
+    pub upper: Option<f64>,
+    #[serde(default)]
+    pub experiments: Option<Vec<String>>,
+    #[serde(default)]
+    pub parameter: Option<String>,
+    #[serde(default)]
+    pub unit: Option<String>,
+    #[serde(default)]
+    pub physics: Option<String>,
+}
+
+fn spec(
+    name: &str,
+    parameter: &str,
+    unit: &str,
+    physics: &str,
+    experiments: &[&str],
+    path: &str,
+    step: f64,
+    upper: f64,
+) -> Mechanism {
+    Mechanism {
+        name: name.into(),
+        parameter: parameter.into(),
+        unit: unit.into(),
+        physics: physics.into(),
+        experiments: experiments.iter().map(|s| s.to_string()).collect(),
+        mapping: Mapping::Spec { paths: vec![path.into()] },
+        step,
+        lower: 0.0,
+        upper,
+    }
+}
+
+/// The built-in candidates (issue #7 §2), with the spec paths the lab experiments read.
+pub fn builtin() -> Vec<Mechanism> {
+    vec![
+        spec(
+            "soil_film_adhesion",
+            "surface_energy",
+            "J/m²",
+            "JKR adhesion at soil–film contacts makes soil cling to film pieces, steepening the mixture heap",
+            &["mixture_repose"],
+            "soil_film_adhesion",
+            0.5,
+            50.0,
+        ),
+        spec(
+            "bond_plasticity",
+            "plastic_stretch",
+            "1 (plastic stretch capacity / bond length)",
+            "film bonds yield at their critical stress and flow before they break, so the strip stretches on a force plateau",
+            &["tensile"],
+            "bond_plasticity",
+            0.05,
+            5.0,
+        ),
+        spec(
+            "bond_viscosity",
+            "viscosity",
+            "Pa·s",
+            "bond stress grows with stretch rate (viscosity × stretch rate), so faster pulls carry more force",
+            &["tensile"],
+            "bond_viscosity",
+            1e4,
+            1e9,
+        ),
+        spec(
+            "film_anisotropy",
+            "strength_ratio_minus_one",
+            "1 (machine-direction / transverse strength − 1)",
+            "the film is stronger along one in-plane direction, so force and elongation depend on the pull direction",
+            &["tensile"],
+            "film_anisotropy",
+            0.1,
+            5.0,
+        ),
+        Mechanism {
+            name: "moisture_cohesion".into(),
+            parameter: "surface_energy_per_moisture".into(),
+            unit: "J/m² per unit moisture".into(),
+            physics: "capillary cohesion: the soil's JKR surface energy rises linearly with moisture".into(),
+            experiments: vec!["repose".into(), "mixture_repose".into()],
+            mapping: Mapping::ParameterShift {
+                parameter: "surface_energy".into(),
+                covariate: "moisture".into(),
+                reference: None,
+            },
+            step: 5.0,
+            lower: f64::NEG_INFINITY,
+            upper: f64::INFINITY,
+        },
+    ]
+}
+
+/// The candidates of one analysis: built-ins adjusted by the model file, restricted to
+/// `analysis.candidates` when given, references of covariate shifts fixed from the data.
+#[derive(Debug, Clone, Serialize)]
+pub struct Registry {
+    pub mechanisms: Vec<Mechanism>,
+}
+
+impl Registry {
+    pub fn for_model(model: &Model, data: &[Measurement]) -> Result<Registry, GapError> {
+        let mut list = builtin();
+        for (name, o) in &model.mechanisms {
+            let f = format!("mechanisms.{name}");
+            let idx = match list.iter().position(|m| &m.name == name) {
+                Some(i) => i,
+                None => {
+                    let physics = o.physics.clone().ok_or_else(|| {
+                        GapError::invalid(format!("{f}.physics"), "required for a mechanism that is not built in")
+                    })?;
+                    list.push(Mechanism {
+                        name: name.clone(),
+                        parameter: o.parameter.clone().unwrap_or_else(|| "theta".into()),
+                        unit: o.unit.clone().unwrap_or_default(),
+                        physics,
+                        experiments: o.experiments.clone().unwrap_or_default(),
+                        mapping: Mapping::Spec { paths: o.paths.clone().unwrap_or_default() },
+                        step: o.step.unwrap_or(0.0),
+                        lower: o.lower.unwrap_or(0.0),
+                        upper: o.upper.unwrap_or(f64::INFINITY),
+                    });
+                    list.len() - 1
+                }
+            };
+            let m = &mut list[idx];
+            if let Some(p) = &o.parameter {
+                m.parameter = p.clone();
+            }
+            if let Some(u) = &o.unit {
+                m.unit = u.clone();
+            }
+            if let Some(p) = &o.physics {
+                m.physics = p.clone();
+            }
+            if let Some(e) = &o.experiments {
+                m.experiments = e.clone();
+            }
+            if let Some(s) = o.step {
+                m.step = s;
+            }
+            if let Some(l) = o.lower {
+                m.lower = l;
+            }
+            if let Some(u) = o.upper {
+                m.upper = u;
+            }
+            match &mut m.mapping {
+                Mapping::Spec { paths } => {
+                    if let Some(p) = &o.paths {
+                        *paths = p.clone();
+                    }
+                    if o.shift_parameter.is_some() {
+                        m.mapping = Mapping::ParameterShift {
+                            parameter: o.shift_parameter.clone().unwrap_or_default(),
+                            covariate: o.covariate.clone().unwrap_or_else(|| "moisture".into()),
+                            reference: o.reference,
+                        };
+                    }
+                }
+                Mapping::ParameterShift { parameter, covariate, reference } => {
+                    if let Some(p) = &o.shift_parameter {
+                        *parameter = p.clone();
+                    }
+                    if let Some(c) = &o.covariate {
+                        *covariate = c.clone();
+                    }
+                    if o.reference.is_some() {
+                        *reference = o.reference;
+                    }
+                }
+            }
+            if o.enabled == Some(false) {
+                list.remove(idx);
+            }
+        }
+        if !model.analysis.candidates.is_empty() {
+            for c in &model.analysis.candidates {
+                if !list.iter().any(|m| &m.name == c) {
+                    return Err(GapError::invalid(
+                        "analysis.candidates",
+                        format!("unknown mechanism {c:?}; registered: {}", names(&list)),
+                    ));
+                }
+            }
+            list.retain(|m| model.analysis.candidates.contains(&m.name));
+        }
+        for m in &mut list {
+            let f = format!("mechanisms.{}", m.name);
+            if !(m.step.is_finite() && m.step > 0.0) {
+                return Err(GapError::invalid(format!("{f}.step"), "must be > 0"));
+            }
+            if !(m.lower <= 0.0 && m.upper > 0.0) {
+                return Err(GapError::invalid(format!("{f}.lower"), "bounds must contain 0 (0 = baseline) with upper > 0"));
+            }
+            match &mut m.mapping {
+                Mapping::Spec { paths } => {
+                    if paths.is_empty() {
+                        return Err(GapError::invalid(format!("{f}.paths"), "at least one spec path is required"));
+                    }
+                    for p in paths.iter() {
+                        spec_path::check(p, &format!("{f}.paths"))?;
+                    }
+                }
+                Mapping::ParameterShift { parameter, covariate, reference } => {
+                    if !model.parameters.contains_key(parameter.as_str()) {
+                        // Without the parameter it shifts, the mechanism cannot act on this model.
+                        m.experiments.clear();
+                        continue;
+                    }
+                    if reference.is_none() {
+                        let vals: Vec<f64> = data
+                            .iter()
+                            .filter_map(|d| d.conditions.get(covariate.as_str()).and_then(numeric_covariate))
+                            .collect();
+                        *reference = Some(if vals.is_empty() { 0.0 } else { vals.iter().sum::<f64>() / vals.len() as f64 });
+                    }
+                }
+            }
+        }
+        for (name, v) in &model.mechanism_values {
+            let m = list.iter().find(|m| &m.name == name).ok_or_else(|| {
+                GapError::invalid(format!("mechanism_values.{name}"), format!("unknown mechanism; registered: {}", names(&list)))
+            })?;
+            if *v < m.lower || *v > m.upper {
+                return Err(GapError::invalid(
+                    format!("mechanism_values.{name}"),
+                    format!("{v} outside [{}, {}]", m.lower, m.upper),
+                ));
+            }
+        }
+        Ok(Registry { mechanisms: list })
+    }
+
+    pub fn get(&self, name: &str) -> Option<&Mechanism> {
+        self.mechanisms.iter().find(|m| m.name == name)
+    }
+}
+
+fn names(list: &[Mechanism]) -> String {
+    list.iter().map(|m| m.name.as_str()).collect::<Vec<_>>().join(", ")
+}
+
+impl Mechanism {
+    /// Whether θ changes the prediction of this measurement at all.
+    pub fn acts_on(&self, m: &Measurement) -> bool {
+        if !self.experiments.iter().any(|e| e == &m.experiment) {
+            return false;
+        }
+        match &self.mapping {
+            Mapping::Spec { .. } => true,
+            Mapping::ParameterShift { covariate, reference, .. } => m
+                .conditions
+                .get(covariate)
+                .and_then(numeric_covariate)
+                .is_some_and(|c| c != reference.unwrap_or(0.0)),
+        }
+    }
+}
+
+/// Mechanism values in effect (nonzero only), by name.
+pub type MechanismValues = BTreeMap<String, f64>;

@@ -1,0 +1,389 @@
+//! The analysis problem: measurements turned into residual entries (one per scalar response and
+//! per sampled curve point), their noise scales, and a cached, parallel predictor that simulates
+//! any parameter point on any subset of measurements with the model's seeds.
+//!
+//! Invariants: the weights (`sd` of every entry: measurement noise of the mean plus simulation
+//! noise of the seed mean) are fixed once from the baseline prediction, so sums of squares of
+//! different parameter points are comparable (nested tests); the same seeds are used for every
+//! point (common random numbers), so finite differences are not swamped by seed noise.
+
+use std::collections::{BTreeMap, HashMap};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+
+use rayon::prelude::*;
+
+use super::measurements::{Measurement, MeasurementsFile};
+use super::mechanism::Registry;
+use super::params::{Layout, Point};
+use super::simulator::{SimCase, SimOutput, Simulator, bin_mean, interpolate};
+use super::{GapError, Model};
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum EntryKind {
+    Response(String),
+    /// Mean of the curve over the bin `[lo, hi]` centred on `x`.
+    CurvePoint { x: f64, lo: f64, hi: f64 },
+}
+
+/// One scalar residual of the analysis.
+#[derive(Debug, Clone)]
+pub struct Entry {
+    pub measurement: usize,
+    pub kind: EntryKind,
+    /// Measured mean (or the measured curve interpolated at x).
+    pub y: f64,
+    pub n: usize,
+    /// Measurement sd of one replicate (the unit residuals are expressed in).
+    pub scale: f64,
+}
+
+impl Entry {
+    pub fn label(&self) -> String {
+        match &self.kind {
+            EntryKind::Response(r) => r.clone(),
+            EntryKind::CurvePoint { x, .. } => format!("curve@{x:.4}"),
+        }
+    }
+    pub fn response_name<'a>(&'a self, data: &'a MeasurementsFile) -> &'a str {
+        match &self.kind {
+            EntryKind::Response(r) => r,
+            EntryKind::CurvePoint { .. } => data.measurements[self.measurement].curve.as_ref().map_or("curve", |c| c.y.as_str()),
+        }
+    }
+}
+
+/// Seed-mean prediction of every entry (NaN where the measurement was not simulated).
+#[derive(Debug, Clone)]
+pub struct Prediction {
+    pub mean: Vec<f64>,
+    /// Sample variance over seeds (0 with one seed).
+    pub var: Vec<f64>,
+    /// Seed-mean simulated curve per measurement (for plots and curve residuals).
+    pub curves: BTreeMap<usize, Vec<[f64; 2]>>,
+}
+
+type CacheKey = (usize, u64, Vec<u64>);
+
+pub struct Problem<'a> {
+    pub model: &'a Model,
+    pub data: &'a MeasurementsFile,
+    pub registry: Registry,
+    pub layout: Layout,
+    pub entries: Vec<Entry>,
+    /// Pure-error degrees of freedom of the estimated noise (None = all noise declared).
+    pub noise_df: Option<usize>,
+    /// Total sd of every entry's residual, in the entry's units (fixed, see module header).
+    pub sd: Vec<f64>,
+    sim: &'a dyn Simulator,
+    cache: Mutex<HashMap<CacheKey, Arc<SimOutput>>>,
+    pub simulations: AtomicUsize,
+    cancel: Option<&'a AtomicBool>,
+}
+
+impl<'a> Problem<'a> {
+    pub fn new(
+        model: &'a Model,
+        data: &'a MeasurementsFile,
+        sim: &'a dyn Simulator,
+        cancel: Option<&'a AtomicBool>,
+    ) -> Result<Problem<'a>, GapError> {
+        model.check_against(data)?;
+        for (i, m) in data.measurements.iter().enumerate() {
+            if !model.templates.is_empty() && !model.templates.contains_key(&m.experiment) {
+                return Err(GapError::invalid(
+                    format!("templates.{}", m.experiment),
+                    format!("missing: measurements[{i}] uses experiment {}", m.experiment),
+                ));
+            }
+        }
+        let registry = Registry::for_model(model, &data.measurements)?;
+        let layout = Layout::new(model, &data.measurements);
+        let (entries, noise_df) = build_entries(model, data)?;
+        let mut p = Problem {
+            model,
+            data,
+            registry,
+            layout,
+            sd: vec![0.0; entries.len()],
+            entries,
+            noise_df,
+            sim,
+            cache: Mutex::new(HashMap::new()),
+            simulations: AtomicUsize::new(0),
+            cancel,
+        };
+        let base = p.layout.baseline(model);
+        let pred = p.predict(&base, &p.all())?;
+        p.sd = p.fixed_sd(&pred);
+        Ok(p)
+    }
+
+    pub fn all(&self) -> Vec<usize> {
+        (0..self.data.measurements.len()).collect()
+    }
+
+    pub fn seeds(&self) -> Vec<u64> {
+        (0..self.model.seeds as u64).map(|k| self.model.seed0 + k).collect()
+    }
+
+    fn fixed_sd(&self, pred: &Prediction) -> Vec<f64> {
+        let s = self.model.seeds as f64;
+        // Simulation variance pooled per response name; curve points keep their own (the spread
+        // between seeds is concentrated near the break, pooling would blur the elastic part).
+        let mut pool: BTreeMap<String, (f64, usize)> = BTreeMap::new();
+        for (i, e) in self.entries.iter().enumerate() {
+            let key = pool_key(e, self.data);
+            let p = pool.entry(key).or_insert((0.0, 0));
+            p.0 += pred.var[i];
+            p.1 += 1;
+        }
+        self.entries
+            .iter()
+            .enumerate()
+            .map(|(i, e)| {
+                let (sum, n) = pool[&pool_key(e, self.data)];
+                let pooled = sum / n.max(1) as f64;
+                // A measured curve is one strip: its shape varies between strips as much as
+                // between two simulation seeds, on top of the instrument noise of its points.
+                let sim_var = match e.kind {
+                    EntryKind::Response(_) => pooled / s,
+                    EntryKind::CurvePoint { .. } => pred.var[i] * (1.0 + 1.0 / s),
+                };
+                (e.scale * e.scale / e.n as f64 + sim_var).sqrt()
+            })
+            .collect()
+    }
+
+    fn check_cancel(&self) -> Result<(), GapError> {
+        if self.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+            return Err(GapError::Cancelled);
+        }
+        Ok(())
+    }
+
+    /// Simulate one measurement at one point and seed (cached).
+    pub fn simulate_one(&self, point: &Point, mi: usize, seed: u64) -> Result<Arc<SimOutput>, GapError> {
+        let m = &self.data.measurements[mi];
+        let (params, mechs) = self.layout.resolve(self.model, &self.registry, point, m);
+        let key = (mi, seed, resolved_key(&params, &mechs));
+        if let Some(hit) = self.cache.lock().map_err(|_| poisoned())?.get(&key) {
+            return Ok(hit.clone());
+        }
+        self.check_cancel()?;
+        let out = self.simulate_case(m, &params, &mechs, seed)?;
+        let out = Arc::new(out);
+        self.simulations.fetch_add(1, Ordering::Relaxed);
+        self.cache.lock().map_err(|_| poisoned())?.insert(key, out.clone());
+        Ok(out)
+    }
+
+    pub fn simulate_case(
+        &self,
+        m: &Measurement,
+        params: &BTreeMap<String, f64>,
+        mechs: &BTreeMap<String, f64>,
+        seed: u64,
+    ) -> Result<SimOutput, GapError> {
+        let case = SimCase {
+            id: &m.id,
+            experiment: &m.experiment,
+            conditions: &m.conditions,
+            parameters: params,
+            mechanisms: mechs,
+        };
+        self.sim.simulate(&case, seed)
+    }
+
+    /// Seed-mean predictions of the entries of `which` measurements (others NaN).
+    pub fn predict(&self, point: &Point, which: &[usize]) -> Result<Prediction, GapError> {
+        let seeds = self.seeds();
+        let jobs: Vec<(usize, u64)> = which.iter().flat_map(|&m| seeds.iter().map(move |&s| (m, s))).collect();
+        let outs: Vec<Arc<SimOutput>> =
+            jobs.par_iter().map(|&(m, s)| self.simulate_one(point, m, s)).collect::<Result<_, _>>()?;
+        let mut by_m: BTreeMap<usize, Vec<&SimOutput>> = BTreeMap::new();
+        for ((m, _), o) in jobs.iter().zip(&outs) {
+            by_m.entry(*m).or_default().push(o);
+        }
+        let mut mean = vec![f64::NAN; self.entries.len()];
+        let mut var = vec![f64::NAN; self.entries.len()];
+        for (i, e) in self.entries.iter().enumerate() {
+            let Some(runs) = by_m.get(&e.measurement) else { continue };
+            let vals: Vec<f64> = runs
+                .iter()
+                .map(|o| match &e.kind {
+                    EntryKind::Response(r) => o.responses.get(r).copied().unwrap_or(f64::NAN),
+                    EntryKind::CurvePoint { lo, hi, .. } => o.curve.as_deref().map_or(f64::NAN, |c| bin_mean(c, *lo, *hi)),
+                })
+                .collect();
+            if vals.iter().any(|v| !v.is_finite()) {
+                return Err(GapError::MissingResponse {
+                    measurement: self.data.measurements[e.measurement].id.clone(),
+                    response: e.label(),
+                });
+            }
+            let (mu, v) = mean_var(&vals);
+            mean[i] = mu;
+            var[i] = v;
+        }
+        let mut curves = BTreeMap::new();
+        for (m, runs) in &by_m {
+            if self.data.measurements[*m].curve.is_some() {
+                if let Some(c) = mean_curve(runs) {
+                    curves.insert(*m, c);
+                }
+            }
+        }
+        Ok(Prediction { mean, var, curves })
+    }
+
+    /// Measurements a change of `slot` (a calibrated parameter) acts on.
+    pub fn slot_measurements(&self, slot: usize) -> Vec<usize> {
+        let s = &self.layout.slots[slot];
+        let p = &self.model.parameters[&s.param];
+        self.all()
+            .into_iter()
+            .filter(|&i| {
+                let m = &self.data.measurements[i];
+                p.applies_to(&m.experiment)
+                    && match (&s.group, &p.by) {
+                        (Some(g), Some(by)) => m.conditions.get(by).map(super::model::group_name).as_deref() == Some(g),
+                        _ => true,
+                    }
+            })
+            .collect()
+    }
+
+    /// Measurements a mechanism acts on.
+    pub fn mechanism_measurements(&self, name: &str) -> Vec<usize> {
+        match self.registry.get(name) {
+            Some(mech) => self.all().into_iter().filter(|&i| mech.acts_on(&self.data.measurements[i])).collect(),
+            None => Vec::new(),
+        }
+    }
+
+    /// Standardised residuals `(y − μ)/sd` (entries not simulated are 0).
+    pub fn z(&self, pred: &Prediction) -> Vec<f64> {
+        self.entries
+            .iter()
+            .enumerate()
+            .map(|(i, e)| if pred.mean[i].is_finite() { (e.y - pred.mean[i]) / self.sd[i] } else { 0.0 })
+            .collect()
+    }
+}
+
+fn poisoned() -> GapError {
+    GapError::invalid("internal", "simulation cache lock poisoned by a panicking simulation")
+}
+
+fn resolved_key(params: &BTreeMap<String, f64>, mechs: &BTreeMap<String, f64>) -> Vec<u64> {
+    let mut k = Vec::with_capacity(params.len() + mechs.len() + 1);
+    for v in params.values() {
+        k.push(v.to_bits());
+    }
+    k.push(u64::MAX);
+    for (name, v) in mechs {
+        k.push(name.bytes().fold(0xcbf29ce484222325u64, |h, b| (h ^ b as u64).wrapping_mul(0x100000001b3)));
+        k.push(v.to_bits());
+    }
+    k
+}
+
+fn pool_key(e: &Entry, data: &MeasurementsFile) -> String {
+    match &e.kind {
+        EntryKind::Response(r) => format!("r:{r}"),
+        EntryKind::CurvePoint { .. } => format!("c:{}", e.response_name(data)),
+    }
+}
+
+pub fn mean_var(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let var = if v.len() > 1 { v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
+    (m, var)
+}
+
+/// Seed-mean curve on the union x grid of the first run (others interpolated onto it).
+fn mean_curve(runs: &[&SimOutput]) -> Option<Vec<[f64; 2]>> {
+    let curves: Vec<&Vec<[f64; 2]>> = runs.iter().filter_map(|o| o.curve.as_ref()).collect();
+    let first = curves.first()?;
+    let xmax = curves.iter().filter_map(|c| c.last().map(|p| p[0])).fold(f64::NEG_INFINITY, f64::max);
+    let x0 = first[0][0];
+    let k = first.len().clamp(20, 400);
+    Some(
+        (0..k)
+            .map(|j| {
+                let x = x0 + (xmax - x0) * j as f64 / (k - 1) as f64;
+                [x, curves.iter().map(|c| interpolate(c, x)).sum::<f64>() / curves.len() as f64]
+            })
+            .collect(),
+    )
+}
+
+/// Residual entries and the pure-error degrees of freedom of the estimated noise.
+fn build_entries(model: &Model, data: &MeasurementsFile) -> Result<(Vec<Entry>, Option<usize>), GapError> {
+    // Pooled replicate sd per response name.
+    let mut pe: BTreeMap<&str, (f64, usize)> = BTreeMap::new();
+    for m in &data.measurements {
+        for (name, r) in &m.responses {
+            if let Some((ss, df)) = r.pure_error() {
+                let e = pe.entry(name).or_insert((0.0, 0));
+                e.0 += ss;
+                e.1 += df;
+            }
+        }
+    }
+    let mut entries = Vec::new();
+    let mut df_total = 0usize;
+    let mut any_estimated = false;
+    for (mi, m) in data.measurements.iter().enumerate() {
+        for (name, r) in &m.responses {
+            let y = r.mean();
+            let scale = match (pe.get(name.as_str()), model.noise.get(name)) {
+                (Some(&(ss, df)), _) if df > 0 && ss > 0.0 => {
+                    any_estimated = true;
+                    (ss / df as f64).sqrt()
+                }
+                (_, Some(n)) => n.sd_at(y),
+                _ => {
+                    return Err(GapError::invalid(
+                        format!("noise.{name}"),
+                        format!("required: measurement {} has no replicates to estimate the noise of `{name}` from (give an sd, or a percentage such as \"2%\")", m.id),
+                    ));
+                }
+            };
+            if !(scale.is_finite() && scale > 0.0) {
+                return Err(GapError::invalid(format!("noise.{name}"), "gives a zero or invalid sd for this measurement"));
+            }
+            entries.push(Entry { measurement: mi, kind: EntryKind::Response(name.clone()), y, n: r.n(), scale });
+        }
+        if let Some(c) = &m.curve {
+            let noise = model.noise.get("curve").or_else(|| model.noise.get(&c.y)).ok_or_else(|| {
+                GapError::invalid("noise.curve", format!("required: measurement {} has a curve (sd of one curve point, e.g. \"3%\" of the curve's peak)", m.id))
+            })?;
+            let peak = c.points.iter().map(|p| p[1].abs()).fold(0.0, f64::max);
+            let point_sd = noise.sd_at(peak);
+            if !(point_sd.is_finite() && point_sd > 0.0) {
+                return Err(GapError::invalid("noise.curve", "gives a zero or invalid sd for this curve"));
+            }
+            let k = model.analysis.curve_points;
+            let (x0, x1) = (c.points[0][0], c.points[c.points.len() - 1][0]);
+            for j in 0..k {
+                let lo = x0 + (x1 - x0) * j as f64 / k as f64;
+                let hi = x0 + (x1 - x0) * (j + 1) as f64 / k as f64;
+                let inside = c.points.iter().filter(|p| p[0] >= lo && p[0] < hi).count().max(1);
+                entries.push(Entry {
+                    measurement: mi,
+                    kind: EntryKind::CurvePoint { x: 0.5 * (lo + hi), lo, hi },
+                    y: bin_mean(&c.points, lo, hi),
+                    n: inside,
+                    scale: point_sd,
+                });
+            }
+        }
+    }
+    for (_, (_, df)) in pe {
+        df_total += df;
+    }
+    Ok((entries, any_estimated.then_some(df_total)))
+}

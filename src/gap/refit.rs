@@ -1,0 +1,215 @@
+//! Refits by optimisation over simulations: Levenberg–Marquardt (Marquardt's diagonal scaling, so
+//! parameters of very different size mix) on the standardised residuals, with forward-difference
+//! Jacobians from real simulations at each variable's step, bounds by clipping, and the
+//! covariance `(GᵀG)⁻¹ · max(1, χ²/(N − k))` at the optimum (inflated when the fit is still
+//! worse than noise, so intervals stay honest).
+
+use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::GapError;
+use super::params::Point;
+use super::problem::{Prediction, Problem};
+use super::stats::pinv_sym;
+
+/// What is free in a fit: calibrated-parameter slots and at most one mechanism.
+#[derive(Debug, Clone, Default)]
+pub struct FitVars {
+    pub slots: Vec<usize>,
+    pub mechanism: Option<String>,
+}
+
+impl FitVars {
+    pub fn len(&self) -> usize {
+        self.slots.len() + usize::from(self.mechanism.is_some())
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    pub fn names(&self, p: &Problem) -> Vec<String> {
+        let mut v: Vec<String> = self.slots.iter().map(|&s| p.layout.slots[s].label()).collect();
+        if let Some(m) = &self.mechanism {
+            v.push(m.clone());
+        }
+        v
+    }
+
+    pub fn get(&self, point: &Point) -> Vec<f64> {
+        let mut v: Vec<f64> = self.slots.iter().map(|&s| point.slots[s]).collect();
+        if let Some(m) = &self.mechanism {
+            v.push(point.mechanisms.get(m).copied().unwrap_or(0.0));
+        }
+        v
+    }
+
+    pub fn set(&self, base: &Point, x: &[f64]) -> Point {
+        let mut p = base.clone();
+        for (k, &s) in self.slots.iter().enumerate() {
+            p.slots[s] = x[k];
+        }
+        if let Some(m) = &self.mechanism {
+            p.mechanisms.insert(m.clone(), x[self.slots.len()]);
+        }
+        p
+    }
+
+    fn bounds_steps(&self, p: &Problem) -> Vec<(f64, f64, f64)> {
+        let mut v: Vec<(f64, f64, f64)> =
+            self.slots.iter().map(|&s| { let sl = &p.layout.slots[s]; (sl.lower, sl.upper, sl.step) }).collect();
+        if let Some(m) = &self.mechanism
+            && let Some(mech) = p.registry.get(m)
+        {
+            v.push((mech.lower, mech.upper, mech.step));
+        }
+        v
+    }
+
+    fn affected(&self, p: &Problem, k: usize) -> Vec<usize> {
+        if k < self.slots.len() {
+            p.slot_measurements(self.slots[k])
+        } else {
+            p.mechanism_measurements(self.mechanism.as_deref().unwrap_or(""))
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct FitResult {
+    pub names: Vec<String>,
+    pub values: Vec<f64>,
+    pub sd: Vec<f64>,
+    pub sse: f64,
+    pub n_residuals: usize,
+    pub iterations: usize,
+    #[serde(skip)]
+    pub point: Point,
+    #[serde(skip)]
+    pub pred: Prediction,
+    /// d(μ/sd)/dx at the optimum, rows = entries of the fitted measurements.
+    #[serde(skip)]
+    pub jacobian: DMatrix<f64>,
+    #[serde(skip)]
+    pub rows: Vec<usize>,
+}
+
+/// Entries (row indices) belonging to the measurements in `which`.
+pub fn rows_of(p: &Problem, which: &[usize]) -> Vec<usize> {
+    p.entries.iter().enumerate().filter(|(_, e)| which.contains(&e.measurement)).map(|(i, _)| i).collect()
+}
+
+pub fn sse(p: &Problem, pred: &Prediction, rows: &[usize]) -> f64 {
+    let z = p.z(pred);
+    rows.iter().map(|&i| z[i] * z[i]).sum()
+}
+
+/// Forward-difference Jacobian `G[row, k] = (μ(x + h_k e_k) − μ(x)) / (h_k sd)` over `rows`.
+pub fn jacobian(
+    p: &Problem,
+    point: &Point,
+    vars: &FitVars,
+    which: &[usize],
+    rows: &[usize],
+    at: &Prediction,
+) -> Result<DMatrix<f64>, GapError> {
+    let x = vars.get(point);
+    let bs = vars.bounds_steps(p);
+    let cols: Vec<Vec<f64>> = (0..vars.len())
+        .into_par_iter()
+        .map(|k| {
+            let (lo, hi, h) = bs[k];
+            let h = if x[k] + h <= hi { h } else if x[k] - h >= lo { -h } else { 0.5 * (hi - lo) * (hi - x[k]).signum() };
+            let affected: Vec<usize> = vars.affected(p, k).into_iter().filter(|m| which.contains(m)).collect();
+            let mut col = vec![0.0; rows.len()];
+            if affected.is_empty() || h == 0.0 {
+                return Ok(col);
+            }
+            let mut xk = x.clone();
+            xk[k] += h;
+            let pk = p.predict(&vars.set(point, &xk), &affected)?;
+            for (r, &i) in rows.iter().enumerate() {
+                if pk.mean[i].is_finite() {
+                    col[r] = (pk.mean[i] - at.mean[i]) / (h * p.sd[i]);
+                }
+            }
+            Ok(col)
+        })
+        .collect::<Result<_, GapError>>()?;
+    Ok(DMatrix::from_fn(rows.len(), vars.len(), |r, k| cols[k][r]))
+}
+
+/// Levenberg–Marquardt from `start` over the measurements `which`.
+pub fn refit(p: &Problem, start: &Point, vars: &FitVars, which: &[usize], iterations: usize) -> Result<FitResult, GapError> {
+    let rows = rows_of(p, which);
+    let bs = vars.bounds_steps(p);
+    let clip = |x: &mut Vec<f64>| {
+        for (k, v) in x.iter_mut().enumerate() {
+            *v = v.clamp(bs[k].0, bs[k].1);
+        }
+    };
+    let mut point = start.clone();
+    let mut pred = p.predict(&point, which)?;
+    let mut cur = sse(p, &pred, &rows);
+    let mut lambda = 1e-3;
+    let mut its = 0;
+    let mut g = jacobian(p, &point, vars, which, &rows, &pred)?;
+    if !vars.is_empty() {
+        for _ in 0..iterations {
+            its += 1;
+            let z = p.z(&pred);
+            let zr = DVector::from_iterator(rows.len(), rows.iter().map(|&i| z[i]));
+            let a = g.transpose() * &g;
+            let b = g.transpose() * zr;
+            let dmax = a.diagonal().max().max(1e-300);
+            let mut accepted = false;
+            let x0 = vars.get(&point);
+            for _ in 0..10 {
+                let mut damped = a.clone();
+                for k in 0..a.nrows() {
+                    damped[(k, k)] += lambda * (a[(k, k)] + 1e-9 * dmax);
+                }
+                let step = pinv_sym(&damped, 1e-12) * &b;
+                let mut x1: Vec<f64> = x0.iter().zip(step.iter()).map(|(a, d)| a + d).collect();
+                clip(&mut x1);
+                let moved = x1.iter().zip(&x0).zip(&bs).any(|((a, b), s)| (a - b).abs() > 1e-6 * s.2);
+                if !moved {
+                    break;
+                }
+                let cand = vars.set(&point, &x1);
+                let cpred = p.predict(&cand, which)?;
+                let c = sse(p, &cpred, &rows);
+                if c < cur {
+                    let gain = cur - c;
+                    point = cand;
+                    pred = cpred;
+                    cur = c;
+                    lambda = (lambda / 3.0).max(1e-7);
+                    accepted = gain > 1e-4 * cur.max(1.0);
+                    break;
+                }
+                lambda *= 4.0;
+            }
+            if !accepted {
+                break;
+            }
+            g = jacobian(p, &point, vars, which, &rows, &pred)?;
+        }
+    }
+    let k = vars.len();
+    let dof = rows.len().saturating_sub(k).max(1) as f64;
+    let cov = pinv_sym(&(g.transpose() * &g), 1e-12) * (cur / dof).max(1.0);
+    let sd = (0..k).map(|i| cov[(i, i)].max(0.0).sqrt()).collect();
+    Ok(FitResult {
+        names: vars.names(p),
+        values: vars.get(&point),
+        sd,
+        sse: cur,
+        n_residuals: rows.len(),
+        iterations: its,
+        point,
+        pred,
+        jacobian: g,
+        rows,
+    })
+}

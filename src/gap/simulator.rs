@@ -1,0 +1,191 @@
+//! The simulator abstraction the analysis runs on: (measured condition, parameter values,
+//! mechanism values, seed) → responses and an optional curve. [`LabSimulator`] runs the real
+//! virtual experiments through [`crate::lab::run_experiment`]; tests of the statistics use cheap
+//! closed-form implementations of the same trait.
+//!
+//! Invariant every implementation keeps: the same case and seed give the same numbers, and an
+//! empty mechanism map is the baseline exactly.
+
+use std::collections::BTreeMap;
+
+use serde_json::{Map, Value};
+
+use super::mechanism::{Mapping, MechanismValues, Registry};
+use super::{GapError, Model, spec_path};
+use crate::lab::RunContext;
+
+/// One condition to simulate.
+pub struct SimCase<'a> {
+    pub id: &'a str,
+    pub experiment: &'a str,
+    pub conditions: &'a Map<String, Value>,
+    /// Resolved calibrated-parameter values (after covariate shifts).
+    pub parameters: &'a BTreeMap<String, f64>,
+    /// Spec-mapped mechanisms switched on (nonzero θ only).
+    pub mechanisms: &'a MechanismValues,
+}
+
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SimOutput {
+    pub responses: BTreeMap<String, f64>,
+    /// `(x, y)` points, x increasing (jaw displacement mm, force N for tensile).
+    pub curve: Option<Vec<[f64; 2]>>,
+}
+
+pub trait Simulator: Sync {
+    fn simulate(&self, case: &SimCase, seed: u64) -> Result<SimOutput, GapError>;
+}
+
+/// Runs the lab experiments: the model's template for the experiment, with the non-covariate
+/// conditions, the parameter values and the mechanism values written to their spec paths.
+pub struct LabSimulator {
+    templates: BTreeMap<String, Value>,
+    covariates: Vec<String>,
+    param_paths: BTreeMap<String, Vec<String>>,
+    mechanism_paths: BTreeMap<String, Vec<String>>,
+}
+
+impl LabSimulator {
+    pub fn new(model: &Model, registry: &Registry) -> LabSimulator {
+        LabSimulator {
+            templates: model.templates.clone(),
+            covariates: model.covariates.clone(),
+            param_paths: model
+                .parameters
+                .iter()
+                .map(|(k, p)| (k.clone(), p.all_paths().into_iter().map(String::from).collect()))
+                .collect(),
+            mechanism_paths: registry
+                .mechanisms
+                .iter()
+                .filter_map(|m| match &m.mapping {
+                    Mapping::Spec { paths } => Some((m.name.clone(), paths.clone())),
+                    Mapping::ParameterShift { .. } => None,
+                })
+                .collect(),
+        }
+    }
+
+    /// The full spec of one case (what `demcal run` would be given).
+    pub fn spec(&self, case: &SimCase, seed: u64) -> Result<Value, GapError> {
+        let mut spec = self.templates.get(case.experiment).cloned().ok_or_else(|| {
+            GapError::invalid(format!("templates.{}", case.experiment), "missing: the model has no template for this experiment")
+        })?;
+        if !spec.is_object() {
+            return Err(GapError::invalid(format!("templates.{}", case.experiment), "must be a table/object"));
+        }
+        spec["experiment"] = Value::String(case.experiment.to_string());
+        for (k, v) in case.conditions {
+            if self.covariates.contains(k) {
+                continue;
+            }
+            spec_path::set(&mut spec, k, v.clone(), &format!("measurements.{}.conditions.{k}", case.id))?;
+        }
+        for (name, v) in case.parameters {
+            for path in self.param_paths.get(name).into_iter().flatten() {
+                spec_path::set(&mut spec, path, Value::from(*v), &format!("parameters.{name}.paths"))?;
+            }
+        }
+        for (name, v) in case.mechanisms {
+            for path in self.mechanism_paths.get(name).into_iter().flatten() {
+                spec_path::set(&mut spec, path, Value::from(*v), &format!("mechanisms.{name}.paths"))?;
+            }
+        }
+        spec["seed"] = Value::from(seed);
+        if let Some(o) = spec.as_object_mut() {
+            o.remove("replicates");
+        }
+        Ok(spec)
+    }
+}
+
+impl Simulator for LabSimulator {
+    fn simulate(&self, case: &SimCase, seed: u64) -> Result<SimOutput, GapError> {
+        let spec = self.spec(case, seed)?;
+        let result = crate::lab::run_experiment(&spec, &RunContext::serial()).map_err(|e| match e {
+            crate::lab::LabError::Invalid { field, message } => GapError::Invalid {
+                field: format!("templates.{} (after overrides of {}): {field}", case.experiment, case.id),
+                message,
+            },
+            other => GapError::Simulation { measurement: case.id.to_string(), seed, source: other },
+        })?;
+        Ok(output_from_result(&result))
+    }
+}
+
+/// Responses (top-level numbers, or `{mean: …}` summaries) and the curve of a lab result.
+pub fn output_from_result(result: &Value) -> SimOutput {
+    let mut out = SimOutput::default();
+    if let Some(obj) = result.as_object() {
+        for (k, v) in obj {
+            let num = v.as_f64().or_else(|| v.get("mean").and_then(Value::as_f64));
+            if let Some(x) = num
+                && k != "seed"
+            {
+                out.responses.insert(k.clone(), x);
+            }
+        }
+    }
+    out.curve = result.get("curve").and_then(parse_curve);
+    out
+}
+
+/// Accepts `[[x, y], …]`, `[{x_name: x, y_name: y}, …]` (first two numeric fields) or
+/// `{x_name: [..], y_name: [..]}` (first two numeric arrays, x first as listed).
+fn parse_curve(v: &Value) -> Option<Vec<[f64; 2]>> {
+    let pts: Vec<[f64; 2]> = match v {
+        Value::Array(items) => items
+            .iter()
+            .filter_map(|p| match p {
+                Value::Array(a) if a.len() >= 2 => Some([a[0].as_f64()?, a[1].as_f64()?]),
+                Value::Object(o) => {
+                    let nums: Vec<f64> = o.values().filter_map(Value::as_f64).collect();
+                    let x = o.get("displacement_mm").and_then(Value::as_f64).or(nums.first().copied())?;
+                    let y = o.get("force_n").and_then(Value::as_f64).or(nums.get(1).copied())?;
+                    Some([x, y])
+                }
+                _ => None,
+            })
+            .collect(),
+        Value::Object(o) => {
+            let xs = o.get("displacement_mm").and_then(Value::as_array)?;
+            let ys = o.get("force_n").and_then(Value::as_array)?;
+            xs.iter().zip(ys).filter_map(|(x, y)| Some([x.as_f64()?, y.as_f64()?])).collect()
+        }
+        _ => return None,
+    };
+    (pts.len() >= 2).then_some(pts)
+}
+
+/// Linear interpolation of a curve at x (clamped to its end values outside its range).
+pub fn interpolate(curve: &[[f64; 2]], x: f64) -> f64 {
+    if curve.is_empty() {
+        return f64::NAN;
+    }
+    if x <= curve[0][0] {
+        return curve[0][1];
+    }
+    let last = curve[curve.len() - 1];
+    if x >= last[0] {
+        return last[1];
+    }
+    let i = curve.partition_point(|p| p[0] <= x).max(1);
+    let (a, b) = (curve[i - 1], curve[i]);
+    if b[0] == a[0] {
+        return b[1];
+    }
+    a[1] + (b[1] - a[1]) * (x - a[0]) / (b[0] - a[0])
+}
+
+/// Mean of the piecewise-linear interpolant of `curve` over `[a, b]` (exact integral, ends
+/// extended flat). Bin means are continuous in where a fracture drop falls, point values are not.
+pub fn bin_mean(curve: &[[f64; 2]], a: f64, b: f64) -> f64 {
+    if curve.is_empty() || b <= a {
+        return interpolate(curve, a);
+    }
+    let mut xs: Vec<f64> = vec![a];
+    xs.extend(curve.iter().map(|p| p[0]).filter(|&x| x > a && x < b));
+    xs.push(b);
+    let area: f64 = xs.windows(2).map(|w| 0.5 * (w[1] - w[0]) * (interpolate(curve, w[0]) + interpolate(curve, w[1]))).sum();
+    area / (b - a)
+}

@@ -1,0 +1,146 @@
+//! Distribution tails and small least-squares helpers used by the tests of the analysis.
+
+use nalgebra::{DMatrix, DVector};
+use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor, Normal, StudentsT};
+
+/// P(χ²_df > x).
+pub fn chi2_sf(x: f64, df: f64) -> f64 {
+    if !(x > 0.0) {
+        return 1.0;
+    }
+    ChiSquared::new(df).map(|d| d.sf(x)).unwrap_or(f64::NAN)
+}
+
+/// P(F(d1, d2) > x).
+pub fn f_sf(x: f64, d1: f64, d2: f64) -> f64 {
+    if !(x > 0.0) {
+        return 1.0;
+    }
+    FisherSnedecor::new(d1, d2).map(|d| d.sf(x)).unwrap_or(f64::NAN)
+}
+
+/// Two-sided P(|T_df| > |t|); the normal limit for `df = ∞`.
+pub fn t_two_sided(t: f64, df: f64) -> f64 {
+    let t = t.abs();
+    if df.is_infinite() {
+        return 2.0 * Normal::new(0.0, 1.0).map(|d| d.sf(t)).unwrap_or(f64::NAN);
+    }
+    2.0 * StudentsT::new(0.0, 1.0, df).map(|d| d.sf(t)).unwrap_or(f64::NAN)
+}
+
+/// Upper α quantile of χ²_df.
+pub fn chi2_quantile(p: f64, df: f64) -> f64 {
+    ChiSquared::new(df).map(|d| d.inverse_cdf(p)).unwrap_or(f64::NAN)
+}
+
+/// Lack-of-fit p-value of `q = Σ z²` over `n` standardised residuals: χ²_n when the noise is
+/// known, `(q/n) ~ F(n, ν)` when it was estimated from ν pure-error degrees of freedom.
+pub fn lack_of_fit_p(q: f64, n: usize, noise_df: Option<usize>) -> f64 {
+    match noise_df {
+        Some(nu) if nu > 0 => f_sf(q / n as f64, n as f64, nu as f64),
+        _ => chi2_sf(q, n as f64),
+    }
+}
+
+/// p-value of adding one parameter that lowers the weighted SSE by `delta` (χ²₁ or F(1, ν)).
+pub fn nested_p(delta: f64, noise_df: Option<usize>) -> f64 {
+    match noise_df {
+        Some(nu) if nu > 0 => f_sf(delta, 1.0, nu as f64),
+        _ => chi2_sf(delta, 1.0),
+    }
+}
+
+/// Straight-line fit `z = a + b x` of unit-variance residuals: slope, its p-value (normal,
+/// because z is standardised) and the fit's weighted SS reduction. `None` with < 3 distinct x.
+pub fn slope_test(x: &[f64], z: &[f64]) -> Option<(f64, f64)> {
+    let n = x.len() as f64;
+    let mx = x.iter().sum::<f64>() / n;
+    let sxx: f64 = x.iter().map(|v| (v - mx).powi(2)).sum();
+    let distinct = {
+        let mut v: Vec<f64> = x.to_vec();
+        v.sort_by(f64::total_cmp);
+        v.dedup();
+        v.len()
+    };
+    if distinct < 2 || sxx <= 0.0 {
+        return None;
+    }
+    let sxz: f64 = x.iter().zip(z).map(|(a, b)| (a - mx) * b).sum();
+    let b = sxz / sxx;
+    let se = (1.0 / sxx).sqrt();
+    Some((b, t_two_sided(b / se, f64::INFINITY)))
+}
+
+/// One-way test that group means of unit-variance residuals differ: Σ n_g z̄_g² − n z̄² ~ χ²_{G−1}.
+pub fn group_test(groups: &[Vec<f64>]) -> Option<f64> {
+    let g: Vec<&Vec<f64>> = groups.iter().filter(|v| !v.is_empty()).collect();
+    if g.len() < 2 {
+        return None;
+    }
+    let n: f64 = g.iter().map(|v| v.len() as f64).sum();
+    let grand: f64 = g.iter().flat_map(|v| v.iter()).sum::<f64>() / n;
+    let between: f64 = g
+        .iter()
+        .map(|v| {
+            let m = v.iter().sum::<f64>() / v.len() as f64;
+            v.len() as f64 * (m - grand).powi(2)
+        })
+        .sum();
+    Some(chi2_sf(between, (g.len() - 1) as f64))
+}
+
+/// Residual of `r` after least-squares projection onto the columns of `j` (pseudo-inverse, so
+/// unidentifiable combinations are harmless).
+pub fn project_out(j: &DMatrix<f64>, r: &DVector<f64>) -> DVector<f64> {
+    if j.ncols() == 0 {
+        return r.clone();
+    }
+    match j.clone().svd(true, true).solve(r, 1e-10 * j.norm().max(1e-300)) {
+        Ok(beta) => r - j * beta,
+        Err(_) => r.clone(),
+    }
+}
+
+/// Pseudo-inverse of a symmetric positive semi-definite matrix (eigenvalues below
+/// `rel · λ_max` dropped).
+pub fn pinv_sym(a: &DMatrix<f64>, rel: f64) -> DMatrix<f64> {
+    let n = a.nrows();
+    if n == 0 {
+        return a.clone();
+    }
+    let eig = a.clone().symmetric_eigen();
+    let lmax = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
+    let mut out = DMatrix::zeros(n, n);
+    for k in 0..n {
+        let l = eig.eigenvalues[k];
+        if l > rel * lmax && l > 0.0 {
+            let v = eig.eigenvectors.column(k);
+            out += (v * v.transpose()) / l;
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tails_match_tables() {
+        // χ²₁ upper 5 % point 3.841459; χ²₁₀ upper 5 % point 18.307038.
+        assert!((chi2_sf(3.841459, 1.0) - 0.05).abs() < 1e-6);
+        assert!((chi2_sf(18.307038, 10.0) - 0.05).abs() < 1e-6);
+        // F(1, 10) upper 5 % point 4.964603.
+        assert!((f_sf(4.964603, 1.0, 10.0) - 0.05).abs() < 1e-6);
+        assert!((t_two_sided(1.959964, f64::INFINITY) - 0.05).abs() < 1e-6);
+    }
+
+    #[test]
+    fn projection_removes_the_span() {
+        let j = DMatrix::from_row_slice(3, 1, &[1.0, 1.0, 1.0]);
+        let r = DVector::from_vec(vec![1.0, 2.0, 6.0]);
+        let p = project_out(&j, &r);
+        assert!((p.sum()).abs() < 1e-12);
+        assert!((p[2] - 3.0).abs() < 1e-12);
+    }
+}

@@ -1,17 +1,119 @@
 //! `demcal gap` and `demcal synth`.
 
+use std::path::PathBuf;
+
+use anyhow::Context;
 use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::gap::mechanism::Registry;
+use crate::gap::synth::{Plan, parse_noise, synthesize};
+use crate::gap::{LabSimulator, MeasurementsFile, Model, analyze, svg};
 
 #[derive(Args)]
-pub struct GapArgs {}
-
-#[derive(Args)]
-pub struct SynthArgs {}
-
-pub fn run(_args: GapArgs) -> anyhow::Result<()> {
-    anyhow::bail!("demcal gap is not built yet")
+pub struct GapArgs {
+    /// Measurements file (JSON or TOML; a Korla-style data file is read as measurements).
+    #[arg(long)]
+    pub measurements: PathBuf,
+    /// Model file (TOML or JSON): templates, calibrated parameters, noise, options.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Write the report JSON here (default: stdout).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Write the report plot (SVG) here.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Write the extended model file (when a cause is named) here.
+    #[arg(long)]
+    pub extended_model: Option<PathBuf>,
 }
 
-pub fn synth(_args: SynthArgs) -> anyhow::Result<()> {
-    anyhow::bail!("demcal synth is not built yet")
+#[derive(Args)]
+pub struct SynthArgs {
+    /// Model file to simulate (switch mechanisms on with `mechanism_values` or --mechanism).
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Plan: `[[measurements]]` with experiment, conditions, replicates, responses, curve_points.
+    #[arg(long)]
+    pub plan: PathBuf,
+    /// Measurement noise per response: `angle_deg=0.5,peak_force_n=2%,curve=3%`.
+    #[arg(long)]
+    pub noise: String,
+    #[arg(long)]
+    pub seed: u64,
+    /// Switch a mechanism on: `NAME=VALUE` (repeatable).
+    #[arg(long = "mechanism")]
+    pub mechanisms: Vec<String>,
+    /// Write the measurements file here (default: stdout).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+fn read(path: &PathBuf) -> anyhow::Result<String> {
+    std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))
+}
+
+fn bar() -> ProgressBar {
+    let pb = ProgressBar::new(1000);
+    pb.set_style(ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {percent:>3}% {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
+    pb
+}
+
+fn write_or_print(path: &Option<PathBuf>, text: &str) -> anyhow::Result<()> {
+    match path {
+        Some(p) => std::fs::write(p, text).with_context(|| format!("writing {}", p.display())),
+        None => {
+            println!("{text}");
+            Ok(())
+        }
+    }
+}
+
+pub fn run(args: GapArgs) -> anyhow::Result<()> {
+    let data = MeasurementsFile::parse(&read(&args.measurements)?)?;
+    let model = Model::parse(&read(&args.model)?)?;
+    let registry = Registry::for_model(&model, &data.measurements)?;
+    let sim = LabSimulator::new(&model, &registry);
+    let pb = bar();
+    let progress = |f: f64, stage: &str| {
+        pb.set_position((f * 1000.0) as u64);
+        pb.set_message(stage.to_string());
+    };
+    let report = analyze(&model, &data, &sim, Some(&progress), None)?;
+    pb.finish_and_clear();
+    eprintln!("{}", report.verdict);
+    if let Some(p) = &args.plot {
+        std::fs::write(p, svg::report_svg(&report)).with_context(|| format!("writing {}", p.display()))?;
+    }
+    if let (Some(p), Some(ext)) = (&args.extended_model, &report.extended_model) {
+        std::fs::write(p, serde_json::to_string_pretty(ext)?).with_context(|| format!("writing {}", p.display()))?;
+    }
+    write_or_print(&args.out, &serde_json::to_string_pretty(&report)?)
+}
+
+pub fn synth(args: SynthArgs) -> anyhow::Result<()> {
+    let mut model = Model::parse(&read(&args.model)?)?;
+    for m in &args.mechanisms {
+        let (k, v) = m.split_once('=').with_context(|| format!("--mechanism {m:?}: expected NAME=VALUE"))?;
+        let v: f64 = v.trim().parse().with_context(|| format!("--mechanism {m:?}: value is not a number"))?;
+        model.mechanism_values.insert(k.trim().to_string(), v);
+    }
+    let plan = Plan::parse(&read(&args.plan)?)?;
+    let noise = parse_noise(&args.noise)?;
+    let items: Vec<crate::gap::measurements::Measurement> = plan
+        .measurements
+        .iter()
+        .map(|it| crate::gap::measurements::Measurement {
+            id: it.id.clone(),
+            experiment: it.experiment.clone(),
+            conditions: it.conditions.clone(),
+            responses: Default::default(),
+            curve: None,
+        })
+        .collect();
+    let registry = Registry::for_model(&model, &items)?;
+    let sim = LabSimulator::new(&model, &registry);
+    let file = synthesize(&model, &plan, &noise, args.seed, &sim)?;
+    write_or_print(&args.out, &serde_json::to_string_pretty(&file)?)
 }

@@ -54,10 +54,13 @@ pub struct Report {
 /// What the SVG needs beyond the report.
 #[derive(Debug, Clone, Default)]
 pub struct PlotData {
-    /// (measurement id, entry label, measured, baseline, extended or NaN)
+    /// (measurement id, entry label, measured, baseline, extended or NaN, sd)
     pub points: Vec<(String, String, f64, f64, f64, f64)>,
-    pub curves: Vec<(String, Vec<[f64; 2]>, Vec<[f64; 2]>, Option<Vec<[f64; 2]>>)>,
+    /// (measurement id, measured, baseline seed-mean, extended seed-mean)
+    pub curves: Vec<PlotCurve>,
 }
+
+pub type PlotCurve = (String, Vec<[f64; 2]>, Vec<[f64; 2]>, Option<Vec<[f64; 2]>>);
 
 /// Progress: fraction done and the stage's name.
 pub type Progress<'a> = &'a (dyn Fn(f64, &str) + Sync);

@@ -71,6 +71,7 @@ pub struct MechanismOverride {
     pub physics: Option<String>,
 }
 
+#[allow(clippy::too_many_arguments)]
 fn spec(
     name: &str,
     parameter: &str,
@@ -109,11 +110,11 @@ pub fn builtin() -> Vec<Mechanism> {
         ),
         spec(
             "bond_plasticity",
-            "plastic_stretch",
-            "1 (plastic stretch capacity / bond length)",
+            "plastic_strain_capacity",
+            "1 (plastic elongation / bond length)",
             "film bonds yield at their critical stress and flow before they break, so the strip stretches on a force plateau",
             &["tensile"],
-            "bond_plasticity",
+            "bond.plasticity",
             0.05,
             5.0,
         ),
@@ -123,20 +124,23 @@ pub fn builtin() -> Vec<Mechanism> {
             "Pa·s",
             "bond stress grows with stretch rate (viscosity × stretch rate), so faster pulls carry more force",
             &["tensile"],
-            "bond_viscosity",
+            "bond.viscosity_pa_s",
             1e4,
             1e9,
         ),
-        spec(
-            "film_anisotropy",
-            "strength_ratio_minus_one",
-            "1 (machine-direction / transverse strength − 1)",
-            "the film is stronger along one in-plane direction, so force and elongation depend on the pull direction",
-            &["tensile"],
-            "film_anisotropy",
-            0.1,
-            5.0,
-        ),
+        Mechanism {
+            lower: -0.9,
+            ..spec(
+                "film_anisotropy",
+                "anisotropy",
+                "1 (critical stresses × (1 ± a) along the machine / transverse direction)",
+                "the film is stronger along one in-plane direction, so force and elongation depend on the pull direction",
+                &["tensile"],
+                "bond.anisotropy",
+                0.1,
+                0.9,
+            )
+        },
         Mechanism {
             name: "moisture_cohesion".into(),
             parameter: "surface_energy_per_moisture".into(),

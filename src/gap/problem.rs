@@ -228,10 +228,10 @@ impl<'a> Problem<'a> {
         }
         let mut curves = BTreeMap::new();
         for (m, runs) in &by_m {
-            if self.data.measurements[*m].curve.is_some() {
-                if let Some(c) = mean_curve(runs) {
-                    curves.insert(*m, c);
-                }
+            if self.data.measurements[*m].curve.is_some()
+                && let Some(c) = mean_curve(runs)
+            {
+                curves.insert(*m, c);
             }
         }
         Ok(Prediction { mean, var, curves })

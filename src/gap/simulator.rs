@@ -189,3 +189,61 @@ pub fn bin_mean(curve: &[[f64; 2]], a: f64, b: f64) -> f64 {
     let area: f64 = xs.windows(2).map(|w| 0.5 * (w[1] - w[0]) * (interpolate(curve, w[0]) + interpolate(curve, w[1]))).sum();
     area / (b - a)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gap::measurements::Measurement;
+    use crate::gap::params::Layout;
+    use serde_json::json;
+
+    #[test]
+    fn lab_spec_carries_conditions_parameters_and_mechanisms() {
+        let model = Model::parse(
+            r#"
+name = "t"
+[templates.tensile]
+experiment = "tensile"
+replicates = 3
+bond = { normal_stiffness_n_m3 = 7.49e7 }
+[parameters.sn]
+path = "bond.normal_stiffness_n_m3"
+value = 8.0e7
+lower = 1.0e7
+upper = 2.0e8
+"#,
+        )
+        .unwrap();
+        let m: Measurement = serde_json::from_value(json!({
+            "id": "a", "experiment": "tensile",
+            "conditions": {"speed_mm_s": 50, "moisture": 0.1},
+            "responses": {"peak_force_n": [1.0]}
+        }))
+        .unwrap();
+        let reg = Registry::for_model(&model, std::slice::from_ref(&m)).unwrap();
+        let layout = Layout::new(&model, std::slice::from_ref(&m));
+        let sim = LabSimulator::new(&model, &reg);
+        let base = layout.baseline(&model);
+        let (params, mechs) = layout.resolve(&model, &reg, &base, &m);
+        let case = SimCase { id: "a", experiment: "tensile", conditions: &m.conditions, parameters: &params, mechanisms: &mechs };
+        let s0 = sim.spec(&case, 5).unwrap();
+        assert_eq!(s0["speed_mm_s"], json!(50));
+        assert!(s0.get("moisture").is_none(), "covariates stay out of the spec");
+        assert!(s0.get("replicates").is_none());
+        assert_eq!(s0["seed"], json!(5));
+        assert_eq!(s0["bond"]["normal_stiffness_n_m3"], json!(8.0e7));
+        assert!(s0["bond"].get("plasticity").is_none(), "θ = 0 leaves the spec untouched");
+        let on = base.with_mechanism("bond_plasticity", 0.3);
+        let (params, mechs) = layout.resolve(&model, &reg, &on, &m);
+        let case = SimCase { id: "a", experiment: "tensile", conditions: &m.conditions, parameters: &params, mechanisms: &mechs };
+        assert_eq!(sim.spec(&case, 5).unwrap()["bond"]["plasticity"], json!(0.3));
+    }
+
+    #[test]
+    fn bin_mean_is_the_exact_average() {
+        let c = [[0.0, 0.0], [1.0, 1.0], [2.0, 0.0]];
+        assert!((bin_mean(&c, 0.0, 2.0) - 0.5).abs() < 1e-12);
+        assert!((bin_mean(&c, 0.5, 1.0) - 0.75).abs() < 1e-12);
+        assert!((interpolate(&c, 1.5) - 0.5).abs() < 1e-12);
+    }
+}

@@ -5,7 +5,7 @@ use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor, Normal, St
 
 /// P(χ²_df > x).
 pub fn chi2_sf(x: f64, df: f64) -> f64 {
-    if !(x > 0.0) {
+    if x.is_nan() || x <= 0.0 {
         return 1.0;
     }
     ChiSquared::new(df).map(|d| d.sf(x)).unwrap_or(f64::NAN)
@@ -13,7 +13,7 @@ pub fn chi2_sf(x: f64, df: f64) -> f64 {
 
 /// P(F(d1, d2) > x).
 pub fn f_sf(x: f64, d1: f64, d2: f64) -> f64 {
-    if !(x > 0.0) {
+    if x.is_nan() || x <= 0.0 {
         return 1.0;
     }
     FisherSnedecor::new(d1, d2).map(|d| d.sf(x)).unwrap_or(f64::NAN)

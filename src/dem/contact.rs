@@ -28,6 +28,11 @@ pub struct PairLaw {
     pub friction_cap: FrictionCap,
     pub rescale: bool,
     pub bond: Option<BondParams>,
+    /// `√(S_t/S_n) = √(4G*/E*)`, so `√(S_t m*) = √(S_t/S_n)·√(S_n m*)` costs no extra root.
+    pub sqrt_t_over_n: f64,
+    /// JKR: `√(πγ/E*)` (the root's `c = 2R*·this`) and `4√(πγE*)` (the attractive coefficient).
+    pub jkr_c_per_r: f64,
+    pub jkr_attract: f64,
 }
 
 impl PairLaw {
@@ -53,6 +58,9 @@ impl PairLaw {
             friction_cap: it.friction_cap,
             rescale: it.tangential_rescale,
             bond: it.bond.clone(),
+            sqrt_t_over_n: (4.0 * g_star / e_star).sqrt(),
+            jkr_c_per_r: 2.0 * (std::f64::consts::PI * it.surface_energy_j_m2 / e_star).sqrt(),
+            jkr_attract: 4.0 * (std::f64::consts::PI * it.surface_energy_j_m2 * e_star).sqrt(),
         }
     }
 
@@ -112,8 +120,17 @@ pub struct Geometry {
     pub inertia_i: f64,
     /// `f64::INFINITY` for a wall.
     pub inertia_j: f64,
-    /// Rolling inertia `I_r` of §2.2.
-    pub inertia_roll: f64,
+    /// `I + m R²` of each side (for the rolling inertia `I_r` of §2.2); infinite for a wall.
+    pub roll_i: f64,
+    pub roll_j: f64,
+}
+
+impl Geometry {
+    /// `I_r = [1/(I_i + m_iR_i²) + 1/(I_j + m_jR_j²)]⁻¹` (§2.2); `I_i + m_iR_i²` for a wall.
+    #[inline]
+    fn inertia_roll(&self) -> f64 {
+        if self.roll_j.is_infinite() { self.roll_i } else { self.roll_i * self.roll_j / (self.roll_i + self.roll_j) }
+    }
 }
 
 /// Force on i (j gets −force), torques on i and j, and the pure couple on i (for wall reactions).
@@ -127,7 +144,7 @@ pub struct ContactForce {
 
 /// Evaluate one contact and advance its history by `dt`. Returns `None` (history ended) when the
 /// pair is out of range: δ ≤ 0 without cohesion, δ < δ_c with JKR.
-#[inline]
+#[inline(always)]
 pub fn evaluate(
     law: &PairLaw,
     g: &Geometry,
@@ -141,10 +158,11 @@ pub fn evaluate(
             h.end();
             return None;
         }
-        let x = jkr::contact_radius_sqrt(delta, law.gamma, law.e_star, g.r_star, h.jkr_x);
+        let x = jkr::root(law.jkr_c_per_r * g.r_star, g.r_star * delta, h.jkr_x);
         h.jkr_x = x;
         let a = x * x;
-        (jkr::force(a, law.gamma, law.e_star, g.r_star), a)
+        // F_JKR = 4E*a³/(3R*) − 4√(πγE*) a^{3/2}, with a^{3/2} = x³.
+        (4.0 * law.e_star * a * a * a / (3.0 * g.r_star) - law.jkr_attract * a * x, a)
     } else {
         if delta <= 0.0 {
             h.end();
@@ -172,7 +190,8 @@ pub fn evaluate(
     let sqrt_rd = (g.r_star * delta).sqrt();
 
     let s_n = 2.0 * law.e_star * sqrt_rd;
-    let mut f_n = f_e - law.damping * (s_n * g.m_star).sqrt() * v_n;
+    let gamma_n = law.damping * (s_n * g.m_star).sqrt();
+    let mut f_n = f_e - gamma_n * v_n;
     if law.limit_force {
         f_n = f_n.max(f_e.min(0.0));
     }
@@ -204,7 +223,7 @@ pub fn evaluate(
         xi = -f_t / s_t;
         f_t
     } else {
-        f_te - law.damping * (s_t * g.m_star).sqrt() * v_t
+        f_te - (gamma_n * law.sqrt_t_over_n) * v_t
     };
     h.xi = xi;
 
@@ -234,13 +253,14 @@ fn rolling(
     out: &mut ContactForce,
 ) {
     let n = g.n;
+    let inv_dt = 1.0 / dt;
     match law.rolling {
         RollingModel::None => {}
         RollingModel::Cdt => match law.cdt_form {
             CdtForm::Edem => {
                 // τ_i = −μ_r F_n^e l_i ω̂_i, limited so it cannot reverse the spin in one step.
-                let ci = cdt_couple(law.mu_r * f_e * g.l_i, g.omega_i, g.inertia_i, dt);
-                let cj = cdt_couple(law.mu_r * f_e * g.l_j, g.omega_j, g.inertia_j, dt);
+                let ci = cdt_couple(law.mu_r * f_e * g.l_i, g.omega_i, g.inertia_i, inv_dt);
+                let cj = cdt_couple(law.mu_r * f_e * g.l_j, g.omega_j, g.inertia_j, inv_dt);
                 out.torque_i += ci;
                 out.torque_j += cj;
                 out.couple_i += ci;
@@ -248,7 +268,7 @@ fn rolling(
             CdtForm::Relative => {
                 let w = g.omega_i - g.omega_j;
                 let w_t = w - w.dot(&n) * n;
-                let c = cdt_couple(law.mu_r * f_e * g.r_star, w_t, g.inertia_roll, dt);
+                let c = cdt_couple(law.mu_r * f_e * g.r_star, w_t, g.inertia_roll(), inv_dt);
                 out.torque_i += c;
                 out.torque_j -= c;
                 out.couple_i += c;
@@ -273,7 +293,7 @@ fn rolling(
                 m_k *= m_m / m_k2.sqrt();
                 Vec3::zeros()
             } else {
-                law.eta_r * 2.0 * (g.inertia_roll * k_r).sqrt() * w_t
+                law.eta_r * 2.0 * (g.inertia_roll() * k_r).sqrt() * w_t
             };
             h.roll = m_k;
             let c = -(m_k + m_d);
@@ -286,11 +306,12 @@ fn rolling(
 
 /// `−M ω̂`, with |M| reduced so that `|M| dt ≤ I |ω|` (§2.1 moment limiter).
 #[inline]
-fn cdt_couple(magnitude: f64, omega: Vec3, inertia: f64, dt: f64) -> Vec3 {
-    let w = omega.norm();
-    if w == 0.0 {
+fn cdt_couple(magnitude: f64, omega: Vec3, inertia: f64, inv_dt: f64) -> Vec3 {
+    let w2 = omega.norm_squared();
+    if w2 == 0.0 {
         return Vec3::zeros();
     }
-    let m = magnitude.min(inertia * w / dt);
+    let w = w2.sqrt();
+    let m = magnitude.min(inertia * w * inv_dt);
     -(m / w) * omega
 }

@@ -30,24 +30,24 @@ pub fn cutoff_overlap(gamma: f64, e_star: f64, r_star: f64) -> f64 {
 }
 
 /// √a of the stable branch at overlap `delta`, by Newton from `warm` (the previous step's root,
-/// or 0). Started at or above `x_m = (c/4)^{1/3}` (where f' = 0), f is increasing and convex,
-/// so Newton converges monotonically after at most one overshoot (§3.1).
+/// or 0). Started where f' > 0 (above `x_m = (c/4)^{1/3}`), f is increasing and convex, so
+/// Newton converges monotonically after at most one overshoot (§3.1).
 #[inline]
 pub fn contact_radius_sqrt(delta: f64, gamma: f64, e_star: f64, r_star: f64, warm: f64) -> f64 {
-    let c = 2.0 * r_star * (PI * gamma / e_star).sqrt();
-    let rd = r_star * delta;
-    let x_m = (0.25 * c).cbrt();
-    let mut x = if warm > x_m {
-        warm
-    } else {
-        (2.0 * c).cbrt().max((2.0 * rd.max(0.0)).sqrt().sqrt())
-    };
+    root(2.0 * r_star * (PI * gamma / e_star).sqrt(), r_star * delta, warm)
+}
+
+/// Largest root of `x⁴ − c x − rd = 0` (`c = 2R*√(πγ/E*)`, `rd = R*δ`), warm-started.
+#[inline]
+pub(crate) fn root(c: f64, rd: f64, warm: f64) -> f64 {
+    let cold = || (2.0 * c).cbrt().max((2.0 * rd.max(0.0)).sqrt().sqrt());
+    let mut x = if warm > 0.0 && 4.0 * warm * warm * warm > c { warm } else { cold() };
     for _ in 0..60 {
         let x2 = x * x;
         let f = x2 * x2 - c * x - rd;
         let fp = 4.0 * x2 * x - c;
         if fp <= 0.0 {
-            x = (2.0 * c).cbrt().max((2.0 * rd.max(0.0)).sqrt().sqrt());
+            x = cold();
             continue;
         }
         let dx = f / fp;

@@ -33,6 +33,7 @@
 //! assert!((world.wall_force(floor).z + weight).abs() < 1e-3 * weight);
 //! ```
 
+pub mod benchmark;
 pub mod bond;
 pub mod contact;
 pub mod error;

@@ -161,6 +161,8 @@ struct WallSlot {
 }
 
 const CHUNK: usize = 512;
+const LIVE: u8 = 1;
+const BONDED: u8 = 2;
 
 /// The DEM world. See the module header for its invariants and [`crate::dem`] for an example.
 pub struct World {
@@ -180,6 +182,8 @@ pub struct World {
     radius: Vec<f64>,
     mass: Vec<f64>,
     inertia: Vec<f64>,
+    inv_mass: Vec<f64>,
+    inv_inertia: Vec<f64>,
     mat: Vec<u16>,
     kinematic: Vec<bool>,
     id_of: Vec<u32>,
@@ -191,6 +195,9 @@ pub struct World {
     pairs: Vec<PairIdx>,
     hist: Vec<ContactHistory>,
     out: Vec<PairOut>,
+    /// Per pair: `LIVE` when `out` holds this step's force, `BONDED` when the history has a bond.
+    /// Kept apart from the history so that pairs out of range touch one byte.
+    flags: Vec<u8>,
     inc_start: Vec<u32>,
     inc: Vec<u32>,
     wpairs: Vec<WallPair>,
@@ -309,6 +316,8 @@ impl World {
             radius: vec![],
             mass: vec![],
             inertia: vec![],
+            inv_mass: vec![],
+            inv_inertia: vec![],
             mat: vec![],
             kinematic: vec![],
             id_of: vec![],
@@ -318,6 +327,7 @@ impl World {
             pairs: vec![],
             hist: vec![],
             out: vec![],
+            flags: vec![],
             inc_start: vec![0],
             inc: vec![],
             wpairs: vec![],
@@ -425,6 +435,8 @@ impl World {
         self.radius.push(p.radius_m);
         self.mass.push(mass);
         self.inertia.push(0.4 * mass * p.radius_m * p.radius_m);
+        self.inv_mass.push(1.0 / mass);
+        self.inv_inertia.push(1.0 / (0.4 * mass * p.radius_m * p.radius_m));
         self.mat.push(p.material as u16);
         self.kinematic.push(p.kinematic);
         self.id_of.push(id as u32);
@@ -594,13 +606,19 @@ impl World {
         let half = 0.5 * dt;
         let g = self.config.gravity_m_s2;
         let mut max_d2: f64 = 0.0;
-        for s in 0..self.pos.len() {
-            if !self.kinematic[s] {
-                self.vel[s] += half * (self.force[s] / self.mass[s] + g);
-                self.omega[s] += (half / self.inertia[s]) * self.torque[s];
+        {
+            let n = self.pos.len();
+            let (pos, vel, omega) = (&mut self.pos[..n], &mut self.vel[..n], &mut self.omega[..n]);
+            let (force, torque, pos_ref) = (&self.force[..n], &self.torque[..n], &self.pos_ref[..n]);
+            let (inv_m, inv_i, kin) = (&self.inv_mass[..n], &self.inv_inertia[..n], &self.kinematic[..n]);
+            for s in 0..n {
+                if !kin[s] {
+                    vel[s] += half * (force[s] * inv_m[s] + g);
+                    omega[s] += (half * inv_i[s]) * torque[s];
+                }
+                pos[s] += dt * vel[s];
+                max_d2 = max_d2.max((pos[s] - pos_ref[s]).norm_squared());
             }
-            self.pos[s] += dt * self.vel[s];
-            max_d2 = max_d2.max((self.pos[s] - self.pos_ref[s]).norm_squared());
         }
         let mut max_wall: f64 = 0.0;
         for w in &mut self.walls {
@@ -621,26 +639,25 @@ impl World {
         self.compute_forces();
         let bound2 = self.config.max_speed_m_s * self.config.max_speed_m_s;
         let mut bad: Option<(u32, &'static str)> = None;
-        for s in 0..self.pos.len() {
-            if !self.kinematic[s] {
-                self.vel[s] += half * (self.force[s] / self.mass[s] + g);
-                self.omega[s] += (half / self.inertia[s]) * self.torque[s];
-            }
-            let v2 = self.vel[s].norm_squared();
-            let ok_finite = v2.is_finite()
-                && self.pos[s].iter().all(|x| x.is_finite())
-                && self.omega[s].iter().all(|x| x.is_finite());
-            if !ok_finite || v2 > bound2 {
-                let id = self.id_of[s];
-                if bad.is_none_or(|(b, _)| id < b) {
-                    bad = Some((
-                        id,
-                        if ok_finite {
-                            "speed above max_speed_m_s"
-                        } else {
-                            "non-finite position, velocity or angular velocity"
-                        },
-                    ));
+        {
+            let n = self.pos.len();
+            let (vel, omega) = (&mut self.vel[..n], &mut self.omega[..n]);
+            let (pos, force, torque) = (&self.pos[..n], &self.force[..n], &self.torque[..n]);
+            let (inv_m, inv_i, kin, id_of) = (&self.inv_mass[..n], &self.inv_inertia[..n], &self.kinematic[..n], &self.id_of[..n]);
+            for s in 0..n {
+                if !kin[s] {
+                    vel[s] += half * (force[s] * inv_m[s] + g);
+                    omega[s] += (half * inv_i[s]) * torque[s];
+                }
+                let v2 = vel[s].norm_squared();
+                // One test catches NaN/inf in any component: a non-finite sum is never <= bound.
+                let sum = v2 + pos[s].x + pos[s].y + pos[s].z + omega[s].x + omega[s].y + omega[s].z;
+                if !(v2 <= bound2 && sum.is_finite()) {
+                    let ok_finite = v2.is_finite() && pos[s].iter().all(|x| x.is_finite()) && omega[s].iter().all(|x| x.is_finite());
+                    let id = id_of[s];
+                    if bad.is_none_or(|(b, _)| id < b) {
+                        bad = Some((id, if ok_finite { "speed above max_speed_m_s" } else { "non-finite position, velocity or angular velocity" }));
+                    }
                 }
             }
         }
@@ -737,6 +754,8 @@ impl World {
         apply(&mut self.radius, perm);
         apply(&mut self.mass, perm);
         apply(&mut self.inertia, perm);
+        apply(&mut self.inv_mass, perm);
+        apply(&mut self.inv_inertia, perm);
         apply(&mut self.mat, perm);
         apply(&mut self.kinematic, perm);
         apply(&mut self.id_of, perm);
@@ -796,6 +815,8 @@ impl World {
         }
         self.out.clear();
         self.out.resize(self.pairs.len(), PairOut::default());
+        self.flags.clear();
+        self.flags.extend(self.hist.iter().map(|h| (if h.bond.is_some() { BONDED } else { 0 }) | if h.active { LIVE } else { 0 }));
         // 5. Per-particle incidence lists (pair index << 1 | side), in pair order.
         self.inc_start.clear();
         self.inc_start.resize(n + 1, 0);
@@ -856,28 +877,38 @@ impl World {
     fn compute_forces(&mut self) {
         let dt = self.dt.unwrap_or(0.0);
         let laws = &self.laws;
+        // Re-sliced to one length so that the optimiser can drop the bounds checks.
+        let np = self.pos.len();
         let (pos, vel, omega, radius, mass, inertia) = (
-            &self.pos,
-            &self.vel,
-            &self.omega,
-            &self.radius,
-            &self.mass,
-            &self.inertia,
+            &self.pos[..np],
+            &self.vel[..np],
+            &self.omega[..np],
+            &self.radius[..np],
+            &self.mass[..np],
+            &self.inertia[..np],
         );
         let id_of = &self.id_of;
-        let pair_kernel = |pr: &PairIdx, h: &mut ContactHistory, o: &mut PairOut| {
+        let reach = self.range_extra;
+        let pair_kernel = |pr: &PairIdx, h: &mut ContactHistory, o: &mut PairOut, flag: &mut u8| {
             let (i, j) = (pr.i as usize, pr.j as usize);
-            let law = &laws[pr.law as usize];
+            if i >= np || j >= np {
+                return;
+            }
             let d = pos[i] - pos[j];
             let dist2 = d.norm_squared();
             let rsum = radius[i] + radius[j];
-            if dist2 >= rsum * rsum && law.gamma == 0.0 && h.bond.is_none() {
-                if h.active {
+            let cut = rsum + reach;
+            if dist2 >= cut * cut && *flag & BONDED == 0 {
+                if *flag & LIVE != 0 {
+                    // Out of range from now on: zero the buffer once, so the reduction can
+                    // sum every incident pair without testing.
                     h.end();
+                    *o = PairOut::default();
+                    *flag = 0;
                 }
-                *o = PairOut::default();
                 return;
             }
+            let law = &laws[pr.law as usize];
             let dist = dist2.sqrt();
             let n = d / dist;
             let delta = rsum - dist;
@@ -895,12 +926,12 @@ impl World {
                 omega_j: omega[j],
                 inertia_i: inertia[i],
                 inertia_j: inertia[j],
-                inertia_roll: {
-                    let (a, b) = (inertia[i] + mi * ri * ri, inertia[j] + mj * rj * rj);
-                    a * b / (a + b)
-                },
+                roll_i: inertia[i] + mi * ri * ri,
+                roll_j: inertia[j] + mj * rj * rj,
             };
-            let cf = contact::evaluate(law, &g, h, dt).unwrap_or_default();
+            let cf = contact::evaluate(law, &g, h, dt);
+            let mut live = cf.is_some();
+            let cf = cf.unwrap_or_default();
             *o = PairOut {
                 force: cf.force,
                 torque_i: cf.torque_i,
@@ -925,11 +956,13 @@ impl World {
                 o.force += b.force_i;
                 o.torque_i += b.torque_i;
                 o.torque_j += b.torque_j;
+                live = true;
                 if b.broken {
                     h.bond = None;
                     h.bond_broken = true;
                 }
             }
+            *flag = if live { LIVE } else { 0 } | if h.bond.is_some() { BONDED } else { 0 };
         };
         let walls = &self.walls;
         let wall_kernel = |wp: &WallPair, h: &mut ContactHistory, o: &mut WallOut| {
@@ -952,7 +985,8 @@ impl World {
                 omega_j: Vec3::zeros(),
                 inertia_i: inertia[s],
                 inertia_j: f64::INFINITY,
-                inertia_roll: inertia[s] + mass[s] * r * r,
+                roll_i: inertia[s] + mass[s] * r * r,
+                roll_j: f64::INFINITY,
             };
             *o = match contact::evaluate(law, &g, h, dt) {
                 Some(cf) => WallOut {
@@ -964,11 +998,12 @@ impl World {
                 None => WallOut::default(),
             };
         };
-        par_zip3(
+        par_zip4(
             self.pool.as_ref(),
             &self.pairs,
             &mut self.hist,
             &mut self.out,
+            &mut self.flags,
             pair_kernel,
         );
         par_zip3(
@@ -1098,6 +1133,11 @@ impl World {
             if let Some(state) = bond::form(params, &kin) {
                 h.bond = Some(state);
                 formed += 1;
+            }
+        }
+        for (f, h) in self.flags.iter_mut().zip(&self.hist) {
+            if h.bond.is_some() {
+                *f |= BONDED;
             }
         }
         self.bonds += formed;
@@ -1302,6 +1342,31 @@ impl World {
     }
     pub fn materials(&self) -> &[Material] {
         &self.materials
+    }
+}
+
+/// As [`par_zip3`] with a fourth slice.
+fn par_zip4<A: Sync, B: Send, C: Send, D: Send>(
+    pool: Option<&rayon::ThreadPool>,
+    a: &[A],
+    b: &mut [B],
+    c: &mut [C],
+    d: &mut [D],
+    f: impl Fn(&A, &mut B, &mut C, &mut D) + Sync,
+) {
+    match pool {
+        None => {
+            for (((x, y), z), u) in a.iter().zip(b.iter_mut()).zip(c.iter_mut()).zip(d.iter_mut()) {
+                f(x, y, z, u);
+            }
+        }
+        Some(pool) => pool.install(|| {
+            a.par_chunks(CHUNK).zip(b.par_chunks_mut(CHUNK)).zip(c.par_chunks_mut(CHUNK)).zip(d.par_chunks_mut(CHUNK)).for_each(|(((xa, yb), zc), ud)| {
+                for (((x, y), z), u) in xa.iter().zip(yb.iter_mut()).zip(zc.iter_mut()).zip(ud.iter_mut()) {
+                    f(x, y, z, u);
+                }
+            })
+        }),
     }
 }
 

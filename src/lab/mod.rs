@@ -12,13 +12,16 @@
 //! | `tensile` | bonded film strip pulled between jaws |
 //! | `mixture_repose` | layered soil–film mixture, then a repose test |
 
+pub mod angle;
 pub mod context;
 pub mod error;
 pub mod film;
 pub mod generate;
 pub mod replicates;
 pub mod scaling;
+pub mod repose;
 pub mod scene;
+pub mod soil;
 pub mod spec;
 pub mod tensile;
 

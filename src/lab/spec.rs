@@ -50,6 +50,7 @@ pub fn validate_spec(spec: &Value) -> Result<ExperimentKind, LabError> {
     match kind {
         ExperimentKind::Scene => super::scene::validate(spec).map(|_| kind),
         ExperimentKind::Tensile => super::tensile::validate(spec).map(|_| kind),
+        ExperimentKind::Repose => super::repose::validate(spec).map(|_| kind),
         other => Err(LabError::invalid("experiment", format!("{} is not available in this build", other.as_str()))),
     }
 }
@@ -59,6 +60,7 @@ pub fn run_experiment(spec: &Value, ctx: &RunContext) -> Result<Value, LabError>
     match ExperimentKind::of_spec(spec)? {
         ExperimentKind::Scene => super::scene::run(spec, ctx),
         ExperimentKind::Tensile => super::tensile::run(spec, ctx),
+        ExperimentKind::Repose => super::repose::run(spec, ctx),
         other => Err(LabError::invalid("experiment", format!("{} is not available in this build", other.as_str()))),
     }
 }
@@ -68,6 +70,7 @@ pub fn plot_svg(kind: ExperimentKind, result: &Value) -> Option<String> {
     match kind {
         ExperimentKind::Scene => super::scene::plot_svg(result),
         ExperimentKind::Tensile => super::tensile::plot_svg(result),
+        ExperimentKind::Repose => super::repose::plot_svg(result),
         _ => None,
     }
 }

@@ -74,6 +74,22 @@ fn initial_slope_matches_lattice_and_scales_with_normal_stiffness() {
         (ka - expected).abs() < 0.01 * expected,
         "slope {ka} N/mm, lattice {expected} N/mm"
     );
+    // physics.md §7.2 cross-check: in quasi-static loading the force through every transverse
+    // section is the same, so the lower jaw's reaction equals the upper jaw's pull.
+    let up: Vec<f64> = serde_json::from_value(a["curve"]["force_n"].clone()).unwrap();
+    let low: Vec<f64> = serde_json::from_value(a["curve"]["lower_force_n"].clone()).unwrap();
+    let f_end = *up.last().unwrap();
+    assert!(f_end > 0.0);
+    let worst = up
+        .iter()
+        .zip(&low)
+        .skip(up.len() / 4)
+        .map(|(u, l)| (u - l).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        worst < 1e-3 * f_end,
+        "upper and lower jaw forces differ by {worst} N (final pull {f_end} N)"
+    );
     let warnings = a["warnings"].as_array().unwrap();
     assert!(
         warnings
@@ -257,4 +273,66 @@ fn result_json_and_plot_contract() {
         ))
         .is_ok()
     );
+}
+
+/// Resolution study (physics.md §6; docs/film.md §6, README "Film and the tensile test"): the
+/// default `configs/tensile.toml` at h = 1 (the paper's r = 0.2 mm: 15 000 particles, 37 100
+/// bonds, ~2·10⁵ steps, tens of minutes of CPU), 2 and 4 with the same seed and the same h = 1
+/// bond parameters (§6 scaling and the section factor applied inside the experiment). Asserts the
+/// issue's target: the default configuration's peak force lies within 3 % of the paper-resolution
+/// result. Heavy, so ignored by default:
+/// `cargo test --release --test film_tensile -- --ignored resolution_study --nocapture`
+/// (`DEMCAL_STUDY_H="1,2,4"` chooses the resolutions; h = 1 must be among them).
+#[test]
+#[ignore]
+fn resolution_study_default_config_within_3_percent_of_paper_resolution() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/tensile.toml");
+    let spec = demcal::cli::run::read_spec(&path).expect("configs/tensile.toml");
+    let default_h = f(&spec, "h");
+    let hs: Vec<f64> = std::env::var("DEMCAL_STUDY_H")
+        .unwrap_or_else(|_| "1,2,4".into())
+        .split(',')
+        .map(|x| {
+            x.trim()
+                .parse()
+                .expect("DEMCAL_STUDY_H: comma-separated numbers")
+        })
+        .collect();
+    assert!(hs.contains(&1.0), "the study needs h = 1 as its reference");
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut rows = Vec::new();
+    for &h in &hs {
+        let mut s = spec.clone();
+        s["h"] = json!(h);
+        let r = run_experiment(&s, &RunContext::new(threads, None, None)).expect("tensile run");
+        println!(
+            "h = {h}: particles {}, bonds {}, steps {}, peak {:.4} N, tensile distance {} mm, wall {:.1} s ({threads} threads), KE/U {:.2e}",
+            r["model"]["particles"],
+            r["model"]["bonds_formed"],
+            r["model"]["steps"],
+            f(&r, "peak_force_n"),
+            r["tensile_distance_mm"],
+            f(&r, "wall_time_s"),
+            f(&r, "kinetic_to_strain_energy_ratio"),
+        );
+        rows.push((h, r));
+    }
+    let reference = rows
+        .iter()
+        .find(|(h, _)| *h == 1.0)
+        .map(|(_, r)| f(r, "peak_force_n"));
+    let reference = reference.expect("h = 1 ran");
+    for (h, r) in &rows {
+        let p = f(r, "peak_force_n");
+        println!(
+            "h = {h}: peak / peak(h = 1) − 1 = {:+.2} %",
+            100.0 * (p / reference - 1.0)
+        );
+        if *h == default_h {
+            assert!(
+                (p / reference - 1.0).abs() < 0.03,
+                "default h = {h}: peak {p} N vs paper resolution {reference} N"
+            );
+        }
+    }
 }

@@ -1,10 +1,13 @@
 //! Repose test on the tiny configuration (configs/repose_tiny.toml): the angle must rise with the
 //! JKR surface energy and with the rolling friction, over three levels each, by more than the
-//! replicate spread (issue #4). Each level runs 3 seeds in parallel. The tiny configuration uses
-//! the lifted-cylinder protocol; the cohesionless case is checked against the literature range.
+//! replicate spread (issue #4). Each level runs 3 seeds in parallel. Surface energy: the tiny
+//! sample poured through a small funnel. Rolling friction and the cohesionless literature check:
+//! the lifted-cylinder protocol on a 150 g sample (see [`rolling_levels`] for why the tiny pile
+//! is too small for that trend). Run: `cargo test --release --test repose_trends`.
 
 use demcal::lab::{RunContext, run_experiment};
 use serde_json::{Value, json};
+use std::sync::OnceLock;
 
 fn tiny() -> Value {
     let text = std::fs::read_to_string(concat!(
@@ -24,11 +27,6 @@ fn tiny_funnel() -> Value {
     spec["method"] = json!("funnel");
     spec["funnel"] = json!({"top_diameter_mm": 80.0, "outlet_diameter_mm": 35.0, "height_mm": 40.0, "outlet_height_mm": 45.0});
     spec
-}
-
-/// Mean and sample sd of the replicate angles for one soil override.
-fn angles(soil: &[(&str, Value)]) -> (f64, f64, Vec<f64>) {
-    angles_of(tiny(), soil)
 }
 
 fn angles_of(mut spec: Value, soil: &[(&str, Value)]) -> (f64, f64, Vec<f64>) {
@@ -78,49 +76,77 @@ fn angle_rises_with_surface_energy() {
     assert_rising("surface energy", &levels, &results);
 }
 
+/// The rolling-friction levels and their replicate angles, computed once and shared by the
+/// rolling-friction trend and the cohesionless literature check (each level is 3 seeds).
+///
+/// The pile is larger than the tiny configuration (150 g instead of 50 g of 5 mm grains, ~870
+/// grains in a 60 mm cylinder: heap ≈ 6 d tall on a ≈ 23 d base instead of 4 d on 15 d). On the
+/// tiny pile the seed-to-seed scatter of the angle (sd 1–2.3°) was as large as the whole rise from
+/// μ_r = 0.05 to 0.4 (the heap is too small for its exclusion zones, physics.md §9.1: base ≥ 20–30 d),
+/// and the old levels 0.02, 0.15, 0.4 sat on the plateau: with μ_s = 0.5 the angle saturates once
+/// rolling is locked (measured on the tiny pile: 19.8°, 23.0°, 23.1°, 25.2°, 25.4° at μ_r = 0, 0.05,
+/// 0.1, 0.2, 0.4), so 0.15 → 0.4 is a small step by physics, not by noise. The levels 0, 0.1, 0.3
+/// span the rising part of the curve.
+fn rolling_levels() -> &'static [(f64, (f64, f64, Vec<f64>))] {
+    static CELL: OnceLock<Vec<(f64, (f64, f64, Vec<f64>))>> = OnceLock::new();
+    CELL.get_or_init(|| {
+        ROLLING_LEVELS
+            .iter()
+            .map(|&m| {
+                let mut spec = tiny();
+                spec["sample_mass_g"] = json!(150.0);
+                spec["cylinder"]["diameter_mm"] = json!(60.0);
+                (
+                    m,
+                    angles_of(
+                        spec,
+                        &[
+                            ("rolling_friction", json!(m)),
+                            ("surface_energy_j_m2", json!(0.0)),
+                            ("static_friction", json!(0.5)),
+                        ],
+                    ),
+                )
+            })
+            .collect()
+    })
+}
+
+const ROLLING_LEVELS: [f64; 3] = [0.0, 0.1, 0.3];
+
 #[test]
 fn angle_rises_with_rolling_friction() {
-    let levels = [0.02, 0.15, 0.4];
-    let results: Vec<_> = levels
-        .iter()
-        .map(|&m| {
-            angles(&[
-                ("rolling_friction", json!(m)),
-                ("surface_energy_j_m2", json!(0.0)),
-            ])
-        })
-        .collect();
+    let levels = rolling_levels();
     eprintln!(
-        "rolling friction {levels:?} → {:?}",
-        results.iter().map(|r| (r.0, r.1)).collect::<Vec<_>>()
+        "rolling friction {ROLLING_LEVELS:?} → {:?}",
+        levels
+            .iter()
+            .map(|(_, r)| (r.0, r.1, r.2.clone()))
+            .collect::<Vec<_>>()
     );
-    assert_rising("rolling friction", &levels, &results);
+    let results: Vec<_> = levels.iter().map(|(_, r)| r.clone()).collect();
+    assert_rising("rolling friction", &ROLLING_LEVELS, &results);
 }
 
 /// A cohesionless pile of spheres with glass-bead-like friction (sliding 0.5, Type C rolling 0.1)
 /// must stand at an angle within the range measured for glass beads, about 20–30° (Al-Hashemi &
 /// Al-Amoudi 2018, "A review on the angle of repose of granular materials", Powder Technology 330,
 /// 397–417 — the review the Korla paper cites for its repose test); the bounds are widened by 2°
-/// for the tiny heap's scatter. Rolling friction 0 must stand clearly lower: spheres without
+/// for the small heap's scatter. Rolling friction 0 must stand clearly lower: spheres without
 /// rolling resistance flatten (physics.md §2, Wensrich & Katterfeld 2012).
 #[test]
 fn cohesionless_pile_stands_in_the_literature_range() {
-    let (m, s, a) = angles(&[
-        ("surface_energy_j_m2", json!(0.0)),
-        ("rolling_friction", json!(0.1)),
-        ("static_friction", json!(0.5)),
-    ]);
-    eprintln!("cohesionless μs 0.5 μr 0.1 → {m:.2}° ± {s:.2}° {a:?}");
+    let levels = rolling_levels();
+    let (_, (m0, s0, a0)) = &levels[0];
+    let (mu, (m, s, a)) = &levels[1];
+    assert_eq!(*mu, 0.1);
+    eprintln!(
+        "cohesionless μs 0.5 μr 0.1 → {m:.2}° ± {s:.2}° {a:?}; μr 0 → {m0:.2}° ± {s0:.2}° {a0:?}"
+    );
     assert!(
-        (18.0..=32.0).contains(&m),
+        (18.0..=32.0).contains(m),
         "cohesionless angle {m:.2}° outside 18–32° ({a:?})"
     );
-    let (m0, s0, a0) = angles(&[
-        ("surface_energy_j_m2", json!(0.0)),
-        ("rolling_friction", json!(0.0)),
-        ("static_friction", json!(0.5)),
-    ]);
-    eprintln!("cohesionless μs 0.5 μr 0 → {m0:.2}° ± {s0:.2}° {a0:?}");
     assert!(
         m - m0 > s + s0,
         "rolling friction 0.1 ({m:.2}°) should stand above 0 ({m0:.2}°)"

@@ -148,13 +148,13 @@ impl WallContact {
         }
     }
 
-    fn validate(&self, field: &str) -> Result<(), LabError> {
+    pub(crate) fn validate(&self, field: &str) -> Result<(), LabError> {
         self.material().validate(field)?;
         self.interaction(1.0).validate(field)?;
         Ok(())
     }
 
-    fn material(&self) -> Material {
+    pub(crate) fn material(&self) -> Material {
         Material {
             density_kg_m3: self.density_kg_m3,
             shear_modulus_pa: self.shear_modulus_pa,
@@ -163,7 +163,7 @@ impl WallContact {
     }
 
     /// Interaction with soil particles `h` times the reference size (γ × h, physics.md §6).
-    fn interaction(&self, scaling_factor: f64) -> Interaction {
+    pub(crate) fn interaction(&self, scaling_factor: f64) -> Interaction {
         Interaction {
             restitution: self.restitution,
             static_friction: self.static_friction,
@@ -612,19 +612,19 @@ fn column_height_m(cfg: &ReposeConfig, n: usize, radius_m: f64, packing: f64) ->
 }
 
 /// Measurements of the state used by the rest criterion.
-struct Watch {
-    ke_threshold_j: f64,
-    height_tol_m: f64,
-    below_z_m: f64,
-    calm_since: Option<f64>,
-    height_at_calm: f64,
+pub(crate) struct Watch {
+    pub(crate) ke_threshold_j: f64,
+    pub(crate) height_tol_m: f64,
+    pub(crate) below_z_m: f64,
+    pub(crate) calm_since: Option<f64>,
+    pub(crate) height_at_calm: f64,
 }
 
 impl Watch {
     /// Translational kinetic energy per particle (J). Rotation is left out on purpose: the contact
     /// model has no twisting resistance, so a grain spinning about its contact normal on the plate
     /// keeps spinning for ever without moving — a heap at rest would never be recognised.
-    fn translational_ke_per_particle(world: &World) -> f64 {
+    pub(crate) fn translational_ke_per_particle(world: &World) -> f64 {
         let v = world.velocities();
         let m = world.masses();
         let ke: f64 = v
@@ -635,7 +635,7 @@ impl Watch {
         ke / v.len().max(1) as f64
     }
 
-    fn heap_height(world: &World, below_z_m: f64) -> f64 {
+    pub(crate) fn heap_height(world: &World, below_z_m: f64) -> f64 {
         let pos = world.positions();
         let rad = world.radii();
         pos.iter()
@@ -646,7 +646,7 @@ impl Watch {
     }
 
     /// Update with the current state; true once the criterion has held for `hold_s`.
-    fn at_rest(&mut self, world: &World, hold_s: f64) -> bool {
+    pub(crate) fn at_rest(&mut self, world: &World, hold_s: f64) -> bool {
         let calm = Self::translational_ke_per_particle(world) < self.ke_threshold_j;
         let t = world.time_s();
         if !calm {
@@ -675,7 +675,7 @@ impl Watch {
 
 /// Advance in chunks of `check_every_s` until `done(world)` or `max_s` has passed; reports
 /// progress mapped into `[p0, p1]` and honours cancellation. Returns whether `done` fired.
-fn run_until(
+pub(crate) fn run_until(
     world: &mut World,
     max_s: f64,
     check_every_s: f64,

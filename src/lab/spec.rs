@@ -51,7 +51,7 @@ pub fn validate_spec(spec: &Value) -> Result<ExperimentKind, LabError> {
         ExperimentKind::Scene => super::scene::validate(spec).map(|_| kind),
         ExperimentKind::Tensile => super::tensile::validate(spec).map(|_| kind),
         ExperimentKind::Repose => super::repose::validate(spec).map(|_| kind),
-        other => Err(LabError::invalid("experiment", format!("{} is not available in this build", other.as_str()))),
+        ExperimentKind::MixtureRepose => super::mixture::validate(spec).map(|_| kind),
     }
 }
 
@@ -61,7 +61,7 @@ pub fn run_experiment(spec: &Value, ctx: &RunContext) -> Result<Value, LabError>
         ExperimentKind::Scene => super::scene::run(spec, ctx),
         ExperimentKind::Tensile => super::tensile::run(spec, ctx),
         ExperimentKind::Repose => super::repose::run(spec, ctx),
-        other => Err(LabError::invalid("experiment", format!("{} is not available in this build", other.as_str()))),
+        ExperimentKind::MixtureRepose => super::mixture::run(spec, ctx),
     }
 }
 
@@ -71,6 +71,6 @@ pub fn plot_svg(kind: ExperimentKind, result: &Value) -> Option<String> {
         ExperimentKind::Scene => super::scene::plot_svg(result),
         ExperimentKind::Tensile => super::tensile::plot_svg(result),
         ExperimentKind::Repose => super::repose::plot_svg(result),
-        _ => None,
+        ExperimentKind::MixtureRepose => super::mixture::plot_svg(result),
     }
 }

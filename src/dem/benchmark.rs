@@ -52,6 +52,10 @@ pub struct BenchReport {
     pub time_step_s: f64,
     pub wall_s: f64,
     pub particle_steps_per_s: f64,
+    /// CPU time of the whole process (all threads) during the timed phase, from
+    /// `/proc/self/stat` (10 ms resolution; `null` where unavailable). On a shared machine
+    /// `N × steps / cpu_s` of a serial run is less sensitive to other load than the wall figure.
+    pub cpu_s: Option<f64>,
     /// Particle–particle contacts per particle at the end, counted on both sides (LIGGGHTS
     /// `compute contact/atom` mean).
     pub contacts_per_particle: f64,
@@ -101,13 +105,20 @@ pub fn read_packing(bytes: &[u8], gz: bool) -> Result<Vec<(Vec3, f64)>, DemError
 /// The box side the README pairs with a packing: its x–y extent rounded to whole centimetres
 /// (0.08 m for 10k, 0.18 m for 50k; settled spheres overlap the walls slightly).
 pub fn box_side_for(packing: &[(Vec3, f64)]) -> f64 {
-    let extent = packing.iter().map(|(c, r)| (c.x + r).max(c.y + r)).fold(0.0, f64::max);
+    let extent = packing
+        .iter()
+        .map(|(c, r)| (c.x + r).max(c.y + r))
+        .fold(0.0, f64::max);
     (extent / 0.01).round() * 0.01
 }
 
 /// Build the scenario's world (not yet stepped).
 pub fn build(config: &BenchConfig) -> Result<World, DemError> {
-    let material = Material { density_kg_m3: 2600.0, shear_modulus_pa: 1e7, poisson: 0.3 };
+    let material = Material {
+        density_kg_m3: 2600.0,
+        shear_modulus_pa: 1e7,
+        poisson: 0.3,
+    };
     let base = Interaction {
         restitution: 0.4,
         static_friction: 0.5,
@@ -117,7 +128,10 @@ pub fn build(config: &BenchConfig) -> Result<World, DemError> {
     };
     let bed = match config.variant {
         Variant::Hm => base.clone(),
-        Variant::Jkr => Interaction { surface_energy_j_m2: 0.5, ..base.clone() },
+        Variant::Jkr => Interaction {
+            surface_energy_j_m2: 0.5,
+            ..base.clone()
+        },
     };
     // Material 0: particles; material 1: walls (same properties, never cohesive).
     let mut table = InteractionTable::new(2);
@@ -143,7 +157,10 @@ pub fn build(config: &BenchConfig) -> Result<World, DemError> {
         ([0.0, l, 0.0], [0.0, -1.0, 0.0]),
     ] {
         world.add_wall(Wall {
-            shape: WallShape::Plane { point_m: p, normal: n },
+            shape: WallShape::Plane {
+                point_m: p,
+                normal: n,
+            },
             material: 1,
             velocity_m_s: Vec3::zeros(),
         })?;
@@ -162,11 +179,13 @@ pub fn run(config: &BenchConfig) -> Result<BenchReport, DemError> {
         world.step()?;
     }
     let rebuilds0 = world.rebuild_count();
+    let cpu0 = process_cpu_s();
     let started = Instant::now();
     for _ in 0..config.timed_steps {
         world.step()?;
     }
     let wall_s = started.elapsed().as_secs_f64();
+    let cpu_s = process_cpu_s().zip(cpu0).map(|(b, a)| b - a);
     let n = world.particle_count();
     Ok(BenchReport {
         variant: config.variant,
@@ -177,9 +196,21 @@ pub fn run(config: &BenchConfig) -> Result<BenchReport, DemError> {
         time_step_s: world.time_step_s().unwrap_or(0.0),
         wall_s,
         particle_steps_per_s: n as f64 * config.timed_steps as f64 / wall_s,
+        cpu_s,
         contacts_per_particle: 2.0 * world.pair_contact_count() as f64 / n as f64,
         wall_contacts: world.wall_contact_count(),
         rebuilds_timed: world.rebuild_count() - rebuilds0,
         engine_version: crate::provenance::ENGINE_VERSION.to_string(),
     })
+}
+
+/// User + system CPU time of this process (s), from fields 14–15 of `/proc/self/stat` in clock
+/// ticks (100 per second on Linux).
+fn process_cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // The command name (field 2) is parenthesised and may hold spaces: split after it.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
 }

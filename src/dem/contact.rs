@@ -87,7 +87,9 @@ pub struct ContactHistory {
     pub jkr_x: f64,
     /// The contact is live (δ > 0, or within the JKR range).
     pub active: bool,
-    pub bond: Option<super::bond::BondState>,
+    /// Boxed so that the history of an ordinary contact stays small (one cache line plus a
+    /// pointer): bonds are rare, contacts are the hot loop.
+    pub bond: Option<Box<super::bond::BondState>>,
     /// Set by the pair kernel when the bond broke this step; collected serially.
     pub bond_broken: bool,
 }
@@ -129,7 +131,11 @@ impl Geometry {
     /// `I_r = [1/(I_i + m_iR_i²) + 1/(I_j + m_jR_j²)]⁻¹` (§2.2); `I_i + m_iR_i²` for a wall.
     #[inline]
     fn inertia_roll(&self) -> f64 {
-        if self.roll_j.is_infinite() { self.roll_i } else { self.roll_i * self.roll_j / (self.roll_i + self.roll_j) }
+        if self.roll_j.is_infinite() {
+            self.roll_i
+        } else {
+            self.roll_i * self.roll_j / (self.roll_i + self.roll_j)
+        }
     }
 }
 
@@ -153,7 +159,7 @@ pub fn evaluate(
 ) -> Option<ContactForce> {
     let delta = g.delta;
     // Normal elastic part (§1.2 Hertz or §3.1 JKR V1) and the JKR contact radius.
-    let (f_e, jkr_a) = if law.gamma > 0.0 {
+    let (f_e, jkr_a, hertz_srd) = if law.gamma > 0.0 {
         if delta < 0.0 && delta < jkr::cutoff_overlap(law.gamma, law.e_star, g.r_star) {
             h.end();
             return None;
@@ -162,16 +168,19 @@ pub fn evaluate(
         h.jkr_x = x;
         let a = x * x;
         // F_JKR = 4E*a³/(3R*) − 4√(πγE*) a^{3/2}, with a^{3/2} = x³.
-        (4.0 * law.e_star * a * a * a / (3.0 * g.r_star) - law.jkr_attract * a * x, a)
+        (
+            4.0 * law.e_star * a * a * a / (3.0 * g.r_star) - law.jkr_attract * a * x,
+            a,
+            0.0,
+        )
     } else {
         if delta <= 0.0 {
             h.end();
             return None;
         }
-        (
-            4.0 / 3.0 * law.e_star * g.r_star.sqrt() * delta * delta.sqrt(),
-            0.0,
-        )
+        // F = 4/3 E* √R* δ^{3/2} = (2/3)·S_n·δ with S_n = 2E*√(R*δ): one root, shared below.
+        let srd = (g.r_star * delta).sqrt();
+        (2.0 / 3.0 * (2.0 * law.e_star * srd) * delta, 0.0, srd)
     };
     h.active = true;
     if delta <= 0.0 {
@@ -187,7 +196,11 @@ pub fn evaluate(
     let v_c = g.v_rel - (g.l_i * g.omega_i + g.l_j * g.omega_j).cross(&n);
     let v_n = v_c.dot(&n);
     let v_t = v_c - v_n * n;
-    let sqrt_rd = (g.r_star * delta).sqrt();
+    let sqrt_rd = if law.gamma > 0.0 {
+        (g.r_star * delta).sqrt()
+    } else {
+        hertz_srd
+    };
 
     let s_n = 2.0 * law.e_star * sqrt_rd;
     let gamma_n = law.damping * (s_n * g.m_star).sqrt();
@@ -305,13 +318,19 @@ fn rolling(
 }
 
 /// `−M ω̂`, with |M| reduced so that `|M| dt ≤ I |ω|` (§2.1 moment limiter).
+///
+/// Written without a root in the limited case: `|M| ≥ I|ω|/dt ⇔ M² ≥ (I/dt)²|ω|²`, and then the
+/// couple is `−(I/dt) ω`.
 #[inline]
 fn cdt_couple(magnitude: f64, omega: Vec3, inertia: f64, inv_dt: f64) -> Vec3 {
     let w2 = omega.norm_squared();
     if w2 == 0.0 {
         return Vec3::zeros();
     }
-    let w = w2.sqrt();
-    let m = magnitude.min(inertia * w * inv_dt);
-    -(m / w) * omega
+    let i_dt = inertia * inv_dt;
+    if magnitude * magnitude >= i_dt * i_dt * w2 {
+        -i_dt * omega
+    } else {
+        -(magnitude / w2.sqrt()) * omega
+    }
 }

@@ -160,9 +160,30 @@ struct WallSlot {
     moved_m: f64,
 }
 
-const CHUNK: usize = 512;
+/// Particles per parallel chunk in the integrator.
+const CHUNK: usize = 1024;
+/// Pair flags: `LIVE` when the pair contributed a force this step, `BONDED` when its history
+/// holds a bond, `DIRECT_I`/`DIRECT_J` when that end is summed directly by the thread that
+/// evaluates the pair (fixed at each rebuild; see [`World::partition`]).
 const LIVE: u8 = 1;
 const BONDED: u8 = 2;
+const DIRECT_I: u8 = 4;
+const DIRECT_J: u8 = 8;
+
+/// One thread's share of a force evaluation: a slot range of the particles (`lo..lo+len`) and
+/// the pair and wall-pair ranges it evaluates.
+struct Task<'a> {
+    lo: usize,
+    force: &'a mut [Vec3],
+    torque: &'a mut [Vec3],
+    pairs: &'a [PairIdx],
+    hist: &'a mut [ContactHistory],
+    flags: &'a mut [u8],
+    out: &'a mut [PairOut],
+    wpairs: &'a [WallPair],
+    whist: &'a mut [ContactHistory],
+    wout: &'a mut [WallOut],
+}
 
 /// The DEM world. See the module header for its invariants and [`crate::dem`] for an example.
 pub struct World {
@@ -195,11 +216,19 @@ pub struct World {
     pairs: Vec<PairIdx>,
     hist: Vec<ContactHistory>,
     out: Vec<PairOut>,
-    /// Per pair: `LIVE` when `out` holds this step's force, `BONDED` when the history has a bond.
-    /// Kept apart from the history so that pairs out of range touch one byte.
+    /// Per pair: the `LIVE`/`BONDED`/`DIRECT_*` bits. Kept apart from the history so that
+    /// pairs out of range touch one byte.
     flags: Vec<u8>,
-    inc_start: Vec<u32>,
-    inc: Vec<u32>,
+    /// Thread partition (fixed at each rebuild): thread t owns slots `bounds[t]..bounds[t+1]`
+    /// and evaluates pairs `pbounds[t]..pbounds[t+1]`.
+    bounds: Vec<usize>,
+    pbounds: Vec<usize>,
+    /// Slots whose contributions are summed by the boundary reduction (`bnd`), with their
+    /// incident pairs (pair index << 1 | side, in pair order) in `binc[binc_start[b]..]`.
+    boundary: Vec<bool>,
+    bnd: Vec<u32>,
+    binc_start: Vec<u32>,
+    binc: Vec<u32>,
     wpairs: Vec<WallPair>,
     whist: Vec<ContactHistory>,
     wout: Vec<WallOut>,
@@ -328,8 +357,12 @@ impl World {
             hist: vec![],
             out: vec![],
             flags: vec![],
-            inc_start: vec![0],
-            inc: vec![],
+            bounds: vec![0, 0],
+            pbounds: vec![0, 0],
+            boundary: vec![],
+            bnd: vec![],
+            binc_start: vec![0],
+            binc: vec![],
             wpairs: vec![],
             whist: vec![],
             wout: vec![],
@@ -436,7 +469,8 @@ impl World {
         self.mass.push(mass);
         self.inertia.push(0.4 * mass * p.radius_m * p.radius_m);
         self.inv_mass.push(1.0 / mass);
-        self.inv_inertia.push(1.0 / (0.4 * mass * p.radius_m * p.radius_m));
+        self.inv_inertia
+            .push(1.0 / (0.4 * mass * p.radius_m * p.radius_m));
         self.mat.push(p.material as u16);
         self.kinematic.push(p.kinematic);
         self.id_of.push(id as u32);
@@ -605,21 +639,49 @@ impl World {
         let dt = self.dt.unwrap_or(0.0);
         let half = 0.5 * dt;
         let g = self.config.gravity_m_s2;
-        let mut max_d2: f64 = 0.0;
-        {
+        // First kick and drift, per particle (chunked across threads; each particle's arithmetic
+        // is the same whatever the chunking, and max is exact, so results do not depend on it).
+        let max_d2 = {
             let n = self.pos.len();
+            let (force, torque, pos_ref) =
+                (&self.force[..n], &self.torque[..n], &self.pos_ref[..n]);
+            let (inv_m, inv_i, kin) = (
+                &self.inv_mass[..n],
+                &self.inv_inertia[..n],
+                &self.kinematic[..n],
+            );
+            let kick_drift =
+                |lo: usize, pos: &mut [Vec3], vel: &mut [Vec3], omega: &mut [Vec3]| -> f64 {
+                    let mut max_d2: f64 = 0.0;
+                    for (k, ((p, v), w)) in pos
+                        .iter_mut()
+                        .zip(vel.iter_mut())
+                        .zip(omega.iter_mut())
+                        .enumerate()
+                    {
+                        let s = lo + k;
+                        if !kin[s] {
+                            *v += half * (force[s] * inv_m[s] + g);
+                            *w += (half * inv_i[s]) * torque[s];
+                        }
+                        *p += dt * *v;
+                        max_d2 = max_d2.max((*p - pos_ref[s]).norm_squared());
+                    }
+                    max_d2
+                };
             let (pos, vel, omega) = (&mut self.pos[..n], &mut self.vel[..n], &mut self.omega[..n]);
-            let (force, torque, pos_ref) = (&self.force[..n], &self.torque[..n], &self.pos_ref[..n]);
-            let (inv_m, inv_i, kin) = (&self.inv_mass[..n], &self.inv_inertia[..n], &self.kinematic[..n]);
-            for s in 0..n {
-                if !kin[s] {
-                    vel[s] += half * (force[s] * inv_m[s] + g);
-                    omega[s] += (half * inv_i[s]) * torque[s];
-                }
-                pos[s] += dt * vel[s];
-                max_d2 = max_d2.max((pos[s] - pos_ref[s]).norm_squared());
+            match self.pool.as_ref() {
+                None => kick_drift(0, pos, vel, omega),
+                Some(pool) => pool.install(|| {
+                    pos.par_chunks_mut(CHUNK)
+                        .zip(vel.par_chunks_mut(CHUNK))
+                        .zip(omega.par_chunks_mut(CHUNK))
+                        .enumerate()
+                        .map(|(c, ((p, v), w))| kick_drift(c * CHUNK, p, v, w))
+                        .reduce(|| 0.0, f64::max)
+                }),
             }
-        }
+        };
         let mut max_wall: f64 = 0.0;
         for w in &mut self.walls {
             if w.active {
@@ -638,29 +700,65 @@ impl World {
         }
         self.compute_forces();
         let bound2 = self.config.max_speed_m_s * self.config.max_speed_m_s;
-        let mut bad: Option<(u32, &'static str)> = None;
-        {
+        // Second kick and the divergence guard; the reported particle is the lowest id at fault.
+        let bad: Option<(u32, &'static str)> = {
             let n = self.pos.len();
-            let (vel, omega) = (&mut self.vel[..n], &mut self.omega[..n]);
             let (pos, force, torque) = (&self.pos[..n], &self.force[..n], &self.torque[..n]);
-            let (inv_m, inv_i, kin, id_of) = (&self.inv_mass[..n], &self.inv_inertia[..n], &self.kinematic[..n], &self.id_of[..n]);
-            for s in 0..n {
-                if !kin[s] {
-                    vel[s] += half * (force[s] * inv_m[s] + g);
-                    omega[s] += (half * inv_i[s]) * torque[s];
-                }
-                let v2 = vel[s].norm_squared();
-                // One test catches NaN/inf in any component: a non-finite sum is never <= bound.
-                let sum = v2 + pos[s].x + pos[s].y + pos[s].z + omega[s].x + omega[s].y + omega[s].z;
-                if !(v2 <= bound2 && sum.is_finite()) {
-                    let ok_finite = v2.is_finite() && pos[s].iter().all(|x| x.is_finite()) && omega[s].iter().all(|x| x.is_finite());
-                    let id = id_of[s];
-                    if bad.is_none_or(|(b, _)| id < b) {
-                        bad = Some((id, if ok_finite { "speed above max_speed_m_s" } else { "non-finite position, velocity or angular velocity" }));
+            let (inv_m, inv_i, kin, id_of) = (
+                &self.inv_mass[..n],
+                &self.inv_inertia[..n],
+                &self.kinematic[..n],
+                &self.id_of[..n],
+            );
+            let kick =
+                |lo: usize, vel: &mut [Vec3], omega: &mut [Vec3]| -> Option<(u32, &'static str)> {
+                    let mut bad: Option<(u32, &'static str)> = None;
+                    for (k, (v, w)) in vel.iter_mut().zip(omega.iter_mut()).enumerate() {
+                        let s = lo + k;
+                        if !kin[s] {
+                            *v += half * (force[s] * inv_m[s] + g);
+                            *w += (half * inv_i[s]) * torque[s];
+                        }
+                        let v2 = v.norm_squared();
+                        // One test catches NaN/inf in any component: a non-finite sum is never <= bound.
+                        let sum = v2 + pos[s].x + pos[s].y + pos[s].z + w.x + w.y + w.z;
+                        if !(v2 <= bound2 && sum.is_finite()) {
+                            let ok_finite = v2.is_finite()
+                                && pos[s].iter().all(|x| x.is_finite())
+                                && w.iter().all(|x| x.is_finite());
+                            let id = id_of[s];
+                            if bad.is_none_or(|(b, _)| id < b) {
+                                bad = Some((
+                                    id,
+                                    if ok_finite {
+                                        "speed above max_speed_m_s"
+                                    } else {
+                                        "non-finite position, velocity or angular velocity"
+                                    },
+                                ));
+                            }
+                        }
                     }
-                }
+                    bad
+                };
+            let first =
+                |a: Option<(u32, &'static str)>, b: Option<(u32, &'static str)>| match (a, b) {
+                    (Some(x), Some(y)) => Some(if y.0 < x.0 { y } else { x }),
+                    (x, None) => x,
+                    (None, y) => y,
+                };
+            let (vel, omega) = (&mut self.vel[..n], &mut self.omega[..n]);
+            match self.pool.as_ref() {
+                None => kick(0, vel, omega),
+                Some(pool) => pool.install(|| {
+                    vel.par_chunks_mut(CHUNK)
+                        .zip(omega.par_chunks_mut(CHUNK))
+                        .enumerate()
+                        .map(|(c, (v, w))| kick(c * CHUNK, v, w))
+                        .reduce(|| None, first)
+                }),
             }
-        }
+        };
         self.steps += 1;
         self.time_s = self.steps as f64 * dt;
         if let Some((id, why)) = bad {
@@ -795,6 +893,7 @@ impl World {
             let key = (self.id_of[pr.i as usize], self.id_of[pr.j as usize]);
             self.hist.push(self.carry.remove(&key).unwrap_or_default());
         }
+        let ngen = self.pairs.len();
         // 4. Bonded pairs out of reach are kept, in a fixed order.
         let mut left: Vec<((u32, u32), ContactHistory)> = self
             .carry
@@ -816,27 +915,9 @@ impl World {
         self.out.clear();
         self.out.resize(self.pairs.len(), PairOut::default());
         self.flags.clear();
-        self.flags.extend(self.hist.iter().map(|h| (if h.bond.is_some() { BONDED } else { 0 }) | if h.active { LIVE } else { 0 }));
-        // 5. Per-particle incidence lists (pair index << 1 | side), in pair order.
-        self.inc_start.clear();
-        self.inc_start.resize(n + 1, 0);
-        for pr in &self.pairs {
-            self.inc_start[pr.i as usize + 1] += 1;
-            self.inc_start[pr.j as usize + 1] += 1;
-        }
-        for s in 0..n {
-            self.inc_start[s + 1] += self.inc_start[s];
-        }
-        self.inc.clear();
-        self.inc.resize(2 * self.pairs.len(), 0);
-        let mut next: Vec<u32> = self.inc_start[..n].to_vec();
-        for (k, pr) in self.pairs.iter().enumerate() {
-            for (s, side) in [(pr.i, 0u32), (pr.j, 1u32)] {
-                let slot = &mut next[s as usize];
-                self.inc[*slot as usize] = ((k as u32) << 1) | side;
-                *slot += 1;
-            }
-        }
+        self.flags.extend(self.hist.iter().map(|h| {
+            (if h.bond.is_some() { BONDED } else { 0 }) | if h.active { LIVE } else { 0 }
+        }));
         // 6. Wall pairs, grouped by particle.
         self.wpairs.clear();
         self.whist.clear();
@@ -868,7 +949,109 @@ impl World {
         for w in &mut self.walls {
             w.moved_m = 0.0;
         }
+        self.partition(ngen);
         self.needs_rebuild = false;
+    }
+
+    /// Split the work among the threads (physics-neutral, depends only on the thread count).
+    /// Pairs `0..ngen` are in generation order, sorted by their lower slot; thread t owns the
+    /// slots `bounds[t]..bounds[t+1]` (chosen to balance pairs + wall pairs + particles) and
+    /// evaluates the pairs whose lower slot it owns (the carried bonded pairs after `ngen` go to
+    /// the last thread). A particle touched by a pair evaluated by another thread is a boundary
+    /// particle: all its contributions are buffered and summed afterwards in pair order, then
+    /// its walls, which is exactly the order in which a serial pass sums every other particle.
+    /// So the result is the same for every thread count.
+    fn partition(&mut self, ngen: usize) {
+        let n = self.pos.len();
+        let nt = self.config.threads.max(1).min(n.max(1));
+        let mut work = vec![1u64; n];
+        for pr in &self.pairs[..ngen] {
+            work[pr.i.min(pr.j) as usize] += 2;
+        }
+        for (s, w) in work.iter_mut().enumerate() {
+            *w += 2 * (self.wstart[s + 1] - self.wstart[s]) as u64;
+        }
+        let total: u64 = work.iter().sum();
+        self.bounds.clear();
+        self.bounds.push(0);
+        let mut acc = 0u64;
+        let mut t = 1;
+        for (s, &w) in work.iter().enumerate() {
+            while t < nt && acc * nt as u64 >= t as u64 * total {
+                self.bounds.push(s);
+                t += 1;
+            }
+            acc += w;
+        }
+        while self.bounds.len() < nt {
+            self.bounds.push(n);
+        }
+        self.bounds.push(n);
+        let bounds = &self.bounds;
+        let owner = |s: u32| -> usize { bounds.partition_point(|&b| b <= s as usize) - 1 };
+        self.pbounds.clear();
+        for t in 0..nt {
+            let b = self.bounds[t];
+            self.pbounds
+                .push(self.pairs[..ngen].partition_point(|pr| (pr.i.min(pr.j) as usize) < b));
+        }
+        self.pbounds.push(self.pairs.len());
+        // Which thread evaluates pair k; mark the ends it does not own.
+        self.boundary.clear();
+        self.boundary.resize(n, false);
+        for t in 0..nt {
+            for pr in &self.pairs[self.pbounds[t]..self.pbounds[t + 1]] {
+                for s in [pr.i, pr.j] {
+                    if owner(s) != t {
+                        self.boundary[s as usize] = true;
+                    }
+                }
+            }
+        }
+        for (k, pr) in self.pairs.iter().enumerate() {
+            let mut f = self.flags[k] & !(DIRECT_I | DIRECT_J);
+            if !self.boundary[pr.i as usize] {
+                f |= DIRECT_I;
+            }
+            if !self.boundary[pr.j as usize] {
+                f |= DIRECT_J;
+            }
+            self.flags[k] = f;
+        }
+        // Incidence lists of the boundary particles, in pair order.
+        self.bnd.clear();
+        let mut index = vec![u32::MAX; n];
+        for (s, &b) in self.boundary.iter().enumerate() {
+            if b {
+                index[s] = self.bnd.len() as u32;
+                self.bnd.push(s as u32);
+            }
+        }
+        self.binc_start.clear();
+        self.binc_start.resize(self.bnd.len() + 1, 0);
+        for pr in &self.pairs {
+            for s in [pr.i, pr.j] {
+                if self.boundary[s as usize] {
+                    self.binc_start[index[s as usize] as usize + 1] += 1;
+                }
+            }
+        }
+        for b in 0..self.bnd.len() {
+            self.binc_start[b + 1] += self.binc_start[b];
+        }
+        self.binc.clear();
+        self.binc
+            .resize(self.binc_start[self.bnd.len()] as usize, 0);
+        let mut next: Vec<u32> = self.binc_start[..self.bnd.len()].to_vec();
+        for (k, pr) in self.pairs.iter().enumerate() {
+            for (s, side) in [(pr.i, 0u32), (pr.j, 1u32)] {
+                if self.boundary[s as usize] {
+                    let slot = &mut next[index[s as usize] as usize];
+                    self.binc[*slot as usize] = ((k as u32) << 1) | side;
+                    *slot += 1;
+                }
+            }
+        }
     }
 
     // ----------------------------------------------------------------------------------------
@@ -889,83 +1072,86 @@ impl World {
         );
         let id_of = &self.id_of;
         let reach = self.range_extra;
-        let pair_kernel = |pr: &PairIdx, h: &mut ContactHistory, o: &mut PairOut, flag: &mut u8| {
-            let (i, j) = (pr.i as usize, pr.j as usize);
-            if i >= np || j >= np {
-                return;
-            }
-            let d = pos[i] - pos[j];
-            let dist2 = d.norm_squared();
-            let rsum = radius[i] + radius[j];
-            let cut = rsum + reach;
-            if dist2 >= cut * cut && *flag & BONDED == 0 {
-                if *flag & LIVE != 0 {
-                    // Out of range from now on: zero the buffer once, so the reduction can
-                    // sum every incident pair without testing.
-                    h.end();
-                    *o = PairOut::default();
-                    *flag = 0;
+        // One pair: its force and torques, or `None` when it contributes nothing this step.
+        let pair_kernel =
+            |pr: &PairIdx, h: &mut ContactHistory, flag: &mut u8| -> Option<PairOut> {
+                let (i, j) = (pr.i as usize, pr.j as usize);
+                if i >= np || j >= np {
+                    return None;
                 }
-                return;
-            }
-            let law = &laws[pr.law as usize];
-            let dist = dist2.sqrt();
-            let n = d / dist;
-            let delta = rsum - dist;
-            let (mi, mj) = (mass[i], mass[j]);
-            let (ri, rj) = (radius[i], radius[j]);
-            let g = Geometry {
-                n,
-                delta,
-                r_star: ri * rj / rsum,
-                m_star: mi * mj / (mi + mj),
-                l_i: ri - 0.5 * delta,
-                l_j: rj - 0.5 * delta,
-                v_rel: vel[i] - vel[j],
-                omega_i: omega[i],
-                omega_j: omega[j],
-                inertia_i: inertia[i],
-                inertia_j: inertia[j],
-                roll_i: inertia[i] + mi * ri * ri,
-                roll_j: inertia[j] + mj * rj * rj,
-            };
-            let cf = contact::evaluate(law, &g, h, dt);
-            let mut live = cf.is_some();
-            let cf = cf.unwrap_or_default();
-            *o = PairOut {
-                force: cf.force,
-                torque_i: cf.torque_i,
-                torque_j: cf.torque_j,
-            };
-            if let (Some(state), Some(params)) = (h.bond.as_mut(), law.bond.as_ref()) {
-                let kin = PairKinematics {
-                    normal: n,
-                    distance_m: dist,
-                    radius_i_m: ri,
-                    radius_j_m: rj,
-                    velocity_i_m_s: vel[i],
-                    velocity_j_m_s: vel[j],
-                    angular_velocity_i_rad_s: omega[i],
-                    angular_velocity_j_rad_s: omega[j],
-                    mass_i_kg: mi,
-                    mass_j_kg: mj,
-                    id_i: id_of[i] as usize,
-                    id_j: id_of[j] as usize,
+                let d = pos[i] - pos[j];
+                let dist2 = d.norm_squared();
+                let (ri, rj) = (radius[i], radius[j]);
+                let rsum = ri + rj;
+                let cut = rsum + reach;
+                if dist2 >= cut * cut && *flag & BONDED == 0 {
+                    if *flag & LIVE != 0 {
+                        // Out of range from now on: end the history once.
+                        h.end();
+                        *flag &= !LIVE;
+                    }
+                    return None;
+                }
+                let law = &laws[pr.law as usize];
+                let dist = dist2.sqrt();
+                let n = d * (1.0 / dist);
+                let delta = rsum - dist;
+                let (mi, mj) = (mass[i], mass[j]);
+                let g = Geometry {
+                    n,
+                    delta,
+                    r_star: ri * rj / rsum,
+                    m_star: mi * mj / (mi + mj),
+                    l_i: ri - 0.5 * delta,
+                    l_j: rj - 0.5 * delta,
+                    v_rel: vel[i] - vel[j],
+                    omega_i: omega[i],
+                    omega_j: omega[j],
+                    inertia_i: inertia[i],
+                    inertia_j: inertia[j],
+                    roll_i: inertia[i] + mi * ri * ri,
+                    roll_j: inertia[j] + mj * rj * rj,
                 };
-                let b = bond::apply(params, state, &kin, dt);
-                o.force += b.force_i;
-                o.torque_i += b.torque_i;
-                o.torque_j += b.torque_j;
-                live = true;
-                if b.broken {
-                    h.bond = None;
-                    h.bond_broken = true;
+                let cf = contact::evaluate(law, &g, h, dt);
+                let mut live = cf.is_some();
+                let cf = cf.unwrap_or_default();
+                let mut o = PairOut {
+                    force: cf.force,
+                    torque_i: cf.torque_i,
+                    torque_j: cf.torque_j,
+                };
+                if let (Some(state), Some(params)) = (h.bond.as_mut(), law.bond.as_ref()) {
+                    let kin = PairKinematics {
+                        normal: n,
+                        distance_m: dist,
+                        radius_i_m: ri,
+                        radius_j_m: rj,
+                        velocity_i_m_s: vel[i],
+                        velocity_j_m_s: vel[j],
+                        angular_velocity_i_rad_s: omega[i],
+                        angular_velocity_j_rad_s: omega[j],
+                        mass_i_kg: mi,
+                        mass_j_kg: mj,
+                        id_i: id_of[i] as usize,
+                        id_j: id_of[j] as usize,
+                    };
+                    let b = bond::apply(params, state, &kin, dt);
+                    o.force += b.force_i;
+                    o.torque_i += b.torque_i;
+                    o.torque_j += b.torque_j;
+                    live = true;
+                    if b.broken {
+                        h.bond = None;
+                        h.bond_broken = true;
+                    }
                 }
-            }
-            *flag = if live { LIVE } else { 0 } | if h.bond.is_some() { BONDED } else { 0 };
-        };
+                *flag = (*flag & (DIRECT_I | DIRECT_J))
+                    | if live { LIVE } else { 0 }
+                    | if h.bond.is_some() { BONDED } else { 0 };
+                live.then_some(o)
+            };
         let walls = &self.walls;
-        let wall_kernel = |wp: &WallPair, h: &mut ContactHistory, o: &mut WallOut| {
+        let wall_kernel = |wp: &WallPair, h: &mut ContactHistory| -> WallOut {
             let s = wp.p as usize;
             let slot = &walls[wp.w as usize];
             let law = &laws[wp.law as usize];
@@ -988,7 +1174,7 @@ impl World {
                 roll_i: inertia[s] + mass[s] * r * r,
                 roll_j: f64::INFINITY,
             };
-            *o = match contact::evaluate(law, &g, h, dt) {
+            match contact::evaluate(law, &g, h, dt) {
                 Some(cf) => WallOut {
                     force: cf.force,
                     torque: cf.torque_i,
@@ -996,36 +1182,114 @@ impl World {
                     point: pos[s] - l_i * n,
                 },
                 None => WallOut::default(),
-            };
+            }
         };
-        par_zip4(
-            self.pool.as_ref(),
-            &self.pairs,
-            &mut self.hist,
-            &mut self.out,
-            &mut self.flags,
-            pair_kernel,
-        );
-        par_zip3(
-            self.pool.as_ref(),
-            &self.wpairs,
-            &mut self.whist,
-            &mut self.wout,
-            wall_kernel,
-        );
-
-        let (out, inc, inc_start, wout, wstart) = (
-            &self.out,
-            &self.inc,
-            &self.inc_start,
-            &self.wout,
-            &self.wstart,
-        );
-        let reduce = |s: usize, f: &mut Vec3, t: &mut Vec3| {
+        let boundary = &self.boundary;
+        // One thread's share: the pairs whose lower slot it owns, then the wall pairs of its
+        // particles. Ends it owns that are not boundary particles are summed directly, in pair
+        // order then wall order, exactly the order a serial pass uses; everything else goes
+        // through the buffers and the boundary reduction below.
+        let run_task = |t: Task<'_>| {
+            let lo = t.lo;
+            for (f, q) in t.force.iter_mut().zip(t.torque.iter_mut()) {
+                *f = Vec3::zeros();
+                *q = Vec3::zeros();
+            }
+            for (((pr, h), fl), o) in t
+                .pairs
+                .iter()
+                .zip(t.hist.iter_mut())
+                .zip(t.flags.iter_mut())
+                .zip(t.out.iter_mut())
+            {
+                let Some(po) = pair_kernel(pr, h, fl) else {
+                    continue;
+                };
+                let direct = *fl & (DIRECT_I | DIRECT_J);
+                if direct & DIRECT_I != 0 {
+                    let k = pr.i as usize - lo;
+                    t.force[k] += po.force;
+                    t.torque[k] += po.torque_i;
+                }
+                if direct & DIRECT_J != 0 {
+                    let k = pr.j as usize - lo;
+                    t.force[k] -= po.force;
+                    t.torque[k] += po.torque_j;
+                }
+                if direct != DIRECT_I | DIRECT_J {
+                    *o = po;
+                }
+            }
+            for ((wp, h), o) in t
+                .wpairs
+                .iter()
+                .zip(t.whist.iter_mut())
+                .zip(t.wout.iter_mut())
+            {
+                *o = wall_kernel(wp, h);
+                let s = wp.p as usize;
+                if h.active && !boundary[s] {
+                    t.force[s - lo] += o.force;
+                    t.torque[s - lo] += o.torque;
+                }
+            }
+        };
+        {
+            let nt = self.bounds.len() - 1;
+            let mut tasks: Vec<Task<'_>> = Vec::with_capacity(nt);
+            let (mut force, mut torque) = (&mut self.force[..], &mut self.torque[..]);
+            let (mut pairs, mut hist, mut flags, mut out) = (
+                &self.pairs[..],
+                &mut self.hist[..],
+                &mut self.flags[..],
+                &mut self.out[..],
+            );
+            let (mut wpairs, mut whist, mut wout) =
+                (&self.wpairs[..], &mut self.whist[..], &mut self.wout[..]);
+            for t in 0..nt {
+                let ns = self.bounds[t + 1] - self.bounds[t];
+                let npr = self.pbounds[t + 1] - self.pbounds[t];
+                let nw = (self.wstart[self.bounds[t + 1]] - self.wstart[self.bounds[t]]) as usize;
+                let (f, fr) = std::mem::take(&mut force).split_at_mut(ns);
+                let (q, qr) = std::mem::take(&mut torque).split_at_mut(ns);
+                let (p, pr) = pairs.split_at(npr);
+                let (h, hr) = std::mem::take(&mut hist).split_at_mut(npr);
+                let (fl, flr) = std::mem::take(&mut flags).split_at_mut(npr);
+                let (o, or) = std::mem::take(&mut out).split_at_mut(npr);
+                let (wp, wpr) = wpairs.split_at(nw);
+                let (wh, whr) = std::mem::take(&mut whist).split_at_mut(nw);
+                let (wo, wor) = std::mem::take(&mut wout).split_at_mut(nw);
+                (force, torque, pairs, hist, flags, out, wpairs, whist, wout) =
+                    (fr, qr, pr, hr, flr, or, wpr, whr, wor);
+                tasks.push(Task {
+                    lo: self.bounds[t],
+                    force: f,
+                    torque: q,
+                    pairs: p,
+                    hist: h,
+                    flags: fl,
+                    out: o,
+                    wpairs: wp,
+                    whist: wh,
+                    wout: wo,
+                });
+            }
+            match self.pool.as_ref() {
+                Some(pool) if nt > 1 => pool.install(|| tasks.into_par_iter().for_each(run_task)),
+                _ => tasks.into_iter().for_each(run_task),
+            }
+        }
+        // Boundary particles: their pairs in pair order, then their walls (the serial order).
+        for (b, &s) in self.bnd.iter().enumerate() {
+            let s = s as usize;
             let mut fs = Vec3::zeros();
             let mut ts = Vec3::zeros();
-            for &e in &inc[inc_start[s] as usize..inc_start[s + 1] as usize] {
-                let o = &out[(e >> 1) as usize];
+            for &e in &self.binc[self.binc_start[b] as usize..self.binc_start[b + 1] as usize] {
+                let k = (e >> 1) as usize;
+                if self.flags[k] & LIVE == 0 {
+                    continue;
+                }
+                let o = &self.out[k];
                 if e & 1 == 0 {
                     fs += o.force;
                     ts += o.torque_i;
@@ -1034,35 +1298,14 @@ impl World {
                     ts += o.torque_j;
                 }
             }
-            for o in &wout[wstart[s] as usize..wstart[s + 1] as usize] {
-                fs += o.force;
-                ts += o.torque;
-            }
-            *f = fs;
-            *t = ts;
-        };
-        match self.pool.as_ref() {
-            None => {
-                for (s, (f, t)) in self
-                    .force
-                    .iter_mut()
-                    .zip(self.torque.iter_mut())
-                    .enumerate()
-                {
-                    reduce(s, f, t);
+            for m in self.wstart[s] as usize..self.wstart[s + 1] as usize {
+                if self.whist[m].active {
+                    fs += self.wout[m].force;
+                    ts += self.wout[m].torque;
                 }
             }
-            Some(pool) => pool.install(|| {
-                self.force
-                    .par_chunks_mut(CHUNK)
-                    .zip(self.torque.par_chunks_mut(CHUNK))
-                    .enumerate()
-                    .for_each(|(c, (fc, tc))| {
-                        for (k, (f, t)) in fc.iter_mut().zip(tc.iter_mut()).enumerate() {
-                            reduce(c * CHUNK + k, f, t);
-                        }
-                    })
-            }),
+            self.force[s] = fs;
+            self.torque[s] = ts;
         }
         for w in &mut self.walls {
             w.force = Vec3::zeros();
@@ -1131,7 +1374,7 @@ impl World {
                 id_j: self.id_of[j] as usize,
             };
             if let Some(state) = bond::form(params, &kin) {
-                h.bond = Some(state);
+                h.bond = Some(Box::new(state));
                 formed += 1;
             }
         }
@@ -1309,7 +1552,7 @@ impl World {
     /// Bonded pairs (min id, max id) with their state, in the pair list's order.
     pub fn bonds(&self) -> impl Iterator<Item = (usize, usize, &bond::BondState)> + '_ {
         self.pairs.iter().zip(&self.hist).filter_map(|(pr, h)| {
-            h.bond.as_ref().map(|b| {
+            h.bond.as_deref().map(|b| {
                 (
                     self.id_of[pr.i as usize] as usize,
                     self.id_of[pr.j as usize] as usize,
@@ -1342,58 +1585,5 @@ impl World {
     }
     pub fn materials(&self) -> &[Material] {
         &self.materials
-    }
-}
-
-/// As [`par_zip3`] with a fourth slice.
-fn par_zip4<A: Sync, B: Send, C: Send, D: Send>(
-    pool: Option<&rayon::ThreadPool>,
-    a: &[A],
-    b: &mut [B],
-    c: &mut [C],
-    d: &mut [D],
-    f: impl Fn(&A, &mut B, &mut C, &mut D) + Sync,
-) {
-    match pool {
-        None => {
-            for (((x, y), z), u) in a.iter().zip(b.iter_mut()).zip(c.iter_mut()).zip(d.iter_mut()) {
-                f(x, y, z, u);
-            }
-        }
-        Some(pool) => pool.install(|| {
-            a.par_chunks(CHUNK).zip(b.par_chunks_mut(CHUNK)).zip(c.par_chunks_mut(CHUNK)).zip(d.par_chunks_mut(CHUNK)).for_each(|(((xa, yb), zc), ud)| {
-                for (((x, y), z), u) in xa.iter().zip(yb.iter_mut()).zip(zc.iter_mut()).zip(ud.iter_mut()) {
-                    f(x, y, z, u);
-                }
-            })
-        }),
-    }
-}
-
-/// `f(a[k], b[k], c[k])` for every k: serially without a pool, in parallel chunks inside it.
-/// Each k is independent, so the result does not depend on the thread count.
-fn par_zip3<A: Sync, B: Send, C: Send>(
-    pool: Option<&rayon::ThreadPool>,
-    a: &[A],
-    b: &mut [B],
-    c: &mut [C],
-    f: impl Fn(&A, &mut B, &mut C) + Sync,
-) {
-    match pool {
-        None => {
-            for ((x, y), z) in a.iter().zip(b.iter_mut()).zip(c.iter_mut()) {
-                f(x, y, z);
-            }
-        }
-        Some(pool) => pool.install(|| {
-            a.par_chunks(CHUNK)
-                .zip(b.par_chunks_mut(CHUNK))
-                .zip(c.par_chunks_mut(CHUNK))
-                .for_each(|((xa, yb), zc)| {
-                    for ((x, y), z) in xa.iter().zip(yb.iter_mut()).zip(zc.iter_mut()) {
-                        f(x, y, z);
-                    }
-                })
-        }),
     }
 }

@@ -75,3 +75,54 @@ fn a_small_scene_runs_and_reports_probes_and_provenance() {
     let again = lab::run_experiment(&spec, &RunContext::serial()).unwrap();
     assert_eq!(r["particles"], again["particles"]);
 }
+
+#[test]
+fn an_explicit_time_step_above_the_stable_limit_is_rejected_naming_the_field() {
+    let mut s = base();
+    s.as_object_mut().unwrap().remove("time_step_fraction");
+    s["time_step_s"] = json!(1e-3);
+    assert_eq!(field_of(&s), "time_step_s");
+    // The Rayleigh step of these 1 mm spheres is ≈ 5.4e-5 s (physics.md §5.2): the limit is
+    // 0.4 × that ≈ 2.1e-5 s, so 1e-3 s is rejected and 1e-7 s runs.
+    s["time_step_s"] = json!(1e-7);
+    s["duration_s"] = json!(1e-5);
+    let r = lab::run_experiment(&s, &RunContext::serial()).unwrap();
+    assert_eq!(r["time_step_s"].as_f64().unwrap(), 1e-7);
+    assert_eq!(r["steps"].as_u64().unwrap(), 100);
+}
+
+#[test]
+fn a_wall_probe_reports_the_weight_of_a_resting_sphere() {
+    let mut s = base();
+    s["particles"] =
+        json!([{ "material": "a", "radius_m": 0.001, "position_m": [0.0, 0.0, 0.001] }]);
+    s["probes"] = json!([
+        { "kind": "wall", "index": 0, "every_s": 0.01 },
+        { "kind": "particle", "index": 0, "every_s": 0.01 }
+    ]);
+    s["duration_s"] = json!(0.05);
+    let r = lab::run_experiment(&s, &RunContext::serial()).unwrap();
+    let weight = 4.0 / 3.0 * std::f64::consts::PI * 1e-9 * 2500.0 * 9.81;
+    let last = |p: &Value| -> Vec<f64> {
+        let f = p["force_n"].as_array().unwrap();
+        f[f.len() - 1]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
+    // Force on the wall: the weight pushing down; on the particle: the floor pushing up.
+    let wall = last(&r["probes"][0]);
+    let particle = last(&r["probes"][1]);
+    assert!(r["probes"][0]["t_s"].as_array().unwrap().len() >= 5);
+    assert!(
+        (wall[2] + weight).abs() < 1e-3 * weight,
+        "wall {wall:?}, weight {weight}"
+    );
+    assert!(
+        (particle[2] - weight).abs() < 1e-3 * weight,
+        "particle {particle:?}"
+    );
+    assert!(wall[0].abs() < 1e-9 && wall[1].abs() < 1e-9);
+}

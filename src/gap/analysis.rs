@@ -6,7 +6,7 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use super::attribution::{self, Candidate, CandidateFit, Discriminator};
@@ -47,20 +47,39 @@ pub struct Report {
     pub refits: Vec<FitResult>,
     pub verdict: String,
     pub simulations: usize,
-    #[serde(skip)]
+    /// Measurements left out by `analysis.experiments`.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub skipped: Vec<String>,
+    /// What the SVG is drawn from (so a stored report can be plotted again, e.g. by the server).
     pub plot: PlotData,
 }
 
 /// What the SVG needs beyond the report.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct PlotData {
-    /// (measurement id, entry label, measured, baseline, extended or NaN, sd)
-    pub points: Vec<(String, String, f64, f64, f64, f64)>,
-    /// (measurement id, measured, baseline seed-mean, extended seed-mean)
+    pub points: Vec<PlotPoint>,
     pub curves: Vec<PlotCurve>,
 }
 
-pub type PlotCurve = (String, Vec<[f64; 2]>, Vec<[f64; 2]>, Option<Vec<[f64; 2]>>);
+/// One scalar response: measured mean, baseline and extended seed means, residual sd.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PlotPoint {
+    pub measurement: String,
+    pub entry: String,
+    pub measured: f64,
+    pub baseline: Option<f64>,
+    pub extended: Option<f64>,
+    pub sd: f64,
+}
+
+/// A measured curve with the baseline's (and the extension's) seed-mean curve.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PlotCurve {
+    pub measurement: String,
+    pub measured: Vec<[f64; 2]>,
+    pub baseline: Vec<[f64; 2]>,
+    pub extended: Option<Vec<[f64; 2]>>,
+}
 
 /// Progress: fraction done and the stage's name.
 pub type Progress<'a> = &'a (dyn Fn(f64, &str) + Sync);
@@ -76,6 +95,22 @@ pub fn analyze(
         if let Some(p) = progress {
             p(f, s)
         }
+    };
+    let kept: MeasurementsFile;
+    let mut skipped: Vec<String> = Vec::new();
+    let data = if model.analysis.experiments.is_empty() {
+        data
+    } else {
+        let wanted = |m: &super::measurements::Measurement| model.analysis.experiments.contains(&m.experiment);
+        skipped = data.measurements.iter().filter(|m| !wanted(m)).map(|m| m.id.clone()).collect();
+        kept = MeasurementsFile {
+            name: data.name.clone(),
+            measurements: data.measurements.iter().filter(|m| wanted(m)).cloned().collect(),
+        };
+        if kept.measurements.is_empty() {
+            return Err(GapError::invalid("analysis.experiments", "no measurement of these experiments in the data"));
+        }
+        &kept
     };
     say(0.0, "baseline");
     let p = Problem::new(model, data, sim, cancel)?;
@@ -106,6 +141,7 @@ pub fn analyze(
         refits: Vec::new(),
         verdict: String::new(),
         simulations: 0,
+        skipped,
         plot: PlotData::default(),
     };
     if !report.discrepancy.significant {
@@ -123,13 +159,23 @@ pub fn analyze(
     let nuisance: Vec<usize> = (0..p.layout.slots.len()).collect();
     let iters = model.analysis.refit_iterations;
     let recal = refit(&p, &base, &FitVars { slots: nuisance.clone(), mechanism: None }, &all, iters)?;
-    let leading: Vec<usize> = candidates
+    let significant: Vec<usize> = candidates
         .iter()
         .enumerate()
         .filter(|(_, c)| c.p_value < alpha && c.explained_fraction > 0.0)
         .map(|(i, _)| i)
-        .take(model.analysis.max_refit)
         .collect();
+    let mut leading: Vec<usize> = significant.iter().copied().take(model.analysis.max_refit).collect();
+    // Ties (parallel signatures explain the same share): which of them is cut off would be an
+    // accident of ordering, so every candidate tied with the last one taken is refitted too.
+    if let Some(&last) = leading.last() {
+        let cut = candidates[last].explained_fraction;
+        for &i in significant.iter().skip(leading.len()) {
+            if candidates[i].explained_fraction >= cut - 0.01 * cut.max(1e-12) && leading.len() < model.analysis.max_refit + 3 {
+                leading.push(i);
+            }
+        }
+    }
     if leading.is_empty() {
         report.verdict = "misfit beyond noise, but no registered mechanism explains it (all score tests non-significant): \
                           no cause named"
@@ -312,24 +358,24 @@ fn plot_data(p: &Problem, base: &Prediction, ext: Option<&Prediction>) -> PlotDa
     let mut d = PlotData::default();
     for (i, e) in p.entries.iter().enumerate() {
         if let super::problem::EntryKind::Response(_) = e.kind {
-            d.points.push((
-                p.data.measurements[e.measurement].id.clone(),
-                e.label(),
-                e.y,
-                base.mean[i],
-                ext.map_or(f64::NAN, |x| x.mean[i]),
-                p.sd[i],
-            ));
+            d.points.push(PlotPoint {
+                measurement: p.data.measurements[e.measurement].id.clone(),
+                entry: e.label(),
+                measured: e.y,
+                baseline: Some(base.mean[i]).filter(|v| v.is_finite()),
+                extended: ext.map(|x| x.mean[i]).filter(|v| v.is_finite()),
+                sd: p.sd[i],
+            });
         }
     }
     for (mi, m) in p.data.measurements.iter().enumerate() {
         if let Some(c) = &m.curve {
-            d.curves.push((
-                m.id.clone(),
-                c.points.clone(),
-                base.curves.get(&mi).cloned().unwrap_or_default(),
-                ext.and_then(|x| x.curves.get(&mi).cloned()),
-            ));
+            d.curves.push(PlotCurve {
+                measurement: m.id.clone(),
+                measured: c.points.clone(),
+                baseline: base.curves.get(&mi).cloned().unwrap_or_default(),
+                extended: ext.and_then(|x| x.curves.get(&mi).cloned()),
+            });
         }
     }
     d

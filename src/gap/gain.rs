@@ -16,7 +16,7 @@ use super::discrepancy::rmse_in_noise_units;
 use super::params::Point;
 use super::problem::{Prediction, Problem};
 use super::refit::{FitResult, FitVars, refit};
-use super::stats::{self, pinv_sym};
+use super::stats::{self, pinv_sym_scaled};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Gain {
@@ -68,7 +68,7 @@ pub fn heldout(p: &Problem, start: &Point, fit: &FitResult, vars: &FitVars, exac
             if !cols.is_empty() && !keep.is_empty() {
                 let j = nalgebra::DMatrix::from_fn(keep.len(), cols.len(), |r, c| fit.jacobian[(keep[r], cols[c])]);
                 let zr = DVector::from_iterator(keep.len(), keep.iter().map(|&r| z[fit.rows[r]]));
-                let step = pinv_sym(&(j.transpose() * &j), 1e-12) * (j.transpose() * zr);
+                let step = pinv_sym_scaled(&(j.transpose() * &j), 1e-12) * (j.transpose() * zr);
                 for (c, &col) in cols.iter().enumerate() {
                     x[col] += step[c];
                 }

@@ -16,6 +16,7 @@
 //! | [`analysis`] | the pipeline and the report |
 //! | [`synth`] | synthetic measurements from any model |
 //! | [`svg`] | the report plot |
+//! | [`job`] | the server's `gap` job kind and the stored parameter sets (lineage) |
 //!
 //! The method and its statistics are described in `docs/gap.md`.
 
@@ -24,6 +25,7 @@ pub mod attribution;
 pub mod discrepancy;
 pub mod error;
 pub mod gain;
+pub mod job;
 pub mod korla;
 pub mod measurements;
 pub mod mechanism;

@@ -170,6 +170,10 @@ pub struct AnalysisOptions {
     pub heldout: String,
     /// Mechanisms to consider (default: every registered one).
     pub candidates: Vec<String>,
+    /// Experiments to analyse (default: all); measurements of other experiments are left out
+    /// and listed in the report's `skipped` (e.g. a data file with a mixture test when the model
+    /// has no mixture template yet).
+    pub experiments: Vec<String>,
 }
 
 impl Default for AnalysisOptions {
@@ -184,6 +188,7 @@ impl Default for AnalysisOptions {
             design_space: BTreeMap::new(),
             heldout: "linearised".into(),
             candidates: Vec::new(),
+            experiments: Vec::new(),
         }
     }
 }
@@ -275,6 +280,14 @@ impl Model {
         }
         if a.heldout != "linearised" && a.heldout != "exact" {
             return Err(GapError::invalid("analysis.heldout", "must be \"linearised\" or \"exact\""));
+        }
+        for (i, e) in a.experiments.iter().enumerate() {
+            if !super::measurements::EXPERIMENTS.contains(&e.as_str()) {
+                return Err(GapError::invalid(
+                    format!("analysis.experiments[{i}]"),
+                    format!("{e:?} is not one of {}", super::measurements::EXPERIMENTS.join(", ")),
+                ));
+            }
         }
         for (name, v) in &self.mechanism_values {
             if !v.is_finite() {

@@ -154,6 +154,11 @@ impl Layout {
                     let c = m.conditions.get(covariate).and_then(numeric_covariate).unwrap_or(0.0);
                     if let Some(v) = params.get_mut(parameter) {
                         *v += theta * (c - reference.unwrap_or(0.0));
+                        // The shifted value stays a valid value of the parameter (a surface
+                        // energy never turns negative at the shallow end of a steep law).
+                        if let Some(def) = model.parameters.get(parameter) {
+                            *v = v.clamp(def.lower, def.upper);
+                        }
                     }
                 }
             }

@@ -11,7 +11,7 @@ use serde::Serialize;
 use super::GapError;
 use super::params::Point;
 use super::problem::{Prediction, Problem};
-use super::stats::pinv_sym;
+use super::stats::pinv_sym_scaled;
 
 /// What is free in a fit: calibrated-parameter slots and at most one mechanism.
 #[derive(Debug, Clone, Default)]
@@ -169,7 +169,7 @@ pub fn refit(p: &Problem, start: &Point, vars: &FitVars, which: &[usize], iterat
                 for k in 0..a.nrows() {
                     damped[(k, k)] += lambda * (a[(k, k)] + 1e-9 * dmax);
                 }
-                let step = pinv_sym(&damped, 1e-12) * &b;
+                let step = pinv_sym_scaled(&damped, 1e-12) * &b;
                 let mut x1: Vec<f64> = x0.iter().zip(step.iter()).map(|(a, d)| a + d).collect();
                 clip(&mut x1);
                 let moved = x1.iter().zip(&x0).zip(&bs).any(|((a, b), s)| (a - b).abs() > 1e-6 * s.2);
@@ -198,7 +198,7 @@ pub fn refit(p: &Problem, start: &Point, vars: &FitVars, which: &[usize], iterat
     }
     let k = vars.len();
     let dof = rows.len().saturating_sub(k).max(1) as f64;
-    let cov = pinv_sym(&(g.transpose() * &g), 1e-12) * (cur / dof).max(1.0);
+    let cov = pinv_sym_scaled(&(g.transpose() * &g), 1e-12) * (cur / dof).max(1.0);
     let sd = (0..k).map(|i| cov[(i, i)].max(0.0).sqrt()).collect();
     Ok(FitResult {
         names: vars.names(p),

@@ -95,10 +95,31 @@ pub fn project_out(j: &DMatrix<f64>, r: &DVector<f64>) -> DVector<f64> {
     if j.ncols() == 0 {
         return r.clone();
     }
+    // Unit columns: the column space is the same, and a parameter measured in Pa next to one of
+    // order 1 is not lost below the SVD tolerance.
+    let mut j = j.clone();
+    for mut c in j.column_iter_mut() {
+        let n = c.norm();
+        if n > 0.0 {
+            c /= n;
+        }
+    }
     match j.clone().svd(true, true).solve(r, 1e-10 * j.norm().max(1e-300)) {
         Ok(beta) => r - j * beta,
         Err(_) => r.clone(),
     }
+}
+
+/// Pseudo-inverse of a symmetric positive semi-definite matrix after scaling it to unit
+/// diagonal, `D⁻¹ pinv(D⁻¹ A D⁻¹) D⁻¹` with `D = √diag(A)`: invariant to the units of the
+/// variables (a bond stiffness in N/m³ next to a plastic strain of order 0.1 differ by 10⁹ in
+/// scale, and without the scaling the stiffness direction falls below the eigenvalue cut).
+pub fn pinv_sym_scaled(a: &DMatrix<f64>, rel: f64) -> DMatrix<f64> {
+    let n = a.nrows();
+    let d: Vec<f64> = (0..n).map(|k| if a[(k, k)] > 0.0 { a[(k, k)].sqrt() } else { 1.0 }).collect();
+    let scaled = DMatrix::from_fn(n, n, |i, k| a[(i, k)] / (d[i] * d[k]));
+    let p = pinv_sym(&scaled, rel);
+    DMatrix::from_fn(n, n, |i, k| p[(i, k)] / (d[i] * d[k]))
 }
 
 /// Pseudo-inverse of a symmetric positive semi-definite matrix (eigenvalues below
@@ -124,6 +145,18 @@ pub fn pinv_sym(a: &DMatrix<f64>, rel: f64) -> DMatrix<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn scaled_pseudo_inverse_keeps_badly_scaled_variables() {
+        // Columns of scale 1e-8 and 1e2 (stiffness in Pa next to a strain): the unscaled cut
+        // drops the first direction, the scaled one inverts exactly.
+        let g = DMatrix::from_row_slice(3, 2, &[1e-8, 1e2, 2e-8, -1e2, 0.5e-8, 3e2]);
+        let a = g.transpose() * &g;
+        let p = pinv_sym_scaled(&a, 1e-12);
+        let id = &p * &a;
+        assert!((id[(0, 0)] - 1.0).abs() < 1e-9 && (id[(1, 1)] - 1.0).abs() < 1e-9 && id[(0, 1)].abs() < 1e-6, "{id}");
+        assert!(pinv_sym(&a, 1e-12)[(0, 0)].abs() < 1e-6 * p[(0, 0)], "the unscaled cut drops the small direction");
+    }
 
     #[test]
     fn tails_match_tables() {

@@ -2,20 +2,48 @@
 //! (as % of the measured value, noise as error bars), standardised residuals, measured and
 //! simulated curves, and the candidates' explained shares.
 
+use serde_json::Value;
+
 use crate::plot::{self, BarChart, Chart, Plot};
 
 use super::Report;
+use super::analysis::PlotData;
 
 pub fn report_svg(r: &Report) -> String {
-    let pts = &r.plot.points;
+    let shares: Vec<(String, f64)> =
+        r.candidates.iter().map(|c| (format!("{} ({})", c.mechanism, c.explained_by), c.explained_fraction)).collect();
+    render(&r.plot, &shares)
+}
+
+/// The same plot from a report's JSON (the server draws stored results); `None` if the JSON has
+/// no `plot` section of the report's shape.
+pub fn report_svg_from_json(v: &Value) -> Option<String> {
+    let plot: PlotData = serde_json::from_value(v.get("plot")?.clone()).ok()?;
+    let shares: Vec<(String, f64)> = v
+        .get("candidates")?
+        .as_array()?
+        .iter()
+        .map(|c| {
+            let name = c.get("mechanism").and_then(Value::as_str).unwrap_or("?");
+            let by = c.get("explained_by").and_then(Value::as_str).unwrap_or("?");
+            (format!("{name} ({by})"), c.get("explained_fraction").and_then(Value::as_f64).unwrap_or(0.0))
+        })
+        .collect();
+    Some(render(&plot, &shares))
+}
+
+fn render(plot: &PlotData, shares: &[(String, f64)]) -> String {
+    let pts: Vec<_> = plot.points.iter().filter(|p| p.baseline.is_some() && p.measured != 0.0 && p.sd > 0.0).collect();
     let idx = |i: usize| (i + 1) as f64;
     let rel = |sim: f64, y: f64| 100.0 * (sim / y - 1.0);
     let zero: Vec<(f64, f64)> = pts.iter().enumerate().map(|(i, _)| (idx(i), 0.0)).collect();
-    let err: Vec<f64> = pts.iter().map(|p| 100.0 * p.5 / p.2.abs().max(1e-300)).collect();
-    let before: Vec<(f64, f64)> = pts.iter().enumerate().map(|(i, p)| (idx(i), rel(p.3, p.2))).collect();
+    let err: Vec<f64> = pts.iter().map(|p| 100.0 * p.sd / p.measured.abs()).collect();
+    let before: Vec<(f64, f64)> =
+        pts.iter().enumerate().filter_map(|(i, p)| Some((idx(i), rel(p.baseline?, p.measured)))).collect();
     let after: Vec<(f64, f64)> =
-        pts.iter().enumerate().filter(|(_, p)| p.4.is_finite()).map(|(i, p)| (idx(i), rel(p.4, p.2))).collect();
-    let names: String = pts.iter().enumerate().map(|(i, p)| format!("{}={} {}", i + 1, p.0, p.1)).collect::<Vec<_>>().join("; ");
+        pts.iter().enumerate().filter_map(|(i, p)| Some((idx(i), rel(p.extended?, p.measured)))).collect();
+    let names: String =
+        pts.iter().enumerate().map(|(i, p)| format!("{}={} {}", i + 1, p.measurement, p.entry)).collect::<Vec<_>>().join("; ");
     let mut mvs = Chart::new("Measured vs simulated (simulated − measured, % of measured)")
         .x_label(&truncate(&names, 110))
         .y_label("%")
@@ -26,9 +54,10 @@ pub fn report_svg(r: &Report) -> String {
     if !after.is_empty() {
         mvs = mvs.points("extended", &after);
     }
-    let zb: Vec<(f64, f64)> = pts.iter().enumerate().map(|(i, p)| (idx(i), (p.2 - p.3) / p.5)).collect();
+    let zb: Vec<(f64, f64)> =
+        pts.iter().enumerate().filter_map(|(i, p)| Some((idx(i), (p.measured - p.baseline?) / p.sd))).collect();
     let za: Vec<(f64, f64)> =
-        pts.iter().enumerate().filter(|(_, p)| p.4.is_finite()).map(|(i, p)| (idx(i), (p.2 - p.4) / p.5)).collect();
+        pts.iter().enumerate().filter_map(|(i, p)| Some((idx(i), (p.measured - p.extended?) / p.sd))).collect();
     let mut res = Chart::new("Standardised residuals (measured − simulated) / sd")
         .x_label("response #")
         .y_label("z")
@@ -40,23 +69,23 @@ pub fn report_svg(r: &Report) -> String {
         res = res.points("extended", &za);
     }
     let mut curves: Vec<Chart> = Vec::new();
-    for (id, measured, base, ext) in r.plot.curves.iter().take(3) {
+    for c in plot.curves.iter().take(3) {
         let t = |c: &[[f64; 2]]| c.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>();
-        let mut c = Chart::new(&format!("Curve {id}"))
+        let mut chart = Chart::new(&format!("Curve {}", c.measurement))
             .x_label("displacement (mm)")
             .y_label("force (N)")
             .size(760.0, 260.0)
-            .points("measured", &t(measured))
+            .points("measured", &t(&c.measured))
             .colour("black")
-            .dashed_line("baseline", &t(base));
-        if let Some(e) = ext {
-            c = c.line("extended", &t(e));
+            .dashed_line("baseline", &t(&c.baseline));
+        if let Some(e) = &c.extended {
+            chart = chart.line("extended", &t(e));
         }
-        curves.push(c);
+        curves.push(chart);
     }
     let mut bars = BarChart::new("Share of the misfit each candidate explains").y_label("%").size(760.0, 260.0);
-    for c in &r.candidates {
-        bars = bars.bar(&format!("{} ({})", c.mechanism, c.explained_by), 100.0 * c.explained_fraction);
+    for (name, share) in shares {
+        bars = bars.bar(name, 100.0 * share);
     }
     let mut panels: Vec<&dyn Plot> = vec![&mvs, &res];
     for c in &curves {

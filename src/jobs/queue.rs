@@ -242,6 +242,8 @@ impl Queue {
         }
         let label = match outcome {
             Ok(Ok(result)) => {
+                // A gap analysis that named a cause stores its extended parameter set (lineage).
+                let result = crate::gap::job::store_parameter_sets(&self.store, &job.kind, &job.spec, result).await;
                 let stored = self.write_with_retry(|| self.store.complete_job(&lease, &result, seconds)).await;
                 if stored { "succeeded" } else { "lost" }
             }

@@ -76,12 +76,13 @@ impl Registry {
         Registry::default()
     }
 
-    /// Every kind of this build: the lab experiments (and, once landed, `gap`).
+    /// Every kind of this build: the lab experiments and `gap` (model-gap analysis, `src/gap/job.rs`).
     pub fn standard() -> Self {
         let mut r = Registry::empty();
         for kind in ExperimentKind::ALL {
             r.register(JobKind::experiment(kind));
         }
+        r.register(JobKind::new("gap", crate::gap::job::validate_job, crate::gap::job::run_job, crate::gap::job::plot_job));
         r
     }
 

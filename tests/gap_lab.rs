@@ -1,0 +1,176 @@
+//! The gap analysis on the real lab simulator (`LabSimulator` → `lab::run_experiment`): an effect
+//! is hidden in synthetic data made with `synth` from a truth model (baseline + one mechanism,
+//! plus measurement noise), the analysis gets only the baseline, and must find it (issue #7).
+//!
+//! Tensile tests use `configs/gap_tensile_tiny.toml` (20 × 8 mm strip at h = 4, 60 particles,
+//! ~0.1–0.2 s per simulation, deterministic strip; see that file for why) and the plan
+//! `configs/gap_tensile_plan.toml` (machine and transverse direction at 5 mm/s, machine direction
+//! at 50 mm/s). In CI: plasticity found, negative control at three seeds, a confounded case.
+//! Each test prints its named cause, recovered value, held-out errors and wall time
+//! (`cargo test --release --test gap_lab -- --nocapture`).
+//!
+//! The mixture test (`soil_film_adhesion` at three film contents) is `#[ignore]`d: see its doc.
+
+use std::time::Instant;
+
+use demcal::gap::measurements::Measurement;
+use demcal::gap::mechanism::Registry;
+use demcal::gap::synth::{Plan, parse_noise, synthesize};
+use demcal::gap::{LabSimulator, MeasurementsFile, Model, Report, analyze};
+
+const NOISE: &str = "peak_force_n=2%,tensile_distance_mm=2%,curve=2%";
+
+fn read(rel: &str) -> String {
+    std::fs::read_to_string(format!("{}/{rel}", env!("CARGO_MANIFEST_DIR"))).expect("config file readable")
+}
+
+fn tiny_model() -> Model {
+    Model::parse(&read("configs/gap_tensile_tiny.toml")).expect("configs/gap_tensile_tiny.toml parses")
+}
+
+/// `demcal synth` in-process: the truth model simulated on the plan with the real lab.
+fn synth(truth: &Model, plan: &str, noise: &str, seed: u64) -> MeasurementsFile {
+    let plan = Plan::parse(plan).expect("plan parses");
+    let items: Vec<Measurement> = plan
+        .measurements
+        .iter()
+        .map(|it| Measurement {
+            id: it.id.clone(),
+            experiment: it.experiment.clone(),
+            conditions: it.conditions.clone(),
+            responses: Default::default(),
+            curve: None,
+        })
+        .collect();
+    let registry = Registry::for_model(truth, &items).expect("registry");
+    let sim = LabSimulator::new(truth, &registry);
+    synthesize(truth, &plan, &parse_noise(noise).expect("noise parses"), seed, &sim).expect("synth runs")
+}
+
+fn gap(base: &Model, data: &MeasurementsFile) -> (Report, f64) {
+    let registry = Registry::for_model(base, &data.measurements).expect("registry");
+    let sim = LabSimulator::new(base, &registry);
+    let t = Instant::now();
+    let r = analyze(base, data, &sim, None, None).expect("analysis runs");
+    (r, t.elapsed().as_secs_f64())
+}
+
+fn with(base: &Model, mech: &str, value: f64) -> Model {
+    let mut t = base.clone();
+    t.mechanism_values.insert(mech.into(), value);
+    t
+}
+
+fn summary(name: &str, r: &Report, truth: Option<f64>, secs: f64) {
+    let g = r.gain.as_ref();
+    eprintln!(
+        "[{name}] cause = {:?}, value = {:?} (truth {truth:?}), interval = {:?}, held-out rmse {:?} → {:?} (noise {:?}), \
+         confounded_with = {:?}, simulations = {}, wall time {secs:.1} s\n  verdict: {}",
+        r.cause.as_ref().map(|c| c.mechanism.as_str()),
+        r.cause.as_ref().map(|c| c.value),
+        r.cause.as_ref().map(|c| c.interval),
+        g.map(|g| g.heldout_rmse_before),
+        g.map(|g| g.heldout_rmse_after),
+        g.map(|g| g.noise_sd),
+        r.confounded_with,
+        r.simulations,
+        r.verdict
+    );
+    if std::env::var("GAP_DEBUG").is_ok() {
+        let j = serde_json::json!({"d": r.discrepancy, "c": r.candidates, "refits": r.refits, "gain": r.gain});
+        eprintln!("{}", serde_json::to_string_pretty(&j).unwrap_or_default());
+    }
+}
+
+/// Plastic flow hidden in tensile curves: the truth film's bonds yield and flow up to a plastic
+/// strain of 0.3 before breaking (peak force unchanged, strip stretches ~3.4 mm further on a
+/// plateau). The brittle baseline is recalibrated (bond strength and stiffness) and still cannot
+/// follow; the analysis must name `bond_plasticity` out of the five candidates, recover ε_p to
+/// 15 %, and predict each held-out condition within 1.5× noise and ≥ 50 % better than the
+/// recalibrated baseline.
+#[test]
+fn bond_plasticity_hidden_in_real_tensile_curves_is_found() {
+    let base = tiny_model();
+    let truth = 0.3;
+    let data = synth(&with(&base, "bond_plasticity", truth), &read("configs/gap_tensile_plan.toml"), NOISE, 7);
+    let (r, secs) = gap(&base, &data);
+    summary("bond_plasticity", &r, Some(truth), secs);
+    assert!(r.discrepancy.significant, "misfit not flagged: {}", r.discrepancy.summary);
+    assert_eq!(r.candidates.len(), 5, "all registered candidates are ranked");
+    let cause = r.cause.as_ref().unwrap_or_else(|| panic!("no cause named: {}", r.verdict));
+    assert_eq!(cause.mechanism, "bond_plasticity", "{}", r.verdict);
+    assert!((cause.value - truth).abs() <= 0.15 * truth, "ε_p = {} vs truth {truth}", cause.value);
+    assert!(cause.interval[0] <= truth && truth <= cause.interval[1], "95 % interval {:?} misses {truth}", cause.interval);
+    let g = r.gain.as_ref().expect("gain");
+    assert!(g.heldout_rmse_after <= 1.5 * g.noise_sd, "held-out {} vs noise {}", g.heldout_rmse_after, g.noise_sd);
+    assert!(g.heldout_rmse_after <= 0.5 * g.heldout_rmse_before, "held-out {} vs before {}", g.heldout_rmse_after, g.heldout_rmse_before);
+    assert!(g.p_value < 0.01 && g.aic_after < g.aic_before);
+    let ext = r.extended_model.as_ref().expect("extended model");
+    assert_eq!(ext["parent"], base.name.as_str());
+    assert!((ext["mechanism_values"]["bond_plasticity"].as_f64().unwrap_or(f64::NAN) - cause.value).abs() < 1e-12);
+    // The curve residual says where: the measured strip still carries force past the brittle break.
+    let finding = r.discrepancy.by_measurement[0].curve.as_ref().and_then(|c| c.finding.clone()).unwrap_or_default();
+    assert!(finding.contains("force_n") && finding.contains(" low "), "curve finding: {finding:?}");
+}
+
+/// Data from the baseline itself (three synth seeds, i.e. three independent noise draws): no
+/// cause may be named in any of them.
+#[test]
+fn negative_control_on_real_tensile_names_no_cause() {
+    let base = tiny_model();
+    let plan = read("configs/gap_tensile_plan.toml");
+    for seed in [1, 2, 3] {
+        let data = synth(&base, &plan, NOISE, seed);
+        let (r, secs) = gap(&base, &data);
+        summary(&format!("negative control seed {seed}"), &r, None, secs);
+        assert!(r.cause.is_none(), "false alarm at seed {seed}: {}", r.verdict);
+        assert!(r.extended_model.is_none());
+    }
+}
+
+/// One condition (machine direction, 5 mm/s), peak force and tensile distance only, bond strength
+/// not recalibrated: a film 15 % stronger along the machine direction (`film_anisotropy` hidden)
+/// and a rate-dependent bond stress (`bond_viscosity`) both just raise the one peak force
+/// measured — their signatures are parallel once the recalibrated stiffness takes up the
+/// distance. The report must say confounded, name no cause, and suggest the measurement that
+/// separates them (the transverse direction or the faster pull, offered as probes).
+#[test]
+fn confounded_mechanisms_on_real_tensile_are_reported_with_a_discriminating_measurement() {
+    let mut base = tiny_model();
+    base.parameters.get_mut("bond_strength").expect("bond_strength").calibrated = false;
+    base.analysis.probe_conditions = vec![
+        serde_json::from_value(serde_json::json!({"experiment": "tensile", "conditions": {"speed_mm_s": 5.0, "direction": "transverse"}}))
+            .expect("probe"),
+        serde_json::from_value(
+            serde_json::json!({"experiment": "tensile", "conditions": {"speed_mm_s": 50.0, "speedup": 20.0, "direction": "machine"}}),
+        )
+        .expect("probe"),
+    ];
+    let plan = r#"
+[[measurements]]
+id = "md-5"
+experiment = "tensile"
+conditions = { speed_mm_s = 5.0, direction = "machine" }
+replicates = 5
+responses = ["peak_force_n", "tensile_distance_mm"]
+"#;
+    let data = synth(&with(&base, "film_anisotropy", 0.15), plan, NOISE, 9);
+    let (r, secs) = gap(&base, &data);
+    summary("confounded", &r, Some(0.15), secs);
+    assert!(r.discrepancy.significant, "{}", r.discrepancy.summary);
+    assert!(r.cause.is_none(), "{}", r.verdict);
+    let mut named = vec![r.candidates[0].mechanism.clone()];
+    named.extend(r.confounded_with.iter().cloned());
+    assert!(
+        named.iter().any(|m| m == "film_anisotropy") && named.iter().any(|m| m == "bond_viscosity"),
+        "confounded set {named:?}: {}",
+        r.verdict
+    );
+    let dm = r.discriminating_measurement.as_ref().expect("a discriminating measurement");
+    assert!(
+        dm.conditions.get("direction") == Some(&serde_json::json!("transverse"))
+            || dm.conditions.get("speed_mm_s") == Some(&serde_json::json!(50.0)),
+        "{dm:?}"
+    );
+    assert!(dm.separation_sigma > 3.0, "{dm:?}");
+}

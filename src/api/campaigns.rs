@@ -10,7 +10,7 @@ use axum::response::{Html, IntoResponse, Response};
 use serde_json::{Value, json};
 
 use super::error::ApiError;
-use super::extract::{Page, idempotency_key, json_body, opt_timestamp, timestamp};
+use super::extract::{Page, idempotency_key, submission_body, opt_timestamp, timestamp};
 use super::state::AppState;
 use crate::jobs::campaign::{check_plan, new_campaign};
 use crate::store::{CampaignRow, DoeRunRow, JobStatus};
@@ -51,7 +51,7 @@ pub async fn submit(
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
     let key = idempotency_key(&headers)?;
-    let body = json_body(body, state.config.limits.max_body_bytes)?;
+    let body = submission_body(&headers, body, state.config.limits.max_body_bytes)?;
     create(&state, key, &body).await
 }
 

@@ -25,6 +25,29 @@ pub fn json_body(body: Result<Bytes, BytesRejection>, limit: usize) -> Result<Va
     serde_json::from_slice(&bytes).map_err(|e| ApiError::MalformedJson(e.to_string()))
 }
 
+/// The body of a submission as JSON: a JSON object, or — with `Content-Type: application/toml`
+/// (or `text/toml`) — a TOML document (so `curl --data-binary @configs/campaign_demo.toml` posts a
+/// campaign file as it is). TOML errors are answered like malformed JSON (400).
+pub fn submission_body(headers: &HeaderMap, body: Result<Bytes, BytesRejection>, limit: usize) -> Result<Value, ApiError> {
+    let is_toml = headers
+        .get(axum::http::header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|ct| ct.to_ascii_lowercase().contains("toml"));
+    if !is_toml {
+        return json_body(body, limit);
+    }
+    let bytes = body.map_err(|r| {
+        if r.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            ApiError::PayloadTooLarge { limit }
+        } else {
+            ApiError::MalformedJson(r.body_text())
+        }
+    })?;
+    let text = std::str::from_utf8(&bytes).map_err(|e| ApiError::MalformedJson(format!("TOML body is not UTF-8: {e}")))?;
+    let table: toml::Table = toml::from_str(text).map_err(|e| ApiError::MalformedJson(format!("malformed TOML: {e}")))?;
+    serde_json::to_value(table).map_err(|e| ApiError::MalformedJson(format!("TOML body: {e}")))
+}
+
 /// The optional `Idempotency-Key` header: 1–200 visible ASCII characters.
 pub fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, ApiError> {
     let Some(v) = headers.get("idempotency-key") else { return Ok(None) };

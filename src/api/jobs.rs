@@ -10,7 +10,7 @@ use serde::Deserialize;
 use serde_json::{Value, json};
 
 use super::error::ApiError;
-use super::extract::{Page, idempotency_key, json_body, opt_timestamp, timestamp};
+use super::extract::{Page, idempotency_key, submission_body, opt_timestamp, timestamp};
 use super::state::AppState;
 use crate::jobs::check_job;
 use crate::store::{CancelOutcome, JobFilter, JobRow, JobStatus};
@@ -48,7 +48,7 @@ pub async fn submit(
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
     let key = idempotency_key(&headers)?;
-    let body = json_body(body, state.config.limits.max_body_bytes)?;
+    let body = submission_body(&headers, body, state.config.limits.max_body_bytes)?;
     if body.get("kind").and_then(Value::as_str) == Some("campaign") {
         return super::campaigns::create_from_job_body(&state, key, &body).await;
     }

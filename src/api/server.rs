@@ -55,7 +55,12 @@ pub async fn run_with(
     let state = AppState::new(queue.clone(), config);
     let (stop_tx, stop_rx) = watch::channel(false);
     let mut tasks = queue.spawn(stop_rx.clone());
-    tasks.push(crate::jobs::campaign::spawn_driver(queue.clone(), state.config.server.campaign_poll_ms, stop_rx));
+    tasks.push(crate::jobs::campaign::spawn_driver(
+        queue.clone(),
+        state.config.limits.clone(),
+        state.config.server.campaign_poll_ms,
+        stop_rx,
+    ));
     info!(%addr, workers = queue.config.worker_count(), "demcal server listening");
     let served = axum::serve(listener, super::app(state)).with_graceful_shutdown(shutdown).await;
     info!("shutting down: stopping workers");

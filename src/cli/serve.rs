@@ -28,7 +28,7 @@ pub struct ServeArgs {
     #[arg(long, env = "DEMCAL_JSON_LOGS")]
     pub json_logs: bool,
     /// Serve a non-loopback address even though no API token exists.
-    #[arg(long)]
+    #[arg(long, env = "DEMCAL_ALLOW_UNAUTHENTICATED_REMOTE")]
     pub allow_unauthenticated_remote: bool,
 }
 

@@ -127,6 +127,7 @@ pub fn check_job(body: &Value, registry: &Registry, limits: &Limits) -> Result<C
     }
     let spec = Value::Object(spec);
     (kind.validate)(&spec).map_err(|e| vec![lab_field_error("spec", e)])?;
+    check_implied_particles(&kind.name, &spec, limits, "spec").map_err(|e| vec![e])?;
     let input_hash = crate::provenance::input_hash(&spec);
     let request_hash = crate::provenance::input_hash(&serde_json::json!({
         "kind": kind.name, "spec": spec, "priority": priority,
@@ -163,6 +164,37 @@ pub fn check_limits(spec: &Map<String, Value>, limits: &Limits, prefix: &str, er
             worst,
             format!("asks for {total} particles in total; this server allows at most {}", limits.max_particles),
         ));
+    }
+}
+
+/// The particle count a valid lab spec implies without stating it (a repose sample mass, a film
+/// strip at resolution `h`), checked against the server limit: `(field, count)`. `None` for
+/// kinds whose size is stated explicitly (and caught by [`check_limits`]).
+pub fn implied_particles(kind: &str, spec: &Value) -> Option<(&'static str, u64)> {
+    match kind {
+        "repose" => crate::lab::repose::ReposeConfig::from_spec(spec).ok().map(|c| {
+            let per_seed = c.particles as u64;
+            let field = if spec.get("particles").is_some() { "particles" } else { "sample_mass_g" };
+            (field, per_seed.saturating_mul(c.replicates.max(1) as u64))
+        }),
+        "tensile" => {
+            let c = crate::lab::tensile::parse_spec(spec).ok()?;
+            let sheet = c.sheet_spec(c.seed).ok()?;
+            let n: u64 = sheet.counts().iter().map(|&k| k as u64).product();
+            Some(("h", n.saturating_mul(c.replicates.max(1) as u64)))
+        }
+        _ => None,
+    }
+}
+
+/// [`implied_particles`] against `limits.max_particles` (replicates run side by side, so they count).
+pub fn check_implied_particles(kind: &str, spec: &Value, limits: &Limits, prefix: &str) -> Result<(), FieldError> {
+    match implied_particles(kind, spec) {
+        Some((field, n)) if n > limits.max_particles => Err(FieldError::new(
+            format!("{prefix}.{field}"),
+            format!("implies {n} particles (all replicates); this server allows at most {}", limits.max_particles),
+        )),
+        _ => Ok(()),
     }
 }
 

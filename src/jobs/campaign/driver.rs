@@ -19,6 +19,7 @@ use tracing::{error, info, warn};
 use super::plan::{CampaignPlan, SEED_STRIDE, fmt_point};
 use crate::doe::{self, Dataset, Factor, Fit, Response, ResponseReport};
 use crate::jobs::queue::Queue;
+use crate::jobs::submission::Limits;
 use crate::store::{
     CampaignAdvance, CampaignRow, CampaignStage, CampaignStatus, DoeRunRow, DoeStage, JobStatus, NewCampaign, NewDoeRun,
     NewJob, NewParameterSet, StoreError,
@@ -175,7 +176,14 @@ fn target_spread(plan: &CampaignPlan, fits: &[Fit]) -> Option<Value> {
 }
 
 /// What the stage's finished runs lead to (pure: depends only on the plan, state and runs).
-fn next_step(c: &CampaignRow, plan: &CampaignPlan, runs: &[DoeRunRow]) -> Option<CampaignAdvance> {
+/// `check` validates a spec the next stage would run (the experiment's own validation and the
+/// server limits).
+fn next_step(
+    c: &CampaignRow,
+    plan: &CampaignPlan,
+    runs: &[DoeRunRow],
+    check: &dyn Fn(&Value) -> Result<(), String>,
+) -> Option<CampaignAdvance> {
     let stage = c.stage.doe_stage()?;
     let mine: Vec<&DoeRunRow> = runs.iter().filter(|r| r.stage == stage).collect();
     let fail = |msg: String| CampaignAdvance {
@@ -259,22 +267,45 @@ fn next_step(c: &CampaignRow, plan: &CampaignPlan, runs: &[DoeRunRow]) -> Option
                         .sum()
                 })
                 .collect();
-            let best = match doe::design::closest_to_target(&distance, 0.0) {
-                Ok(b) => b,
-                Err(e) => return Some(fail(format!("steepest path: {e}"))),
-            };
+            if let Err(e) = doe::design::closest_to_target(&distance, 0.0) {
+                return Some(fail(format!("steepest path: {e}")));
+            }
             let steepest = plan.steepest.as_ref()?;
-            let centre = table[best].actual.clone();
             let half = plan.box_behnken.half_range.clone().unwrap_or_else(|| steepest.step.iter().map(|d| d.abs()).collect());
-            let (_, points) = match box_behnken_points(plan, &centre, &half) {
-                Ok(p) => p,
-                Err(e) => return Some(fail(format!("box_behnken around path point {}: {e}", best + 1))),
+            // The closest path point whose whole design is runnable: at the end of a path the
+            // design reaches past it (e.g. a negative surface energy below the paper's first
+            // point), and such a point is passed over for the next closest, with the reason kept.
+            let mut order: Vec<usize> = (0..table.len()).filter(|&i| distance[i].is_finite()).collect();
+            order.sort_by(|&a, &b| distance[a].total_cmp(&distance[b]));
+            let mut skipped = Vec::new();
+            let mut chosen = None;
+            for &i in &order {
+                let centre = table[i].actual.clone();
+                let points = match box_behnken_points(plan, &centre, &half) {
+                    Ok((_, p)) => p,
+                    Err(e) => {
+                        skipped.push(json!({"point": i + 1, "reason": e}));
+                        continue;
+                    }
+                };
+                match points.iter().find_map(|(_, _, a)| check(&plan.spec_at(a, plan.seed)).err().map(|e| (a.clone(), e))) {
+                    Some((a, e)) => skipped.push(json!({"point": i + 1, "reason": format!("design point ({}) is invalid: {e}", fmt_point(&a))})),
+                    None => {
+                        chosen = Some((i, centre, points));
+                        break;
+                    }
+                }
+            }
+            let Some((best, centre, points)) = chosen else {
+                return Some(fail(format!("box_behnken: no path point has a runnable design around it: {}", json!(skipped))));
             };
             state["steepest"] = json!({
                 "best_point": best + 1,
                 "best_actual": centre,
                 "best_responses": table[best].responses,
-                "rule": "the path point whose responses are closest to the targets (sum of |y − target|/|target|)",
+                "rule": "the path point whose responses are closest to the targets (sum of |y − target|/|target|) among those with a runnable design around them",
+                "distance": distance,
+                "skipped": skipped,
             });
             state["box_behnken"] = json!({"centre": centre, "half_range": half, "from": format!("steepest point {}", best + 1)});
             let new_runs = make_runs(plan, &c.id, DoeStage::BoxBehnken, &points);
@@ -358,14 +389,20 @@ fn next_step(c: &CampaignRow, plan: &CampaignPlan, runs: &[DoeRunRow]) -> Option
 }
 
 /// Look at one running campaign and apply its next transition if its stage is complete.
-pub async fn advance(queue: &Queue, id: &str) -> Result<bool, CampaignError> {
+pub async fn advance(queue: &Queue, id: &str, limits: &Limits) -> Result<bool, CampaignError> {
     let Some(c) = queue.store.campaign(id).await? else { return Ok(false) };
     if c.status != CampaignStatus::Running {
         return Ok(false);
     }
     let plan: CampaignPlan = serde_json::from_value(c.plan.clone()).map_err(|e| CampaignError::Plan(c.id.clone(), e.to_string()))?;
     let runs = queue.store.doe_runs(id).await?;
-    let Some(mut step) = next_step(&c, &plan, &runs) else { return Ok(false) };
+    let kind = queue.registry.get(plan.kind()).cloned();
+    let check = |spec: &Value| -> Result<(), String> {
+        let Some(kind) = &kind else { return Err(format!("kind {:?} is not registered", plan.kind())) };
+        (kind.validate)(spec).map_err(|e| e.to_string())?;
+        crate::jobs::submission::check_implied_particles(&kind.name, spec, limits, "template").map_err(|e| format!("{}: {}", e.field, e.message))
+    };
+    let Some(mut step) = next_step(&c, &plan, &runs, &check) else { return Ok(false) };
     if let Some(set) = step.parameter_set.as_mut() {
         set.parent_id = queue.store.latest_parameter_set(&set.name).await?.map(|p| p.id);
     }
@@ -383,7 +420,7 @@ pub async fn advance(queue: &Queue, id: &str) -> Result<bool, CampaignError> {
 }
 
 /// The driver task: on every campaign job completion (and every `poll_ms`) advance running campaigns.
-pub fn spawn_driver(queue: Arc<Queue>, poll_ms: u64, mut shutdown: watch::Receiver<bool>) -> JoinHandle<()> {
+pub fn spawn_driver(queue: Arc<Queue>, limits: Limits, poll_ms: u64, mut shutdown: watch::Receiver<bool>) -> JoinHandle<()> {
     tokio::spawn(async move {
         let poll = Duration::from_millis(poll_ms.max(10));
         while !*shutdown.borrow() {
@@ -392,7 +429,7 @@ pub fn spawn_driver(queue: Arc<Queue>, poll_ms: u64, mut shutdown: watch::Receiv
                     for id in ids {
                         // A transition may complete the next stage at once (nothing to run), so loop.
                         loop {
-                            match advance(&queue, &id).await {
+                            match advance(&queue, &id, &limits).await {
                                 Ok(true) => continue,
                                 Ok(false) => break,
                                 Err(e) => {

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use crate::jobs::registry::Registry;
-use crate::jobs::submission::{FieldError, Limits, check_limits, lab_field_error};
+use crate::jobs::submission::{FieldError, Limits, check_implied_particles, check_limits, lab_field_error};
 
 /// Offsets added to the campaign seed per stage, so every run of a campaign has a distinct seed.
 pub const SEED_STRIDE: u64 = 1_000;
@@ -307,9 +307,13 @@ pub fn check_plan(body: &Value, registry: &Registry, limits: &Limits) -> Result<
         }
     }
     for (label, p) in points {
-        if let Err(e) = validate(&plan.spec_at(&p, plan.seed)) {
+        let spec = plan.spec_at(&p, plan.seed);
+        if let Err(e) = validate(&spec) {
             let fe = lab_field_error("template", e);
             return Err(vec![FieldError::new(fe.field, format!("at {label} ({}): {}", fmt_point(&p), fe.message))]);
+        }
+        if let Err(fe) = check_implied_particles(&kind, &spec, limits, "template") {
+            return Err(vec![fe]);
         }
     }
     Ok(plan)

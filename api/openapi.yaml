@@ -1,0 +1,842 @@
+openapi: 3.1.0
+info:
+  title: demcal job server
+  version: 0.1.0
+  summary: Virtual lab tests, DOE calibration campaigns and their stored results.
+  description: |
+    A long-lived service that runs demcal's virtual experiments (angle of repose, film tensile test,
+    soil-film mixture repose, free scenes) as queued jobs on a dedicated worker pool, and whole
+    calibration campaigns (steepest path -> Box-Behnken design -> quadratic fit with ANOVA ->
+    desirability optimum -> verification replicates) that expand into such jobs. Everything is
+    stored in SQLite and survives restarts.
+
+    Access: once an API token exists (or `auth.required = true`), every `/api` call needs
+    `Authorization: Bearer <token>` of a sufficient role: `read` for GET, `submit` for POST and
+    DELETE of jobs, campaigns, parameter sets and measurements, `admin` for `/api/v1/tokens`.
+    `/health` and `/metrics` are open.
+
+    Errors: every 4xx/5xx body is an `Error`. Invalid input is answered before anything is written.
+    Submissions (`POST /jobs`, `POST /campaigns`) accept JSON, or TOML with
+    `Content-Type: application/toml`.
+  license:
+    name: MIT OR Apache-2.0
+servers:
+  - url: http://127.0.0.1:8080
+security:
+  - {}
+  - bearer: []
+tags:
+  - name: operations
+  - name: jobs
+  - name: campaigns
+  - name: records
+  - name: tokens
+paths:
+  /health:
+    get:
+      tags: [operations]
+      operationId: health
+      summary: Liveness and store reachability.
+      security: []
+      responses:
+        "200":
+          description: The server and its store are up.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Health" }
+        "503":
+          description: The store is unreachable.
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  status: { type: string, const: unavailable }
+  /metrics:
+    get:
+      tags: [operations]
+      operationId: metrics
+      summary: Prometheus text exposition (format 0.0.4).
+      description: |
+        `demcal_jobs{kind,state}`, `demcal_queue_depth`, `demcal_jobs_running`, `demcal_workers`,
+        `demcal_campaigns_running`, `demcal_submissions_total{outcome}` and the histogram
+        `demcal_run_duration_seconds{kind,outcome}`.
+      security: []
+      responses:
+        "200":
+          description: Metrics.
+          content:
+            text/plain:
+              schema: { type: string }
+  /api/v1/jobs:
+    post:
+      tags: [jobs]
+      operationId: submitJob
+      summary: Submit a job (or, with kind = campaign, a campaign).
+      parameters:
+        - $ref: "#/components/parameters/IdempotencyKey"
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { $ref: "#/components/schemas/JobSubmission" }
+          application/toml:
+            schema: { $ref: "#/components/schemas/JobSubmission" }
+      responses:
+        "201":
+          description: Created and queued.
+          headers:
+            Location: { schema: { type: string } }
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Job" }
+        "200":
+          description: A repeated Idempotency-Key with the same body; the first job.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Job" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "422": { $ref: "#/components/responses/Invalid" }
+    get:
+      tags: [jobs]
+      operationId: listJobs
+      summary: List jobs, newest first, filtered and paginated.
+      parameters:
+        - name: status
+          in: query
+          schema: { $ref: "#/components/schemas/JobStatus" }
+        - name: kind
+          in: query
+          schema: { type: string }
+        - name: campaign_id
+          in: query
+          schema: { type: string }
+        - $ref: "#/components/parameters/Limit"
+        - $ref: "#/components/parameters/Offset"
+      responses:
+        "200":
+          description: A page of jobs.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/JobPage" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+  /api/v1/jobs/{id}:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    get:
+      tags: [jobs]
+      operationId: getJob
+      summary: A job's status, progress (0-1), timestamps, error and spec.
+      responses:
+        "200":
+          description: The job.
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - $ref: "#/components/schemas/Job"
+                  - type: object
+                    properties:
+                      spec: { type: object }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+    delete:
+      tags: [jobs]
+      operationId: cancelJob
+      summary: Cancel a job. A queued job never starts; a running one stops at its next progress check (within 1 s).
+      responses:
+        "200":
+          description: The job was queued and is now cancelled.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Job" }
+        "202":
+          description: The job is running; it has been asked to stop.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Job" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+  /api/v1/jobs/{id}/result:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    get:
+      tags: [jobs]
+      operationId: getJobResult
+      summary: The stored result of a succeeded job (the JSON `demcal run` prints).
+      responses:
+        "200":
+          description: The result; it carries seed, input_hash and engine_version.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Result" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+  /api/v1/jobs/{id}/plot.svg:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    get:
+      tags: [jobs]
+      operationId: getJobPlot
+      summary: The SVG plot of a succeeded job's result (pile profile, force-displacement curve, ...).
+      responses:
+        "200":
+          description: SVG.
+          content:
+            image/svg+xml:
+              schema: { type: string }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+  /api/v1/campaigns:
+    post:
+      tags: [campaigns]
+      operationId: createCampaign
+      summary: Start a calibration campaign.
+      parameters:
+        - $ref: "#/components/parameters/IdempotencyKey"
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { $ref: "#/components/schemas/CampaignPlan" }
+          application/toml:
+            schema: { $ref: "#/components/schemas/CampaignPlan" }
+      responses:
+        "201":
+          description: Created; its first stage is queued.
+          headers:
+            Location: { schema: { type: string } }
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - $ref: "#/components/schemas/CampaignSummary"
+                  - type: object
+                    properties:
+                      runs_planned: { type: integer }
+        "200":
+          description: A repeated Idempotency-Key with the same body; the first campaign.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/CampaignSummary" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "422": { $ref: "#/components/responses/Invalid" }
+    get:
+      tags: [campaigns]
+      operationId: listCampaigns
+      summary: List campaigns, newest first.
+      parameters:
+        - $ref: "#/components/parameters/Limit"
+        - $ref: "#/components/parameters/Offset"
+      responses:
+        "200":
+          description: A page of campaigns.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [items, total, limit, offset]
+                properties:
+                  items:
+                    type: array
+                    items: { $ref: "#/components/schemas/CampaignSummary" }
+                  total: { type: integer }
+                  limit: { type: integer }
+                  offset: { type: integer }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+  /api/v1/campaigns/{id}:
+    parameters:
+      - $ref: "#/components/parameters/CampaignId"
+    get:
+      tags: [campaigns]
+      operationId: getCampaign
+      summary: A campaign's stage, every DOE run, the fits with ANOVA, the optimum and the verification.
+      responses:
+        "200":
+          description: The campaign.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Campaign" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+    delete:
+      tags: [campaigns]
+      operationId: cancelCampaign
+      summary: Cancel a campaign and its remaining runs.
+      responses:
+        "200":
+          description: Cancelled; running jobs listed in running_jobs_stopping stop within 1 s.
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - $ref: "#/components/schemas/CampaignSummary"
+                  - type: object
+                    properties:
+                      running_jobs_stopping:
+                        type: array
+                        items: { type: string }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+  /api/v1/campaigns/{id}/report:
+    parameters:
+      - $ref: "#/components/parameters/CampaignId"
+    get:
+      tags: [campaigns]
+      operationId: getCampaignReport
+      summary: HTML report with the run tables, ANOVA, optimum, verification and SVG plots.
+      responses:
+        "200":
+          description: HTML.
+          content:
+            text/html:
+              schema: { type: string }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+  /api/v1/parameter-sets:
+    post:
+      tags: [records]
+      operationId: createParameterSet
+      summary: Store a parameter set (a new version of its name, with optional lineage).
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { $ref: "#/components/schemas/NewParameterSet" }
+      responses:
+        "201":
+          description: Stored.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/ParameterSet" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "422": { $ref: "#/components/responses/Invalid" }
+    get:
+      tags: [records]
+      operationId: listParameterSets
+      summary: List parameter sets, optionally of one name.
+      parameters:
+        - name: name
+          in: query
+          schema: { type: string }
+      responses:
+        "200":
+          description: Parameter sets.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [items]
+                properties:
+                  items:
+                    type: array
+                    items: { $ref: "#/components/schemas/ParameterSet" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+  /api/v1/parameter-sets/{id}:
+    parameters:
+      - name: id
+        in: path
+        required: true
+        schema: { type: integer }
+    get:
+      tags: [records]
+      operationId: getParameterSet
+      summary: A parameter set with its lineage (itself first, then its ancestors).
+      responses:
+        "200":
+          description: The parameter set.
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - $ref: "#/components/schemas/ParameterSet"
+                  - type: object
+                    properties:
+                      lineage:
+                        type: array
+                        items:
+                          type: object
+                          properties:
+                            id: { type: integer }
+                            name: { type: string }
+                            version: { type: integer }
+                            source: { type: string }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+  /api/v1/measurements:
+    post:
+      tags: [records]
+      operationId: createMeasurements
+      summary: Store lab measurements.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              required: [items]
+              properties:
+                items:
+                  type: array
+                  minItems: 1
+                  items: { $ref: "#/components/schemas/NewMeasurement" }
+      responses:
+        "201":
+          description: Stored.
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  ids:
+                    type: array
+                    items: { type: integer }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "422": { $ref: "#/components/responses/Invalid" }
+    get:
+      tags: [records]
+      operationId: listMeasurements
+      summary: List measurements, optionally of one experiment and quantity.
+      parameters:
+        - name: experiment
+          in: query
+          schema: { type: string }
+        - name: quantity
+          in: query
+          schema: { type: string }
+      responses:
+        "200":
+          description: Measurements.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [items]
+                properties:
+                  items:
+                    type: array
+                    items: { $ref: "#/components/schemas/Measurement" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+  /api/v1/tokens:
+    post:
+      tags: [tokens]
+      operationId: createToken
+      summary: Create an API token (admin). The plain token is returned once; only its hash is stored.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              required: [name, role]
+              additionalProperties: false
+              properties:
+                name: { type: string, minLength: 1, maxLength: 200 }
+                role: { $ref: "#/components/schemas/Role" }
+      responses:
+        "201":
+          description: Created.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [token, id, name, role]
+                properties:
+                  token: { type: string, description: "dmc_ followed by 64 hex digits" }
+                  id: { type: integer }
+                  name: { type: string }
+                  role: { $ref: "#/components/schemas/Role" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "422": { $ref: "#/components/responses/Invalid" }
+    get:
+      tags: [tokens]
+      operationId: listTokens
+      summary: List tokens (never their values) (admin).
+      responses:
+        "200":
+          description: Tokens.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [items]
+                properties:
+                  items:
+                    type: array
+                    items: { $ref: "#/components/schemas/Token" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+  /api/v1/tokens/{id}:
+    parameters:
+      - name: id
+        in: path
+        required: true
+        schema: { type: integer }
+    delete:
+      tags: [tokens]
+      operationId: revokeToken
+      summary: Revoke a token (admin).
+      responses:
+        "204": { description: Revoked. }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+components:
+  securitySchemes:
+    bearer:
+      type: http
+      scheme: bearer
+      description: A token from `demcal token create --role read|submit|admin` or POST /api/v1/tokens.
+  parameters:
+    JobId:
+      name: id
+      in: path
+      required: true
+      schema: { type: string, format: uuid }
+    CampaignId:
+      name: id
+      in: path
+      required: true
+      schema: { type: string, format: uuid }
+    IdempotencyKey:
+      name: Idempotency-Key
+      in: header
+      required: false
+      description: 1-200 visible ASCII characters. A repeated key with the same body returns the first resource (200); with a different body, 409.
+      schema: { type: string, minLength: 1, maxLength: 200 }
+    Limit:
+      name: limit
+      in: query
+      description: Page size, 1 to limits.max_page_size (default 50).
+      schema: { type: integer, minimum: 1, default: 50 }
+    Offset:
+      name: offset
+      in: query
+      schema: { type: integer, minimum: 0, default: 0 }
+  responses:
+    BadRequest:
+      description: Malformed JSON/TOML, or a bad query parameter or header.
+      content:
+        application/json:
+          schema: { $ref: "#/components/schemas/Error" }
+    Unauthorized:
+      description: Missing or unknown bearer token.
+      headers:
+        WWW-Authenticate: { schema: { type: string, const: Bearer } }
+      content:
+        application/json:
+          schema: { $ref: "#/components/schemas/Error" }
+    Forbidden:
+      description: The token's role is too low for this call.
+      content:
+        application/json:
+          schema: { $ref: "#/components/schemas/Error" }
+    NotFound:
+      description: No such resource.
+      content:
+        application/json:
+          schema: { $ref: "#/components/schemas/Error" }
+    Conflict:
+      description: The request conflicts with the resource's state (finished job, reused idempotency key, ...).
+      content:
+        application/json:
+          schema: { $ref: "#/components/schemas/Error" }
+    TooLarge:
+      description: The body is larger than limits.max_body_bytes.
+      content:
+        application/json:
+          schema: { $ref: "#/components/schemas/Error" }
+    Invalid:
+      description: The body parsed but fields are invalid; nothing was written.
+      content:
+        application/json:
+          schema: { $ref: "#/components/schemas/Error" }
+  schemas:
+    Error:
+      type: object
+      required: [error]
+      properties:
+        error:
+          type: object
+          required: [code, message]
+          properties:
+            code:
+              type: string
+              enum: [malformed_json, invalid, bad_parameter, not_found, conflict, payload_too_large, unauthorized, forbidden, internal]
+            message: { type: string }
+            fields:
+              type: array
+              description: One entry per offending field (dotted path, e.g. spec.soil.restitution).
+              items:
+                type: object
+                required: [field, message]
+                properties:
+                  field: { type: string }
+                  message: { type: string }
+    Health:
+      type: object
+      required: [status, engine_version, uptime_s, workers]
+      properties:
+        status: { type: string, const: ok }
+        engine_version: { type: string }
+        uptime_s: { type: number }
+        workers: { type: integer }
+    JobStatus:
+      type: string
+      enum: [queued, running, succeeded, failed, cancelled]
+    JobSubmission:
+      type: object
+      required: [kind, spec]
+      additionalProperties: false
+      properties:
+        kind:
+          type: string
+          description: scene, repose, tensile, mixture_repose (as built), gap (once registered) or campaign.
+        spec:
+          type: object
+          description: The experiment object `demcal run` reads (for campaign, a CampaignPlan). Server limits apply (limits.max_particles, limits.max_replicates).
+        priority:
+          type: integer
+          minimum: -100
+          maximum: 100
+          default: 0
+    Job:
+      type: object
+      required: [id, kind, status, progress, attempt, created_at, links]
+      properties:
+        id: { type: string, format: uuid }
+        kind: { type: string }
+        status: { $ref: "#/components/schemas/JobStatus" }
+        progress: { type: number, minimum: 0, maximum: 1 }
+        priority: { type: integer }
+        attempt: { type: integer, description: Times the job was started. }
+        crash_count: { type: integer, description: Starts that ended in a server crash or an expired lease. }
+        cancel_requested: { type: boolean }
+        campaign_id: { type: [string, "null"] }
+        input_hash: { type: string }
+        error: { type: [string, "null"] }
+        created_at: { type: string, format: date-time }
+        started_at: { type: [string, "null"], format: date-time }
+        finished_at: { type: [string, "null"], format: date-time }
+        updated_at: { type: string, format: date-time }
+        links:
+          type: object
+          properties:
+            self: { type: string }
+            result: { type: string }
+            plot: { type: string }
+    JobPage:
+      type: object
+      required: [items, total, limit, offset]
+      properties:
+        items:
+          type: array
+          items: { $ref: "#/components/schemas/Job" }
+        total: { type: integer }
+        limit: { type: integer }
+        offset: { type: integer }
+    Result:
+      type: object
+      description: What `demcal run` prints for the spec (angle_deg, peak_force_n, ...).
+      required: [seed, input_hash, engine_version]
+      properties:
+        seed: { type: integer }
+        input_hash: { type: string }
+        engine_version: { type: string }
+      additionalProperties: true
+    CampaignPlan:
+      type: object
+      required: [name, template, factors, responses]
+      additionalProperties: false
+      properties:
+        name: { type: string, minLength: 1, maxLength: 200 }
+        template:
+          type: object
+          description: An experiment spec (repose, tensile, ...; `experiment` names it) with a placeholder number at every factor path.
+        factors:
+          type: array
+          minItems: 3
+          maxItems: 7
+          items:
+            type: object
+            required: [name, path]
+            additionalProperties: false
+            properties:
+              name: { type: string }
+              path: { type: string, description: "JSON pointer into the template, e.g. /soil/restitution" }
+        responses:
+          type: array
+          minItems: 1
+          items:
+            type: object
+            required: [name, target]
+            additionalProperties: false
+            properties:
+              name: { type: string, description: "A numeric result field (angle_deg), a JSON pointer, or a field holding {mean}" }
+              target: { type: number }
+              weight: { type: number, exclusiveMinimum: 0, maximum: 10, default: 1 }
+              importance: { type: integer, minimum: 1, maximum: 5, default: 3 }
+              tolerance: { type: number, exclusiveMinimum: 0 }
+        steepest:
+          type: object
+          required: [start, step, points]
+          additionalProperties: false
+          properties:
+            start: { type: array, items: { type: number } }
+            step: { type: array, items: { type: number } }
+            points: { type: integer, minimum: 2, maximum: 30 }
+        box_behnken:
+          type: object
+          additionalProperties: false
+          properties:
+            centre_points: { type: integer, minimum: 1, maximum: 20, default: 5 }
+            centre: { type: array, items: { type: number }, description: Required without a steepest path. }
+            half_range: { type: array, items: { type: number, exclusiveMinimum: 0 }, description: Required without a steepest path. }
+        verification:
+          type: object
+          additionalProperties: false
+          properties:
+            replicates: { type: integer, minimum: 1, maximum: 50, default: 3 }
+            confidence: { type: number, exclusiveMinimum: 0.5, exclusiveMaximum: 1, default: 0.95 }
+        seed: { type: integer, minimum: 0, default: 1 }
+        note: { type: string }
+    CampaignStatus:
+      type: string
+      enum: [running, succeeded, failed, cancelled]
+    CampaignSummary:
+      type: object
+      required: [id, name, kind, status, stage, created_at, links]
+      properties:
+        id: { type: string, format: uuid }
+        name: { type: string }
+        kind: { type: string }
+        status: { $ref: "#/components/schemas/CampaignStatus" }
+        stage: { type: string, enum: [steepest, box_behnken, verification, done] }
+        error: { type: [string, "null"] }
+        created_at: { type: string, format: date-time }
+        updated_at: { type: string, format: date-time }
+        finished_at: { type: [string, "null"], format: date-time }
+        links:
+          type: object
+          properties:
+            self: { type: string }
+            report: { type: string }
+            jobs: { type: string }
+    DoeRun:
+      type: object
+      properties:
+        stage: { type: string, enum: [steepest, box_behnken, verification] }
+        run_order: { type: integer, minimum: 1 }
+        label: { type: string }
+        coded: { type: array, items: { type: number } }
+        actual: { type: array, items: { type: number } }
+        seed: { type: integer }
+        job_id: { type: string }
+        job_status: { $ref: "#/components/schemas/JobStatus" }
+        job_error: { type: [string, "null"] }
+        responses: { type: [object, "null"] }
+    Campaign:
+      allOf:
+        - $ref: "#/components/schemas/CampaignSummary"
+        - type: object
+          properties:
+            progress:
+              type: object
+              properties:
+                runs_total: { type: integer }
+                runs_succeeded: { type: integer }
+            plan: { $ref: "#/components/schemas/CampaignPlan" }
+            steepest: { type: [object, "null"], description: Chosen path point and the rule. }
+            box_behnken: { type: [object, "null"], description: Centre and half ranges of the design. }
+            optimum: { type: [object, "null"], description: "Desirability optimum: coded, actual, predictions." }
+            target_set: { type: [object, "null"], description: Share of the design box meeting the targets within tolerance. }
+            verification:
+              type: [array, "null"]
+              description: Per response, the mean of the replicates against the fit's prediction interval and the error against the target.
+              items: { type: object }
+            runs:
+              type: array
+              items: { $ref: "#/components/schemas/DoeRun" }
+            fits:
+              type: object
+              description: Per response, the quadratic fit (coded and actual coefficients, ANOVA, lack of fit, pure error, R2).
+              additionalProperties: { type: object }
+    Role:
+      type: string
+      enum: [read, submit, admin]
+    Token:
+      type: object
+      properties:
+        id: { type: integer }
+        name: { type: string }
+        role: { $ref: "#/components/schemas/Role" }
+        created_at: { type: integer, description: epoch ms }
+        revoked_at: { type: [integer, "null"] }
+    NewParameterSet:
+      type: object
+      required: [name, params]
+      additionalProperties: false
+      properties:
+        name: { type: string, minLength: 1, maxLength: 200 }
+        params: { type: object }
+        parent_id: { type: [integer, "null"] }
+        source: { type: string, default: manual }
+        note: { type: string }
+    ParameterSet:
+      type: object
+      properties:
+        id: { type: integer }
+        name: { type: string }
+        version: { type: integer }
+        parent_id: { type: [integer, "null"] }
+        source: { type: string }
+        campaign_id: { type: [string, "null"] }
+        params: { type: object }
+        note: { type: [string, "null"] }
+        created_at: { type: integer, description: epoch ms }
+    NewMeasurement:
+      type: object
+      required: [experiment, quantity, value, unit]
+      additionalProperties: false
+      properties:
+        experiment: { type: string }
+        quantity: { type: string }
+        value: { type: number }
+        unit: { type: string }
+        sd: { type: number, minimum: 0 }
+        n: { type: integer, minimum: 1 }
+        condition: { type: object }
+        source: { type: string }
+    Measurement:
+      allOf:
+        - $ref: "#/components/schemas/NewMeasurement"
+        - type: object
+          properties:
+            id: { type: integer }
+            created_at: { type: integer, description: epoch ms }

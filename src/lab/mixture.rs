@@ -534,25 +534,7 @@ impl MixtureConfig {
                 "must lie in (0, 10] m/s",
             ));
         }
-        let r = &self.rest;
-        for (field, v, hi) in [
-            ("rest.ke_ratio", r.ke_ratio, 1.0),
-            ("rest.height_tolerance_d", r.height_tolerance_d, 100.0),
-            ("rest.hold_s", r.hold_s, 100.0),
-            ("rest.check_every_s", r.check_every_s, 10.0),
-            ("rest.max_time_s", r.max_time_s, 1000.0),
-        ] {
-            if !(v.is_finite() && v > 0.0 && v <= hi) {
-                return Err(LabError::invalid(field, format!("{v} outside (0, {hi}]")));
-            }
-        }
-        if r.check_every_s > r.hold_s {
-            return Err(LabError::invalid(
-                "rest.check_every_s",
-                "must not exceed rest.hold_s",
-            ));
-        }
-        Ok(())
+        self.rest.validate()
     }
 
     fn soil_radius_max_m(&self) -> f64 {

@@ -154,7 +154,12 @@ mod tests {
         let a = g.transpose() * &g;
         let p = pinv_sym_scaled(&a, 1e-12);
         let id = &p * &a;
-        assert!((id[(0, 0)] - 1.0).abs() < 1e-9 && (id[(1, 1)] - 1.0).abs() < 1e-9 && id[(0, 1)].abs() < 1e-6, "{id}");
+        // P·A − I in the variables' own scales (d_i = √a_ii): the raw (0, 1) entry carries the
+        // unit ratio d_1/d_0 ≈ 1e10, so only the scaled error is a dimensionless round-off.
+        let (d0, d1) = (a[(0, 0)].sqrt(), a[(1, 1)].sqrt());
+        let off = [id[(0, 1)] * d0 / d1, id[(1, 0)] * d1 / d0];
+        assert!((id[(0, 0)] - 1.0).abs() < 1e-9 && (id[(1, 1)] - 1.0).abs() < 1e-9, "{id}");
+        assert!(off.iter().all(|e| e.abs() < 1e-9), "scaled off-diagonal {off:?} of {id}");
         assert!(pinv_sym(&a, 1e-12)[(0, 0)].abs() < 1e-6 * p[(0, 0)], "the unscaled cut drops the small direction");
     }
 

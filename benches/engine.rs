@@ -5,7 +5,8 @@
 use demcal::dem::benchmark::{self, BenchConfig, Variant};
 
 fn main() {
-    let path = std::env::var("DEMCAL_BENCH_PACKING").unwrap_or_else(|_| "../shared/bench/packing_10k.csv".into());
+    let path = std::env::var("DEMCAL_BENCH_PACKING")
+        .unwrap_or_else(|_| "../shared/bench/packing_10k.csv".into());
     let Ok(bytes) = std::fs::read(&path) else {
         eprintln!("engine bench: packing {path} not found; set DEMCAL_BENCH_PACKING");
         return;
@@ -20,7 +21,14 @@ fn main() {
     let box_side_m = benchmark::box_side_for(&packing);
     for variant in [Variant::Hm, Variant::Jkr] {
         for threads in [1, 2] {
-            let config = BenchConfig { variant, packing: packing.clone(), box_side_m, threads, warmup_steps: 1000, timed_steps: 2000 };
+            let config = BenchConfig {
+                variant,
+                packing: packing.clone(),
+                box_side_m,
+                threads,
+                warmup_steps: 1000,
+                timed_steps: 2000,
+            };
             match benchmark::run(&config) {
                 Ok(r) => println!("{}", serde_json::to_string(&r).unwrap_or_default()),
                 Err(e) => eprintln!("engine bench {} x{threads}: {e}", variant.as_str()),

@@ -4,7 +4,11 @@ use clap::{Parser, Subcommand};
 use demcal::cli;
 
 #[derive(Parser)]
-#[command(name = "demcal", version, about = "Calibrate DEM models of soil and mulch film against lab data")]
+#[command(
+    name = "demcal",
+    version,
+    about = "Calibrate DEM models of soil and mulch film against lab data"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,

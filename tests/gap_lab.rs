@@ -28,11 +28,13 @@ use demcal::gap::{LabSimulator, MeasurementsFile, Model, Report, analyze};
 const NOISE: &str = "peak_force_n=2%,tensile_distance_mm=2%,curve=2%";
 
 fn read(rel: &str) -> String {
-    std::fs::read_to_string(format!("{}/{rel}", env!("CARGO_MANIFEST_DIR"))).expect("config file readable")
+    std::fs::read_to_string(format!("{}/{rel}", env!("CARGO_MANIFEST_DIR")))
+        .expect("config file readable")
 }
 
 fn tiny_model() -> Model {
-    Model::parse(&read("configs/gap_tensile_tiny.toml")).expect("configs/gap_tensile_tiny.toml parses")
+    Model::parse(&read("configs/gap_tensile_tiny.toml"))
+        .expect("configs/gap_tensile_tiny.toml parses")
 }
 
 /// `demcal synth` in-process: the truth model simulated on the plan with the real lab.
@@ -51,7 +53,14 @@ fn synth(truth: &Model, plan: &str, noise: &str, seed: u64) -> MeasurementsFile 
         .collect();
     let registry = Registry::for_model(truth, &items).expect("registry");
     let sim = LabSimulator::new(truth, &registry);
-    synthesize(truth, &plan, &parse_noise(noise).expect("noise parses"), seed, &sim).expect("synth runs")
+    synthesize(
+        truth,
+        &plan,
+        &parse_noise(noise).expect("noise parses"),
+        seed,
+        &sim,
+    )
+    .expect("synth runs")
 }
 
 fn gap(base: &Model, data: &MeasurementsFile) -> (Report, f64) {
@@ -100,25 +109,73 @@ fn summary(name: &str, r: &Report, truth: Option<f64>, secs: f64) {
 fn bond_plasticity_hidden_in_real_tensile_curves_is_found() {
     let base = tiny_model();
     let truth = 0.3;
-    let data = synth(&with(&base, "bond_plasticity", truth), &read("configs/gap_tensile_plan.toml"), NOISE, 7);
+    let data = synth(
+        &with(&base, "bond_plasticity", truth),
+        &read("configs/gap_tensile_plan.toml"),
+        NOISE,
+        7,
+    );
     let (r, secs) = gap(&base, &data);
     summary("bond_plasticity", &r, Some(truth), secs);
-    assert!(r.discrepancy.significant, "misfit not flagged: {}", r.discrepancy.summary);
-    assert_eq!(r.candidates.len(), 5, "all registered candidates are ranked");
-    let cause = r.cause.as_ref().unwrap_or_else(|| panic!("no cause named: {}", r.verdict));
+    assert!(
+        r.discrepancy.significant,
+        "misfit not flagged: {}",
+        r.discrepancy.summary
+    );
+    assert_eq!(
+        r.candidates.len(),
+        5,
+        "all registered candidates are ranked"
+    );
+    let cause = r
+        .cause
+        .as_ref()
+        .unwrap_or_else(|| panic!("no cause named: {}", r.verdict));
     assert_eq!(cause.mechanism, "bond_plasticity", "{}", r.verdict);
-    assert!((cause.value - truth).abs() <= 0.15 * truth, "ε_p = {} vs truth {truth}", cause.value);
-    assert!(cause.interval[0] <= truth && truth <= cause.interval[1], "95 % interval {:?} misses {truth}", cause.interval);
+    assert!(
+        (cause.value - truth).abs() <= 0.15 * truth,
+        "ε_p = {} vs truth {truth}",
+        cause.value
+    );
+    assert!(
+        cause.interval[0] <= truth && truth <= cause.interval[1],
+        "95 % interval {:?} misses {truth}",
+        cause.interval
+    );
     let g = r.gain.as_ref().expect("gain");
-    assert!(g.heldout_rmse_after <= 1.5 * g.noise_sd, "held-out {} vs noise {}", g.heldout_rmse_after, g.noise_sd);
-    assert!(g.heldout_rmse_after <= 0.5 * g.heldout_rmse_before, "held-out {} vs before {}", g.heldout_rmse_after, g.heldout_rmse_before);
+    assert!(
+        g.heldout_rmse_after <= 1.5 * g.noise_sd,
+        "held-out {} vs noise {}",
+        g.heldout_rmse_after,
+        g.noise_sd
+    );
+    assert!(
+        g.heldout_rmse_after <= 0.5 * g.heldout_rmse_before,
+        "held-out {} vs before {}",
+        g.heldout_rmse_after,
+        g.heldout_rmse_before
+    );
     assert!(g.p_value < 0.01 && g.aic_after < g.aic_before);
     let ext = r.extended_model.as_ref().expect("extended model");
     assert_eq!(ext["parent"], base.name.as_str());
-    assert!((ext["mechanism_values"]["bond_plasticity"].as_f64().unwrap_or(f64::NAN) - cause.value).abs() < 1e-12);
+    assert!(
+        (ext["mechanism_values"]["bond_plasticity"]
+            .as_f64()
+            .unwrap_or(f64::NAN)
+            - cause.value)
+            .abs()
+            < 1e-12
+    );
     // The curve residual says where: the measured strip still carries force past the brittle break.
-    let finding = r.discrepancy.by_measurement[0].curve.as_ref().and_then(|c| c.finding.clone()).unwrap_or_default();
-    assert!(finding.contains("force_n") && finding.contains(" low "), "curve finding: {finding:?}");
+    let finding = r.discrepancy.by_measurement[0]
+        .curve
+        .as_ref()
+        .and_then(|c| c.finding.clone())
+        .unwrap_or_default();
+    assert!(
+        finding.contains("force_n") && finding.contains(" low "),
+        "curve finding: {finding:?}"
+    );
 }
 
 /// Data from the baseline itself (three synth seeds, i.e. three independent noise draws): no
@@ -132,7 +189,11 @@ fn negative_control_on_real_tensile_names_no_cause() {
         let data = synth(&base, &plan, NOISE, seed);
         let (r, secs) = gap(&base, &data);
         summary(&format!("negative control seed {seed}"), &r, None, secs);
-        assert!(r.cause.is_none(), "false alarm at seed {seed}: {}", r.verdict);
+        assert!(
+            r.cause.is_none(),
+            "false alarm at seed {seed}: {}",
+            r.verdict
+        );
         assert!(r.extended_model.is_none());
     }
 }
@@ -147,7 +208,10 @@ fn negative_control_on_real_tensile_names_no_cause() {
 #[ignore = "real-lab gap analysis, not yet verified passing on the landed code (see the file header); run: cargo test --release --test gap_lab -- --ignored --nocapture"]
 fn confounded_mechanisms_on_real_tensile_are_reported_with_a_discriminating_measurement() {
     let mut base = tiny_model();
-    base.parameters.get_mut("bond_strength").expect("bond_strength").calibrated = false;
+    base.parameters
+        .get_mut("bond_strength")
+        .expect("bond_strength")
+        .calibrated = false;
     base.analysis.probe_conditions = vec![
         serde_json::from_value(serde_json::json!({"experiment": "tensile", "conditions": {"speed_mm_s": 5.0, "direction": "transverse"}}))
             .expect("probe"),
@@ -176,7 +240,10 @@ responses = ["peak_force_n", "tensile_distance_mm"]
         "confounded set {named:?}: {}",
         r.verdict
     );
-    let dm = r.discriminating_measurement.as_ref().expect("a discriminating measurement");
+    let dm = r
+        .discriminating_measurement
+        .as_ref()
+        .expect("a discriminating measurement");
     assert!(
         dm.conditions.get("direction") == Some(&serde_json::json!("transverse"))
             || dm.conditions.get("speed_mm_s") == Some(&serde_json::json!(50.0)),
@@ -196,7 +263,8 @@ responses = ["peak_force_n", "tensile_distance_mm"]
 #[test]
 #[ignore = "mixture_repose study: hundreds of mixture simulations; run with -- --ignored soil_film_adhesion"]
 fn soil_film_adhesion_hidden_in_real_mixture_angles_is_found() {
-    let template: toml::Value = toml::from_str(&read("configs/mixture_tiny.toml")).expect("mixture_tiny parses");
+    let template: toml::Value =
+        toml::from_str(&read("configs/mixture_tiny.toml")).expect("mixture_tiny parses");
     let mut model = Model::parse(
         r#"
 name = "tiny mixture, no soil-film adhesion"
@@ -213,11 +281,17 @@ step = 0.5
 "#,
     )
     .expect("model parses");
-    model.templates.insert("mixture_repose".into(), serde_json::to_value(template).expect("json"));
+    model.templates.insert(
+        "mixture_repose".into(),
+        serde_json::to_value(template).expect("json"),
+    );
     let pieces = |s: u32, m: u32| {
         let mut c = serde_json::Map::new();
         for l in 0..4 {
-            c.insert(format!("layers[{l}].pieces"), serde_json::json!({"small": s, "medium": m, "large": 0}));
+            c.insert(
+                format!("layers[{l}].pieces"),
+                serde_json::json!({"small": s, "medium": m, "large": 0}),
+            );
         }
         serde_json::to_string(&serde_json::Value::Object(c)).expect("json")
     };
@@ -228,13 +302,29 @@ step = 0.5
     ]})
     .to_string();
     let truth = 2.0;
-    let data = synth(&with(&model, "soil_film_adhesion", truth), &plan, "angle_deg=0.5", 3);
+    let data = synth(
+        &with(&model, "soil_film_adhesion", truth),
+        &plan,
+        "angle_deg=0.5",
+        3,
+    );
     let (r, secs) = gap(&model, &data);
     summary("soil_film_adhesion", &r, Some(truth), secs);
     assert!(r.discrepancy.significant, "{}", r.discrepancy.summary);
-    let cause = r.cause.as_ref().unwrap_or_else(|| panic!("no cause named: {}", r.verdict));
+    let cause = r
+        .cause
+        .as_ref()
+        .unwrap_or_else(|| panic!("no cause named: {}", r.verdict));
     assert_eq!(cause.mechanism, "soil_film_adhesion");
-    assert!((cause.value - truth).abs() <= 0.15 * truth, "γ_sf = {} vs truth {truth}", cause.value);
+    assert!(
+        (cause.value - truth).abs() <= 0.15 * truth,
+        "γ_sf = {} vs truth {truth}",
+        cause.value
+    );
     let g = r.gain.as_ref().expect("gain");
-    assert!(g.heldout_rmse_after <= 1.5 * g.noise_sd && g.heldout_rmse_after <= 0.5 * g.heldout_rmse_before, "{g:?}");
+    assert!(
+        g.heldout_rmse_after <= 1.5 * g.noise_sd
+            && g.heldout_rmse_after <= 0.5 * g.heldout_rmse_before,
+        "{g:?}"
+    );
 }

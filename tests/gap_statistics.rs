@@ -27,19 +27,44 @@ fn assert_found(r: &Report, mech: &str, truth: f64) {
         let j = serde_json::json!({"c": r.candidates, "refits": r.refits, "gain": r.gain, "v": r.verdict});
         eprintln!("{}", serde_json::to_string_pretty(&j).unwrap());
     }
-    assert!(r.discrepancy.significant, "misfit not flagged: {}", r.discrepancy.summary);
-    let cause = r.cause.as_ref().unwrap_or_else(|| panic!("no cause named: {}", r.verdict));
+    assert!(
+        r.discrepancy.significant,
+        "misfit not flagged: {}",
+        r.discrepancy.summary
+    );
+    let cause = r
+        .cause
+        .as_ref()
+        .unwrap_or_else(|| panic!("no cause named: {}", r.verdict));
     assert_eq!(cause.mechanism, mech, "{}", r.verdict);
-    assert!((cause.value - truth).abs() <= 0.15 * truth, "{mech} = {} vs truth {truth}", cause.value);
+    assert!(
+        (cause.value - truth).abs() <= 0.15 * truth,
+        "{mech} = {} vs truth {truth}",
+        cause.value
+    );
     assert!(cause.interval[0] <= cause.value && cause.value <= cause.interval[1]);
     let g = r.gain.as_ref().unwrap();
-    assert!(g.heldout_rmse_after <= 1.5 * g.noise_sd, "held-out {} vs noise {}", g.heldout_rmse_after, g.noise_sd);
-    assert!(g.heldout_rmse_after <= 0.5 * g.heldout_rmse_before, "held-out {} vs before {}", g.heldout_rmse_after, g.heldout_rmse_before);
+    assert!(
+        g.heldout_rmse_after <= 1.5 * g.noise_sd,
+        "held-out {} vs noise {}",
+        g.heldout_rmse_after,
+        g.noise_sd
+    );
+    assert!(
+        g.heldout_rmse_after <= 0.5 * g.heldout_rmse_before,
+        "held-out {} vs before {}",
+        g.heldout_rmse_after,
+        g.heldout_rmse_before
+    );
     assert!(g.p_value < 0.01 && g.aic_after < g.aic_before);
     let ext = r.extended_model.as_ref().unwrap();
     assert_eq!(ext["parent"], "toy baseline");
     assert!((ext["mechanism_values"][mech].as_f64().unwrap() - cause.value).abs() < 1e-12);
-    assert_eq!(r.candidates.len(), 5, "all registered candidates are ranked");
+    assert_eq!(
+        r.candidates.len(),
+        5,
+        "all registered candidates are ranked"
+    );
 }
 
 const TENSILE_PLAN: &str = r#"
@@ -70,22 +95,46 @@ const TENSILE_NOISE: &str = "peak_force_n=2%,tensile_distance_mm=2%,curve=2%";
 #[test]
 fn bond_plasticity_hidden_in_tensile_curves_is_found() {
     let base = toy_model("");
-    let d = data(&truth_with(&base, "bond_plasticity", 0.2), TENSILE_PLAN, TENSILE_NOISE, 7);
+    let d = data(
+        &truth_with(&base, "bond_plasticity", 0.2),
+        TENSILE_PLAN,
+        TENSILE_NOISE,
+        7,
+    );
     let r = analyze(&base, &d, &Toy, None, None).unwrap();
     assert_found(&r, "bond_plasticity", 0.2);
     assert_eq!(r.candidates[0].mechanism, "bond_plasticity");
     // The curve residual says where: the strip carries force beyond the baseline's break.
-    let finding = r.discrepancy.by_measurement[0].curve.as_ref().unwrap().finding.clone().unwrap();
-    assert!(finding.contains("force_n") && finding.contains(" low "), "{finding}");
+    let finding = r.discrepancy.by_measurement[0]
+        .curve
+        .as_ref()
+        .unwrap()
+        .finding
+        .clone()
+        .unwrap();
+    assert!(
+        finding.contains("force_n") && finding.contains(" low "),
+        "{finding}"
+    );
 }
 
 #[test]
 fn bond_viscosity_hidden_at_two_speeds_is_found() {
     let base = toy_model("");
-    let d = data(&truth_with(&base, "bond_viscosity", 0.01), TENSILE_PLAN, TENSILE_NOISE, 11);
+    let d = data(
+        &truth_with(&base, "bond_viscosity", 0.01),
+        TENSILE_PLAN,
+        TENSILE_NOISE,
+        11,
+    );
     let r = analyze(&base, &d, &Toy, None, None).unwrap();
     assert_found(&r, "bond_viscosity", 0.01);
-    let t = r.discrepancy.trends.iter().find(|t| t.covariate == "speed_mm_s" && t.response == "peak_force_n").unwrap();
+    let t = r
+        .discrepancy
+        .trends
+        .iter()
+        .find(|t| t.covariate == "speed_mm_s" && t.response == "peak_force_n")
+        .unwrap();
     assert!(t.significant && t.slope.unwrap() > 0.0, "{t:?}");
 }
 
@@ -111,7 +160,12 @@ responses = ["angle_deg"]
 #[test]
 fn soil_film_adhesion_hidden_in_mixture_angles_is_found() {
     let base = toy_model("");
-    let d = data(&truth_with(&base, "soil_film_adhesion", 0.5), MIXTURE_PLAN, "angle_deg=0.3", 3);
+    let d = data(
+        &truth_with(&base, "soil_film_adhesion", 0.5),
+        MIXTURE_PLAN,
+        "angle_deg=0.3",
+        3,
+    );
     let r = analyze(&base, &d, &Toy, None, None).unwrap();
     assert_found(&r, "soil_film_adhesion", 0.5);
 }
@@ -137,10 +191,20 @@ conditions = { moisture = 0.20 }
 responses = ["angle_deg"]
 "#;
     let base = toy_model("[analysis]\ncandidates = []");
-    let d = data(&truth_with(&base, "moisture_cohesion", 4.0), plan, "angle_deg=0.3", 5);
+    let d = data(
+        &truth_with(&base, "moisture_cohesion", 4.0),
+        plan,
+        "angle_deg=0.3",
+        5,
+    );
     let r = analyze(&base, &d, &Toy, None, None).unwrap();
     assert_found(&r, "moisture_cohesion", 4.0);
-    let t = r.discrepancy.trends.iter().find(|t| t.covariate == "moisture").unwrap();
+    let t = r
+        .discrepancy
+        .trends
+        .iter()
+        .find(|t| t.covariate == "moisture")
+        .unwrap();
     assert!(t.significant && t.slope.unwrap() > 0.0);
 }
 
@@ -148,10 +212,17 @@ responses = ["angle_deg"]
 fn negative_control_names_no_cause_for_any_seed() {
     let base = toy_model("");
     for seed in 1..=4 {
-        for (plan, noise) in [(TENSILE_PLAN, TENSILE_NOISE), (MIXTURE_PLAN, "angle_deg=0.3")] {
+        for (plan, noise) in [
+            (TENSILE_PLAN, TENSILE_NOISE),
+            (MIXTURE_PLAN, "angle_deg=0.3"),
+        ] {
             let d = data(&base, plan, noise, seed);
             let r = analyze(&base, &d, &Toy, None, None).unwrap();
-            assert!(r.cause.is_none(), "false alarm at seed {seed}: {}", r.verdict);
+            assert!(
+                r.cause.is_none(),
+                "false alarm at seed {seed}: {}",
+                r.verdict
+            );
             assert!(r.extended_model.is_none());
         }
     }
@@ -171,9 +242,17 @@ fn confounded_candidates_are_reported_with_a_discriminating_measurement() {
         .as_str(),
     );
     let mut base = base;
-    base.mechanisms.get_mut("moisture_cohesion").unwrap().reference = Some(0.0);
-    base.parameters.get_mut("surface_energy").unwrap().calibrated = false;
-    base.analysis.design_space.insert("film_pieces".into(), vec![0.into(), 20.into(), 40.into()]);
+    base.mechanisms
+        .get_mut("moisture_cohesion")
+        .unwrap()
+        .reference = Some(0.0);
+    base.parameters
+        .get_mut("surface_energy")
+        .unwrap()
+        .calibrated = false;
+    base.analysis
+        .design_space
+        .insert("film_pieces".into(), vec![0.into(), 20.into(), 40.into()]);
     let plan = r#"
 [[measurements]]
 experiment = "mixture_repose"
@@ -181,15 +260,27 @@ conditions = { film_pieces = 20, moisture = 0.2 }
 replicates = 4
 responses = ["angle_deg"]
 "#;
-    let d = data(&truth_with(&base, "soil_film_adhesion", 0.5), plan, "angle_deg=0.3", 9);
+    let d = data(
+        &truth_with(&base, "soil_film_adhesion", 0.5),
+        plan,
+        "angle_deg=0.3",
+        9,
+    );
     let r = analyze(&base, &d, &Toy, None, None).unwrap();
     assert!(r.discrepancy.significant);
     assert!(r.cause.is_none(), "{}", r.verdict);
     let mut pair = vec![r.candidates[0].mechanism.clone()];
     pair.extend(r.confounded_with.iter().cloned());
     pair.sort();
-    assert!(pair.contains(&"soil_film_adhesion".to_string()) && pair.contains(&"moisture_cohesion".to_string()), "{pair:?}");
-    let dm = r.discriminating_measurement.as_ref().expect("a discriminating measurement");
+    assert!(
+        pair.contains(&"soil_film_adhesion".to_string())
+            && pair.contains(&"moisture_cohesion".to_string()),
+        "{pair:?}"
+    );
+    let dm = r
+        .discriminating_measurement
+        .as_ref()
+        .expect("a discriminating measurement");
     // Without film (or with twice the film) the two explanations predict different angles.
     assert_ne!(dm.conditions["film_pieces"], serde_json::json!(20));
     assert!(dm.separation_sigma > 3.0, "{dm:?}");
@@ -198,7 +289,12 @@ responses = ["angle_deg"]
 #[test]
 fn same_input_gives_the_same_report() {
     let base = toy_model("");
-    let d = data(&truth_with(&base, "soil_film_adhesion", 0.5), MIXTURE_PLAN, "angle_deg=0.3", 3);
+    let d = data(
+        &truth_with(&base, "soil_film_adhesion", 0.5),
+        MIXTURE_PLAN,
+        "angle_deg=0.3",
+        3,
+    );
     let a = serde_json::to_string(&analyze(&base, &d, &Toy, None, None).unwrap()).unwrap();
     let b = serde_json::to_string(&analyze(&base, &d, &Toy, None, None).unwrap()).unwrap();
     assert_eq!(a, b);
@@ -207,13 +303,22 @@ fn same_input_gives_the_same_report() {
 #[test]
 fn bad_inputs_name_the_field() {
     let base = toy_model("");
-    let e = Model::parse("[parameters.x]\nvalue = 9.0\nlower = 0.0\nupper = 1.0\npath = \"a.b\"").unwrap_err().to_string();
+    let e = Model::parse("[parameters.x]\nvalue = 9.0\nlower = 0.0\nupper = 1.0\npath = \"a.b\"")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("parameters.x.value"), "{e}");
-    let e = Model::parse("[analysis]\nalpha = 0.9").unwrap_err().to_string();
+    let e = Model::parse("[analysis]\nalpha = 0.9")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("analysis.alpha"), "{e}");
     // A single-valued response without replicates needs a declared noise.
-    let d = MeasurementsFile::parse(r#"{"measurements": [{"experiment": "repose", "responses": {"angle_deg": [44.0]}}]}"#).unwrap();
-    let e = analyze(&base, &d, &Toy, None, None).unwrap_err().to_string();
+    let d = MeasurementsFile::parse(
+        r#"{"measurements": [{"experiment": "repose", "responses": {"angle_deg": [44.0]}}]}"#,
+    )
+    .unwrap();
+    let e = analyze(&base, &d, &Toy, None, None)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("noise.angle_deg"), "{e}");
     let e = parse_noise("angle_deg=abc").unwrap_err().to_string();
     assert!(e.contains("noise.angle_deg"), "{e}");

@@ -20,7 +20,10 @@ use serde_json::json;
 use server_common::{TestServer, tiny_scene};
 
 fn env_usize(key: &str, default: usize) -> usize {
-    std::env::var(key).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+    std::env::var(key)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
 }
 
 fn quantile(sorted: &[f64], q: f64) -> f64 {
@@ -36,14 +39,23 @@ async fn submission_throughput_and_latency_with_busy_workers() {
     let s = TestServer::start().await;
 
     // Occupy both workers with real simulations for longer than the measurement.
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/repose_tiny.toml")).unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/configs/repose_tiny.toml"
+    ))
+    .unwrap();
     let mut busy = serde_json::to_value(toml::from_str::<toml::Table>(&text).unwrap()).unwrap();
     busy["cylinder"]["lift_speed_m_s"] = json!(0.002);
     busy["rest"]["max_time_s"] = json!(60.0);
     let mut busy_ids = Vec::new();
     for seed in 0..2 {
         busy["seed"] = json!(seed);
-        let (code, j) = s.post("/api/v1/jobs", &json!({"kind": "repose", "spec": busy.clone()})).await;
+        let (code, j) = s
+            .post(
+                "/api/v1/jobs",
+                &json!({"kind": "repose", "spec": busy.clone()}),
+            )
+            .await;
         assert_eq!(code, 201, "{j}");
         busy_ids.push(j["id"].as_str().unwrap().to_string());
     }
@@ -55,7 +67,9 @@ async fn submission_throughput_and_latency_with_busy_workers() {
     for i in 0..50 {
         let mut spec = tiny_scene();
         spec["seed"] = json!(1_000_000 + i);
-        let (code, _) = s.post("/api/v1/jobs", &json!({"kind": "scene", "spec": spec})).await;
+        let (code, _) = s
+            .post("/api/v1/jobs", &json!({"kind": "scene", "spec": spec}))
+            .await;
         assert_eq!(code, 201);
     }
 
@@ -89,7 +103,12 @@ async fn submission_throughput_and_latency_with_busy_workers() {
     lat.sort_by(f64::total_cmp);
     let n = lat.len();
     let rate = n as f64 / wall;
-    let (p50, p90, p99, max) = (quantile(&lat, 0.5), quantile(&lat, 0.9), quantile(&lat, 0.99), lat[n - 1]);
+    let (p50, p90, p99, max) = (
+        quantile(&lat, 0.5),
+        quantile(&lat, 0.9),
+        quantile(&lat, 0.99),
+        lat[n - 1],
+    );
 
     // The workers were busy throughout.
     let (_, running) = s.get("/api/v1/jobs?status=running").await;
@@ -111,6 +130,9 @@ async fn submission_throughput_and_latency_with_busy_workers() {
     .await
     .ok();
     s.stop().await;
-    assert!(rate >= 500.0, "throughput {rate:.0}/s below the 500/s target");
+    assert!(
+        rate >= 500.0,
+        "throughput {rate:.0}/s below the 500/s target"
+    );
     assert!(p99 < 20.0, "p99 {p99:.2} ms above the 20 ms target");
 }

@@ -19,13 +19,25 @@ struct Server {
 }
 
 fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 fn start(db: &std::path::Path, config: &std::path::Path) -> Server {
     let port = free_port();
     let child = Command::new(env!("CARGO_BIN_EXE_demcal"))
-        .args(["serve", "--bind", &format!("127.0.0.1:{port}"), "--db", &db.display().to_string(), "--workers", "2"])
+        .args([
+            "serve",
+            "--bind",
+            &format!("127.0.0.1:{port}"),
+            "--db",
+            &db.display().to_string(),
+            "--workers",
+            "2",
+        ])
         .arg("--config")
         .arg(config)
         .env("RUST_LOG", "warn")
@@ -33,10 +45,17 @@ fn start(db: &std::path::Path, config: &std::path::Path) -> Server {
         .stderr(Stdio::inherit())
         .spawn()
         .expect("spawn demcal serve");
-    let s = Server { child, base: format!("http://127.0.0.1:{port}"), client: reqwest::blocking::Client::new() };
+    let s = Server {
+        child,
+        base: format!("http://127.0.0.1:{port}"),
+        client: reqwest::blocking::Client::new(),
+    };
     let t0 = Instant::now();
     while s.client.get(format!("{}/health", s.base)).send().is_err() {
-        assert!(t0.elapsed() < Duration::from_secs(30), "server did not come up");
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "server did not come up"
+        );
         std::thread::sleep(Duration::from_millis(50));
     }
     s
@@ -44,7 +63,11 @@ fn start(db: &std::path::Path, config: &std::path::Path) -> Server {
 
 impl Server {
     fn get(&self, path: &str) -> Value {
-        let r = self.client.get(format!("{}{path}", self.base)).send().expect("get");
+        let r = self
+            .client
+            .get(format!("{}{path}", self.base))
+            .send()
+            .expect("get");
         assert!(r.status().is_success(), "{path}: {}", r.status());
         r.json().expect("json")
     }
@@ -53,13 +76,24 @@ impl Server {
 /// Every job of the campaign by id: (status, attempt, crash_count, started_at, finished_at).
 fn jobs(s: &Server, campaign: &str) -> BTreeMap<String, Value> {
     let page = s.get(&format!("/api/v1/jobs?campaign_id={campaign}&limit=500"));
-    page["items"].as_array().unwrap().iter().map(|j| (j["id"].as_str().unwrap().to_string(), j.clone())).collect()
+    page["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|j| (j["id"].as_str().unwrap().to_string(), j.clone()))
+        .collect()
 }
 
 fn run_created_at(db: &std::path::Path) -> BTreeMap<String, (i64, f64)> {
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
     rt.block_on(async {
-        let store = demcal::store::Store::open(&demcal::store::StoreOptions::new(db.display().to_string())).await.unwrap();
+        let store =
+            demcal::store::Store::open(&demcal::store::StoreOptions::new(db.display().to_string()))
+                .await
+                .unwrap();
         let (all, _) = store.list_jobs(&Default::default(), 500, 0).await.unwrap();
         let mut out = BTreeMap::new();
         for j in all {
@@ -98,7 +132,12 @@ fn sigkill_mid_campaign_then_restart_finishes_it_without_rerunning_stored_runs()
     });
 
     let mut s = start(&db, &config);
-    let r = s.client.post(format!("{}/api/v1/campaigns", s.base)).json(&plan).send().unwrap();
+    let r = s
+        .client
+        .post(format!("{}/api/v1/campaigns", s.base))
+        .json(&plan)
+        .send()
+        .unwrap();
     assert_eq!(r.status().as_u16(), 201);
     let c: Value = r.json().unwrap();
     let id = c["id"].as_str().unwrap().to_string();
@@ -113,7 +152,10 @@ fn sigkill_mid_campaign_then_restart_finishes_it_without_rerunning_stored_runs()
         if done >= 7 && running >= 1 {
             break js;
         }
-        assert!(t0.elapsed() < Duration::from_secs(240), "campaign too slow to reach the kill point");
+        assert!(
+            t0.elapsed() < Duration::from_secs(240),
+            "campaign too slow to reach the kill point"
+        );
         std::thread::sleep(Duration::from_millis(20));
     };
     s.child.kill().expect("SIGKILL"); // std's kill() is SIGKILL on Unix
@@ -126,20 +168,29 @@ fn sigkill_mid_campaign_then_restart_finishes_it_without_rerunning_stored_runs()
     // What the file holds after the kill: the succeeded runs at least as many as we saw.
     let runs_at_kill = run_created_at(&db);
     for jid in results_before.keys() {
-        assert!(runs_at_kill.contains_key(jid), "succeeded job {jid} has no stored run after the kill");
+        assert!(
+            runs_at_kill.contains_key(jid),
+            "succeeded job {jid} has no stored run after the kill"
+        );
     }
 
     let s = start(&db, &config);
     // Results of the runs stored before the kill, read after the restart, before they could change.
-    let kept: BTreeMap<String, Value> =
-        runs_at_kill.keys().map(|jid| (jid.clone(), s.get(&format!("/api/v1/jobs/{jid}/result")))).collect();
+    let kept: BTreeMap<String, Value> = runs_at_kill
+        .keys()
+        .map(|jid| (jid.clone(), s.get(&format!("/api/v1/jobs/{jid}/result"))))
+        .collect();
     let t1 = Instant::now();
     let c = loop {
         let c = s.get(&format!("/api/v1/campaigns/{id}"));
         if c["status"] != "running" {
             break c;
         }
-        assert!(t1.elapsed() < Duration::from_secs(300), "campaign not finished after restart (stage {})", c["stage"]);
+        assert!(
+            t1.elapsed() < Duration::from_secs(300),
+            "campaign not finished after restart (stage {})",
+            c["stage"]
+        );
         std::thread::sleep(Duration::from_millis(100));
     };
     assert_eq!(c["status"], "succeeded", "{}", c["error"]);
@@ -155,26 +206,54 @@ fn sigkill_mid_campaign_then_restart_finishes_it_without_rerunning_stored_runs()
     for (jid, j0) in &before {
         let j1 = &after[jid];
         if j0["status"] == "succeeded" {
-            for key in ["attempt", "crash_count", "started_at", "finished_at", "input_hash", "status"] {
-                assert_eq!(j0[key], j1[key], "job {jid}: {key} changed across the crash");
+            for key in [
+                "attempt",
+                "crash_count",
+                "started_at",
+                "finished_at",
+                "input_hash",
+                "status",
+            ] {
+                assert_eq!(
+                    j0[key], j1[key],
+                    "job {jid}: {key} changed across the crash"
+                );
             }
         }
         if j0["status"] == "running" && !runs_at_kill.contains_key(jid) {
             interrupted += 1;
-            assert_eq!(j1["crash_count"], 1, "job {jid} was running at the kill: {j1}");
-            assert_eq!(j1["attempt"], j0["attempt"].as_i64().unwrap() + 1, "job {jid} reran once: {j1}");
+            assert_eq!(
+                j1["crash_count"], 1,
+                "job {jid} was running at the kill: {j1}"
+            );
+            assert_eq!(
+                j1["attempt"],
+                j0["attempt"].as_i64().unwrap() + 1,
+                "job {jid} reran once: {j1}"
+            );
         }
     }
     assert!(interrupted >= 1, "no job was interrupted by the kill");
     for (jid, (created, wall)) in &runs_at_kill {
-        assert_eq!(runs_after[jid], (*created, *wall), "run of job {jid} rewritten after the restart");
-        assert_eq!(s.get(&format!("/api/v1/jobs/{jid}/result")), kept[jid], "result of job {jid} changed");
+        assert_eq!(
+            runs_after[jid],
+            (*created, *wall),
+            "run of job {jid} rewritten after the restart"
+        );
+        assert_eq!(
+            s.get(&format!("/api/v1/jobs/{jid}/result")),
+            kept[jid],
+            "result of job {jid} changed"
+        );
         assert_eq!(after[jid]["status"], "succeeded");
     }
     // Runs stored before the kill were not started again: their start is before the kill's restart.
     let restart_ms = chrono::Utc::now().timestamp_millis() - t1.elapsed().as_millis() as i64;
     for jid in runs_at_kill.keys() {
-        let started = chrono::DateTime::parse_from_rfc3339(after[jid]["started_at"].as_str().unwrap()).unwrap().timestamp_millis();
+        let started =
+            chrono::DateTime::parse_from_rfc3339(after[jid]["started_at"].as_str().unwrap())
+                .unwrap()
+                .timestamp_millis();
         assert!(started < restart_ms, "job {jid} started after the restart");
     }
     assert!(c["fits"]["kinetic_energy_j"]["r2"].is_number());

@@ -6,8 +6,24 @@
 use std::path::Path;
 
 const INSTRUCTIONS: [&str; 18] = [
-    "FROM", "RUN", "CMD", "LABEL", "EXPOSE", "ENV", "ADD", "COPY", "ENTRYPOINT", "VOLUME", "USER", "WORKDIR", "ARG",
-    "ONBUILD", "STOPSIGNAL", "HEALTHCHECK", "SHELL", "MAINTAINER",
+    "FROM",
+    "RUN",
+    "CMD",
+    "LABEL",
+    "EXPOSE",
+    "ENV",
+    "ADD",
+    "COPY",
+    "ENTRYPOINT",
+    "VOLUME",
+    "USER",
+    "WORKDIR",
+    "ARG",
+    "ONBUILD",
+    "STOPSIGNAL",
+    "HEALTHCHECK",
+    "SHELL",
+    "MAINTAINER",
 ];
 
 fn instructions(text: &str) -> Vec<(String, String)> {
@@ -24,11 +40,16 @@ fn instructions(text: &str) -> Vec<(String, String)> {
             continue;
         }
         current.push_str(t);
-        let (op, args) = current.split_once(char::is_whitespace).unwrap_or((current.as_str(), ""));
+        let (op, args) = current
+            .split_once(char::is_whitespace)
+            .unwrap_or((current.as_str(), ""));
         out.push((op.to_string(), args.trim().to_string()));
         current.clear();
     }
-    assert!(current.is_empty(), "the Dockerfile ends inside a line continuation");
+    assert!(
+        current.is_empty(),
+        "the Dockerfile ends inside a line continuation"
+    );
     out
 }
 
@@ -38,48 +59,114 @@ fn dockerfile_is_a_sound_multi_stage_non_root_build() {
     let text = std::fs::read_to_string(root.join("Dockerfile")).expect("Dockerfile");
     let ins = instructions(&text);
     for (op, args) in &ins {
-        assert!(INSTRUCTIONS.contains(&op.as_str()), "unknown instruction {op}");
+        assert!(
+            INSTRUCTIONS.contains(&op.as_str()),
+            "unknown instruction {op}"
+        );
         assert!(!args.is_empty(), "{op} without arguments");
         if matches!(op.as_str(), "CMD" | "ENTRYPOINT" | "VOLUME") && args.starts_with('[') {
-            let v: serde_json::Value = serde_json::from_str(args).unwrap_or_else(|e| panic!("{op} {args}: not a JSON array: {e}"));
-            assert!(v.as_array().is_some_and(|a| a.iter().all(|x| x.is_string())), "{op} {args}");
+            let v: serde_json::Value = serde_json::from_str(args)
+                .unwrap_or_else(|e| panic!("{op} {args}: not a JSON array: {e}"));
+            assert!(
+                v.as_array()
+                    .is_some_and(|a| a.iter().all(|x| x.is_string())),
+                "{op} {args}"
+            );
         }
     }
-    let froms: Vec<&String> = ins.iter().filter(|(op, _)| op == "FROM").map(|(_, a)| a).collect();
+    let froms: Vec<&String> = ins
+        .iter()
+        .filter(|(op, _)| op == "FROM")
+        .map(|(_, a)| a)
+        .collect();
     assert!(froms.len() >= 2, "not multi-stage: {froms:?}");
-    assert!(froms[0].to_lowercase().contains(" as build"), "first stage is not named build: {}", froms[0]);
+    assert!(
+        froms[0].to_lowercase().contains(" as build"),
+        "first stage is not named build: {}",
+        froms[0]
+    );
     let runtime_start = ins.iter().rposition(|(op, _)| op == "FROM").unwrap();
     let runtime = &ins[runtime_start..];
     // The runtime stage takes the release binary from the build stage.
-    assert!(runtime.iter().any(|(op, a)| op == "COPY" && a.starts_with("--from=build") && a.contains("target/release/demcal")));
+    assert!(runtime.iter().any(|(op, a)| op == "COPY"
+        && a.starts_with("--from=build")
+        && a.contains("target/release/demcal")));
     // A non-root user, set before the entry point, and not root by name or id.
-    let user = runtime.iter().rev().find(|(op, _)| op == "USER").map(|(_, a)| a.clone()).expect("USER in the runtime stage");
+    let user = runtime
+        .iter()
+        .rev()
+        .find(|(op, _)| op == "USER")
+        .map(|(_, a)| a.clone())
+        .expect("USER in the runtime stage");
     let name = user.split(':').next().unwrap();
     assert!(name != "root" && name != "0", "runs as root: {user}");
     // The database lives on the declared volume.
-    let volume = runtime.iter().find(|(op, _)| op == "VOLUME").map(|(_, a)| a.clone()).expect("VOLUME");
+    let volume = runtime
+        .iter()
+        .find(|(op, _)| op == "VOLUME")
+        .map(|(_, a)| a.clone())
+        .expect("VOLUME");
     let volume: Vec<String> = serde_json::from_str(&volume).expect("VOLUME as JSON array");
-    let env = runtime.iter().filter(|(op, _)| op == "ENV").map(|(_, a)| a.clone()).collect::<Vec<_>>().join(" ");
-    let db = env.split_whitespace().find_map(|kv| kv.strip_prefix("DEMCAL_DB=")).expect("DEMCAL_DB set");
-    assert!(volume.iter().any(|v| db.starts_with(v.as_str())), "DEMCAL_DB={db} is not on a volume {volume:?}");
-    assert!(env.contains("DEMCAL_BIND=0.0.0.0:"), "the container must listen on all interfaces");
-    let entry = runtime.iter().find(|(op, _)| op == "ENTRYPOINT").map(|(_, a)| a.clone()).expect("ENTRYPOINT");
-    let cmd = runtime.iter().find(|(op, _)| op == "CMD").map(|(_, a)| a.clone()).expect("CMD");
-    assert!(entry.contains("demcal") && cmd.contains("serve"), "does not start demcal serve: {entry} {cmd}");
+    let env = runtime
+        .iter()
+        .filter(|(op, _)| op == "ENV")
+        .map(|(_, a)| a.clone())
+        .collect::<Vec<_>>()
+        .join(" ");
+    let db = env
+        .split_whitespace()
+        .find_map(|kv| kv.strip_prefix("DEMCAL_DB="))
+        .expect("DEMCAL_DB set");
+    assert!(
+        volume.iter().any(|v| db.starts_with(v.as_str())),
+        "DEMCAL_DB={db} is not on a volume {volume:?}"
+    );
+    assert!(
+        env.contains("DEMCAL_BIND=0.0.0.0:"),
+        "the container must listen on all interfaces"
+    );
+    let entry = runtime
+        .iter()
+        .find(|(op, _)| op == "ENTRYPOINT")
+        .map(|(_, a)| a.clone())
+        .expect("ENTRYPOINT");
+    let cmd = runtime
+        .iter()
+        .find(|(op, _)| op == "CMD")
+        .map(|(_, a)| a.clone())
+        .expect("CMD");
+    assert!(
+        entry.contains("demcal") && cmd.contains("serve"),
+        "does not start demcal serve: {entry} {cmd}"
+    );
     // Every build-context path copied exists.
     for (op, args) in &ins {
         if op != "COPY" || args.starts_with("--from") {
             continue;
         }
-        let parts: Vec<&str> = args.split_whitespace().filter(|p| !p.starts_with("--")).collect();
+        let parts: Vec<&str> = args
+            .split_whitespace()
+            .filter(|p| !p.starts_with("--"))
+            .collect();
         for src in &parts[..parts.len() - 1] {
             assert!(root.join(src).exists(), "COPY {src}: not in the repository");
         }
     }
     // The flags and variables it relies on exist in the binary's CLI.
-    let help = std::process::Command::new(env!("CARGO_BIN_EXE_demcal")).args(["serve", "--help"]).output().unwrap();
+    let help = std::process::Command::new(env!("CARGO_BIN_EXE_demcal"))
+        .args(["serve", "--help"])
+        .output()
+        .unwrap();
     let help = String::from_utf8_lossy(&help.stdout);
-    for needle in ["--json-logs", "DEMCAL_BIND", "DEMCAL_DB", "DEMCAL_ALLOW_UNAUTHENTICATED_REMOTE"] {
-        assert!(help.contains(needle), "`demcal serve --help` does not mention {needle}");
+    for needle in [
+        "--json-logs",
+        "DEMCAL_BIND",
+        "DEMCAL_DB",
+        "DEMCAL_ALLOW_UNAUTHENTICATED_REMOTE",
+    ] {
+        assert!(
+            help.contains(needle),
+            "`demcal serve --help` does not mention {needle}"
+        );
     }
 }

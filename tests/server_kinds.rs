@@ -14,7 +14,8 @@ use server_common::{TestServer, tiny_scene};
 const LONG: Duration = Duration::from_secs(300);
 
 fn config(name: &str) -> Value {
-    let text = std::fs::read_to_string(format!("{}/configs/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    let text =
+        std::fs::read_to_string(format!("{}/configs/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap();
     let t: toml::Table = toml::from_str(&text).unwrap();
     serde_json::to_value(t).unwrap()
 }
@@ -23,7 +24,12 @@ fn config(name: &str) -> Value {
 fn strip_timing(v: &mut Value) {
     match v {
         Value::Object(m) => {
-            m.retain(|k, _| !k.contains("wall_time") && !k.contains("elapsed") && k != "steps_per_s" && k != "particle_steps_per_s");
+            m.retain(|k, _| {
+                !k.contains("wall_time")
+                    && !k.contains("elapsed")
+                    && k != "steps_per_s"
+                    && k != "particle_steps_per_s"
+            });
             m.values_mut().for_each(strip_timing);
         }
         Value::Array(a) => a.iter_mut().for_each(strip_timing),
@@ -43,7 +49,11 @@ fn close(a: &Value, b: &Value, path: &str, diffs: &mut Vec<String>) {
         }
         (Value::Object(m), Value::Object(n)) => {
             if m.len() != n.len() || m.keys().any(|k| !n.contains_key(k)) {
-                diffs.push(format!("{path}: keys {:?} vs {:?}", m.keys().collect::<Vec<_>>(), n.keys().collect::<Vec<_>>()));
+                diffs.push(format!(
+                    "{path}: keys {:?} vs {:?}",
+                    m.keys().collect::<Vec<_>>(),
+                    n.keys().collect::<Vec<_>>()
+                ));
                 return;
             }
             for (k, v) in m {
@@ -60,8 +70,16 @@ fn close(a: &Value, b: &Value, path: &str, diffs: &mut Vec<String>) {
     }
 }
 
-async fn submit_and_compare(s: &TestServer, kind: &str, spec: Value, keys: &[&str], plots: bool) -> Value {
-    let (code, job) = s.post("/api/v1/jobs", &json!({"kind": kind, "spec": spec})).await;
+async fn submit_and_compare(
+    s: &TestServer,
+    kind: &str,
+    spec: Value,
+    keys: &[&str],
+    plots: bool,
+) -> Value {
+    let (code, job) = s
+        .post("/api/v1/jobs", &json!({"kind": kind, "spec": spec}))
+        .await;
     assert_eq!(code, 201, "{kind}: {job}");
     assert_eq!(job["status"], "queued");
     let id = job["id"].as_str().unwrap().to_string();
@@ -75,18 +93,33 @@ async fn submit_and_compare(s: &TestServer, kind: &str, spec: Value, keys: &[&st
     let mut spec = spec;
     spec["experiment"] = json!(kind);
     let mut direct = run_experiment(&spec, &RunContext::serial()).expect("direct run");
-    assert_eq!(result["input_hash"], json!(demcal::provenance::input_hash(&spec)), "{kind}: input_hash");
+    assert_eq!(
+        result["input_hash"],
+        json!(demcal::provenance::input_hash(&spec)),
+        "{kind}: input_hash"
+    );
     assert_eq!(result["engine_version"], demcal::provenance::ENGINE_VERSION);
     assert_eq!(result["seed"], spec["seed"]);
     for k in keys {
-        assert!(result[k].is_number(), "{kind}: result has no number {k}: {result}");
+        assert!(
+            result[k].is_number(),
+            "{kind}: result has no number {k}: {result}"
+        );
     }
     strip_timing(&mut result);
     strip_timing(&mut direct);
     let mut diffs = Vec::new();
     close(&result, &direct, "", &mut diffs);
-    assert!(diffs.is_empty(), "{kind}: the stored result differs from the direct run: {diffs:?}");
-    let svg = s.client.get(s.url(&format!("/api/v1/jobs/{id}/plot.svg"))).send().await.unwrap();
+    assert!(
+        diffs.is_empty(),
+        "{kind}: the stored result differs from the direct run: {diffs:?}"
+    );
+    let svg = s
+        .client
+        .get(s.url(&format!("/api/v1/jobs/{id}/plot.svg")))
+        .send()
+        .await
+        .unwrap();
     if plots {
         assert_eq!(svg.status().as_u16(), 200, "{kind}: plot");
         assert_eq!(svg.headers()["content-type"], "image/svg+xml");
@@ -102,10 +135,24 @@ async fn scene_repose_and_tensile_submit_poll_result() {
     let s = TestServer::start().await;
     let scene = submit_and_compare(&s, "scene", tiny_scene(), &["kinetic_energy_j"], false).await;
     assert!(scene["kinetic_energy_j"].as_f64().unwrap() >= 0.0);
-    let repose = submit_and_compare(&s, "repose", config("repose_tiny.toml"), &["angle_deg", "heap_height_mm"], true).await;
+    let repose = submit_and_compare(
+        &s,
+        "repose",
+        config("repose_tiny.toml"),
+        &["angle_deg", "heap_height_mm"],
+        true,
+    )
+    .await;
     let angle = repose["angle_deg"].as_f64().unwrap();
     assert!((0.0..90.0).contains(&angle), "angle {angle}");
-    let tensile = submit_and_compare(&s, "tensile", config("tensile_tiny.toml"), &["peak_force_n"], true).await;
+    let tensile = submit_and_compare(
+        &s,
+        "tensile",
+        config("tensile_tiny.toml"),
+        &["peak_force_n"],
+        true,
+    )
+    .await;
     assert!(tensile["peak_force_n"].as_f64().unwrap() > 0.0);
     let (_, list) = s.get("/api/v1/jobs?status=succeeded").await;
     assert_eq!(list["total"], 3);
@@ -122,7 +169,12 @@ async fn cancelling_real_simulations_queued_and_running() {
     let mut ids = Vec::new();
     for seed in 0..3 {
         long["seed"] = json!(seed);
-        let (code, j) = s.post("/api/v1/jobs", &json!({"kind": "repose", "spec": long.clone()})).await;
+        let (code, j) = s
+            .post(
+                "/api/v1/jobs",
+                &json!({"kind": "repose", "spec": long.clone()}),
+            )
+            .await;
         assert_eq!(code, 201, "{j}");
         ids.push(j["id"].as_str().unwrap().to_string());
     }
@@ -150,7 +202,10 @@ async fn cancelling_real_simulations_queued_and_running() {
         let stopped = s.wait_job(id, LONG).await;
         let latency = asked.elapsed();
         assert_eq!(stopped["status"], "cancelled", "{stopped}");
-        assert!(latency < Duration::from_secs(1), "running repose took {latency:?} to stop");
+        assert!(
+            latency < Duration::from_secs(1),
+            "running repose took {latency:?} to stop"
+        );
         assert!(stopped["progress"].as_f64().unwrap() < 1.0);
         let (code, _) = s.get(&format!("/api/v1/jobs/{id}/result")).await;
         assert_eq!(code, 409);

@@ -10,10 +10,13 @@ use std::collections::BTreeSet;
 use serde_json::Value;
 use server_common::TestServer;
 
-const METHODS: [&str; 8] = ["get", "put", "post", "delete", "patch", "head", "options", "trace"];
+const METHODS: [&str; 8] = [
+    "get", "put", "post", "delete", "patch", "head", "options", "trace",
+];
 
 fn spec() -> Value {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/api/openapi.yaml")).expect("api/openapi.yaml");
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/api/openapi.yaml"))
+        .expect("api/openapi.yaml");
     let yaml: serde_yaml::Value = serde_yaml::from_str(&text).expect("api/openapi.yaml is YAML");
     serde_json::to_value(yaml).expect("YAML → JSON")
 }
@@ -51,12 +54,25 @@ fn spec_paths_and_methods_equal_the_route_table() {
     let spec = spec();
     assert_eq!(spec["openapi"].as_str().unwrap_or(""), "3.1.0");
     let documented = spec_routes(&spec);
-    let routed: BTreeSet<(String, String)> = demcal::api::ROUTES.iter().map(|(m, p)| (m.to_string(), p.to_string())).collect();
+    let routed: BTreeSet<(String, String)> = demcal::api::ROUTES
+        .iter()
+        .map(|(m, p)| (m.to_string(), p.to_string()))
+        .collect();
     let missing: Vec<_> = routed.difference(&documented).collect();
     let extra: Vec<_> = documented.difference(&routed).collect();
-    assert!(missing.is_empty(), "routes without an OpenAPI operation: {missing:?}");
-    assert!(extra.is_empty(), "OpenAPI operations the router does not serve: {extra:?}");
-    assert_eq!(routed.len(), demcal::api::ROUTES.len(), "the route table lists a route twice");
+    assert!(
+        missing.is_empty(),
+        "routes without an OpenAPI operation: {missing:?}"
+    );
+    assert!(
+        extra.is_empty(),
+        "OpenAPI operations the router does not serve: {extra:?}"
+    );
+    assert_eq!(
+        routed.len(),
+        demcal::api::ROUTES.len(),
+        "the route table lists a route twice"
+    );
 }
 
 #[test]
@@ -66,27 +82,56 @@ fn every_ref_resolves_and_every_operation_documents_its_answers() {
     collect_refs(&spec, &mut refs);
     assert!(refs.len() > 50, "only {} $refs", refs.len());
     for r in &refs {
-        let pointer = r.strip_prefix('#').unwrap_or_else(|| panic!("external $ref {r}"));
+        let pointer = r
+            .strip_prefix('#')
+            .unwrap_or_else(|| panic!("external $ref {r}"));
         assert!(spec.pointer(pointer).is_some(), "dangling $ref {r}");
     }
     let mut ids = BTreeSet::new();
     for (path, item) in spec["paths"].as_object().unwrap() {
         // Path parameters: every {name} of the path is declared (on the path or the operation).
-        let names: Vec<&str> = path.split('{').skip(1).filter_map(|s| s.split('}').next()).collect();
-        for (method, op) in item.as_object().unwrap().iter().filter(|(k, _)| METHODS.contains(&k.as_str())) {
-            let id = op["operationId"].as_str().unwrap_or_else(|| panic!("{method} {path}: no operationId"));
+        let names: Vec<&str> = path
+            .split('{')
+            .skip(1)
+            .filter_map(|s| s.split('}').next())
+            .collect();
+        for (method, op) in item
+            .as_object()
+            .unwrap()
+            .iter()
+            .filter(|(k, _)| METHODS.contains(&k.as_str()))
+        {
+            let id = op["operationId"]
+                .as_str()
+                .unwrap_or_else(|| panic!("{method} {path}: no operationId"));
             assert!(ids.insert(id.to_string()), "operationId {id} used twice");
-            let responses = op["responses"].as_object().unwrap_or_else(|| panic!("{method} {path}: no responses"));
-            assert!(responses.keys().any(|c| c.starts_with('2')), "{method} {path}: no 2xx response");
+            let responses = op["responses"]
+                .as_object()
+                .unwrap_or_else(|| panic!("{method} {path}: no responses"));
+            assert!(
+                responses.keys().any(|c| c.starts_with('2')),
+                "{method} {path}: no 2xx response"
+            );
             if path.starts_with("/api/") {
-                assert!(responses.contains_key("401"), "{method} {path}: bearer auth applies, 401 undocumented");
+                assert!(
+                    responses.contains_key("401"),
+                    "{method} {path}: bearer auth applies, 401 undocumented"
+                );
             }
             if *method == "post" {
                 assert!(op["requestBody"].is_object(), "POST {path}: no requestBody");
-                assert!(responses.contains_key("422"), "POST {path}: 422 undocumented");
+                assert!(
+                    responses.contains_key("422"),
+                    "POST {path}: 422 undocumented"
+                );
             }
             let mut declared = Vec::new();
-            for p in item["parameters"].as_array().into_iter().flatten().chain(op["parameters"].as_array().into_iter().flatten()) {
+            for p in item["parameters"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .chain(op["parameters"].as_array().into_iter().flatten())
+            {
                 let p = match p.get("$ref").and_then(Value::as_str) {
                     Some(r) => spec.pointer(&r[1..]).unwrap().clone(),
                     None => p.clone(),
@@ -96,7 +141,10 @@ fn every_ref_resolves_and_every_operation_documents_its_answers() {
                 }
             }
             for n in &names {
-                assert!(declared.iter().any(|d| d == n), "{method} {path}: path parameter {n} undeclared");
+                assert!(
+                    declared.iter().any(|d| d == n),
+                    "{method} {path}: path parameter {n} undeclared"
+                );
             }
         }
     }
@@ -118,10 +166,20 @@ async fn every_documented_operation_is_served() {
         let code = resp.status().as_u16();
         let body: Value = resp.json().await.unwrap_or(Value::Null);
         assert_ne!(code, 405, "{method} {path} answered 405");
-        let fell_through = code == 404 && body["error"]["message"].as_str().is_some_and(|m| m.starts_with("route "));
-        assert!(!fell_through, "{method} {path} reached the fallback: {body}");
+        let fell_through = code == 404
+            && body["error"]["message"]
+                .as_str()
+                .is_some_and(|m| m.starts_with("route "));
+        assert!(
+            !fell_through,
+            "{method} {path} reached the fallback: {body}"
+        );
     }
     let resp = s.client.patch(s.url("/api/v1/jobs")).send().await.unwrap();
-    assert_eq!(resp.status().as_u16(), 405, "PATCH is not documented for /api/v1/jobs");
+    assert_eq!(
+        resp.status().as_u16(),
+        405,
+        "PATCH is not documented for /api/v1/jobs"
+    );
     s.stop().await;
 }

@@ -13,7 +13,12 @@ const LONG: Duration = Duration::from_secs(60);
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn submit_poll_result_and_plot() {
     let s = TestServer::start().await;
-    let (code, job) = s.post("/api/v1/jobs", &json!({"kind": "sleep", "spec": {"steps": 20, "value": 21.5}})).await;
+    let (code, job) = s
+        .post(
+            "/api/v1/jobs",
+            &json!({"kind": "sleep", "spec": {"steps": 20, "value": 21.5}}),
+        )
+        .await;
     assert_eq!(code, 201, "{job}");
     assert_eq!(job["status"], "queued");
     let id = job["id"].as_str().unwrap().to_string();
@@ -25,7 +30,12 @@ async fn submit_poll_result_and_plot() {
     assert_eq!(code, 200);
     assert_eq!(result["value"], 43.0);
     assert_eq!(result["steps"], 20);
-    let svg = s.client.get(s.url(&format!("/api/v1/jobs/{id}/plot.svg"))).send().await.unwrap();
+    let svg = s
+        .client
+        .get(s.url(&format!("/api/v1/jobs/{id}/plot.svg")))
+        .send()
+        .await
+        .unwrap();
     assert_eq!(svg.headers()["content-type"], "image/svg+xml");
     assert!(svg.text().await.unwrap().contains("43"));
     let (code, list) = s.get("/api/v1/jobs?status=succeeded&kind=sleep").await;
@@ -44,10 +54,18 @@ async fn cancel_queued_job_never_starts_and_running_job_stops() {
     let long = json!({"kind": "sleep", "spec": {"steps": 5000, "step_ms": 2}});
     let (_, a) = s.post("/api/v1/jobs", &long).await;
     let (_, b) = s.post("/api/v1/jobs", &long).await;
-    let (a, b) = (a["id"].as_str().unwrap().to_string(), b["id"].as_str().unwrap().to_string());
+    let (a, b) = (
+        a["id"].as_str().unwrap().to_string(),
+        b["id"].as_str().unwrap().to_string(),
+    );
     s.wait_running(&a).await;
     s.wait_running(&b).await;
-    let (_, c) = s.post("/api/v1/jobs", &json!({"kind": "sleep", "spec": {"steps": 3}})).await;
+    let (_, c) = s
+        .post(
+            "/api/v1/jobs",
+            &json!({"kind": "sleep", "spec": {"steps": 3}}),
+        )
+        .await;
     let c = c["id"].as_str().unwrap().to_string();
 
     let (code, cancelled) = s.delete(&format!("/api/v1/jobs/{c}")).await;
@@ -83,14 +101,30 @@ async fn cancel_queued_job_never_starts_and_running_job_stops() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn panicking_simulation_fails_its_job_not_the_server() {
     let s = TestServer::start().await;
-    let (_, job) = s.post("/api/v1/jobs", &json!({"kind": "sleep", "spec": {"steps": 10, "panic": true}})).await;
+    let (_, job) = s
+        .post(
+            "/api/v1/jobs",
+            &json!({"kind": "sleep", "spec": {"steps": 10, "panic": true}}),
+        )
+        .await;
     let done = s.wait_job(job["id"].as_str().unwrap(), LONG).await;
     assert_eq!(done["status"], "failed");
     let err = done["error"].as_str().unwrap();
-    assert!(err.contains("panicked") && err.contains("deliberate panic at step 5"), "{err}");
+    assert!(
+        err.contains("panicked") && err.contains("deliberate panic at step 5"),
+        "{err}"
+    );
     // The pool still runs jobs afterwards.
-    let (_, ok) = s.post("/api/v1/jobs", &json!({"kind": "sleep", "spec": {"steps": 2, "value": 1}})).await;
-    assert_eq!(s.wait_job(ok["id"].as_str().unwrap(), LONG).await["status"], "succeeded");
+    let (_, ok) = s
+        .post(
+            "/api/v1/jobs",
+            &json!({"kind": "sleep", "spec": {"steps": 2, "value": 1}}),
+        )
+        .await;
+    assert_eq!(
+        s.wait_job(ok["id"].as_str().unwrap(), LONG).await["status"],
+        "succeeded"
+    );
     s.stop().await;
 }
 
@@ -99,10 +133,17 @@ async fn idempotency_key_returns_the_first_job() {
     let s = TestServer::start().await;
     let body = json!({"kind": "sleep", "spec": {"steps": 1, "value": 3}});
     let send = |key: &'static str, body: serde_json::Value| {
-        let req = s.client.post(s.url("/api/v1/jobs")).header("Idempotency-Key", key).json(&body);
+        let req = s
+            .client
+            .post(s.url("/api/v1/jobs"))
+            .header("Idempotency-Key", key)
+            .json(&body);
         async move {
             let r = req.send().await.unwrap();
-            (r.status().as_u16(), r.json::<serde_json::Value>().await.unwrap())
+            (
+                r.status().as_u16(),
+                r.json::<serde_json::Value>().await.unwrap(),
+            )
         }
     };
     let (c1, j1) = send("run-42", body.clone()).await;
@@ -123,8 +164,16 @@ async fn two_hundred_concurrent_submissions_each_accepted_once() {
         let client = s.client.clone();
         let url = s.url("/api/v1/jobs");
         tasks.push(tokio::spawn(async move {
-            let r = client.post(url).json(&json!({"kind": "sleep", "spec": {"steps": 1, "value": i}})).send().await.unwrap();
-            (r.status().as_u16(), r.json::<serde_json::Value>().await.unwrap())
+            let r = client
+                .post(url)
+                .json(&json!({"kind": "sleep", "spec": {"steps": 1, "value": i}}))
+                .send()
+                .await
+                .unwrap();
+            (
+                r.status().as_u16(),
+                r.json::<serde_json::Value>().await.unwrap(),
+            )
         }));
     }
     let mut ids = std::collections::HashSet::new();
@@ -150,16 +199,24 @@ async fn two_hundred_concurrent_submissions_each_accepted_once() {
                 .send()
                 .await
                 .unwrap();
-            (key, r.status().as_u16(), r.json::<serde_json::Value>().await.unwrap())
+            (
+                key,
+                r.status().as_u16(),
+                r.json::<serde_json::Value>().await.unwrap(),
+            )
         }));
     }
-    let mut by_key: std::collections::HashMap<String, std::collections::HashSet<String>> = Default::default();
+    let mut by_key: std::collections::HashMap<String, std::collections::HashSet<String>> =
+        Default::default();
     let mut created = 0;
     for t in tasks {
         let (key, code, job) = t.await.unwrap();
         assert!(code == 201 || code == 200, "{code} {job}");
         created += usize::from(code == 201);
-        by_key.entry(key).or_default().insert(job["id"].as_str().unwrap().to_string());
+        by_key
+            .entry(key)
+            .or_default()
+            .insert(job["id"].as_str().unwrap().to_string());
     }
     assert_eq!(created, 50);
     assert_eq!(by_key.len(), 50);

@@ -21,7 +21,11 @@ pub fn required_role(method: &Method, path: &str) -> Role {
     }
 }
 
-pub async fn require_token(State(state): State<AppState>, req: Request, next: Next) -> Result<Response, ApiError> {
+pub async fn require_token(
+    State(state): State<AppState>,
+    req: Request,
+    next: Next,
+) -> Result<Response, ApiError> {
     if !state.auth_enforced().await? {
         return Ok(next.run(req).await);
     }
@@ -29,13 +33,23 @@ pub async fn require_token(State(state): State<AppState>, req: Request, next: Ne
         .headers()
         .get(axum::http::header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.strip_prefix("Bearer ").or_else(|| v.strip_prefix("bearer ")))
+        .and_then(|v| {
+            v.strip_prefix("Bearer ")
+                .or_else(|| v.strip_prefix("bearer "))
+        })
         .map(str::trim)
         .ok_or(ApiError::Unauthorized)?;
-    let role = state.store().token_role(token).await?.ok_or(ApiError::Unauthorized)?;
+    let role = state
+        .store()
+        .token_role(token)
+        .await?
+        .ok_or(ApiError::Unauthorized)?;
     let need = required_role(req.method(), req.uri().path());
     if role < need {
-        return Err(ApiError::Forbidden { have: role.as_str(), need: need.as_str() });
+        return Err(ApiError::Forbidden {
+            have: role.as_str(),
+            need: need.as_str(),
+        });
     }
     Ok(next.run(req).await)
 }

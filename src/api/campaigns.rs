@@ -10,7 +10,7 @@ use axum::response::{Html, IntoResponse, Response};
 use serde_json::{Value, json};
 
 use super::error::ApiError;
-use super::extract::{Page, idempotency_key, submission_body, opt_timestamp, timestamp};
+use super::extract::{Page, idempotency_key, opt_timestamp, submission_body, timestamp};
 use super::state::AppState;
 use crate::jobs::campaign::{check_plan, new_campaign};
 use crate::store::{CampaignRow, DoeRunRow, JobStatus};
@@ -31,18 +31,34 @@ pub fn run_view(r: &DoeRunRow) -> Value {
     })
 }
 
-async fn create(state: &AppState, key: Option<String>, plan_body: &Value) -> Result<Response, ApiError> {
-    let plan = check_plan(plan_body, &state.queue.registry, &state.config.limits).map_err(ApiError::Invalid)?;
-    let request_hash = crate::provenance::input_hash(&serde_json::to_value(&plan).unwrap_or(Value::Null));
-    let (c, runs) = new_campaign(&plan, key, request_hash).map_err(|e| ApiError::invalid("box_behnken", e))?;
+async fn create(
+    state: &AppState,
+    key: Option<String>,
+    plan_body: &Value,
+) -> Result<Response, ApiError> {
+    let plan = check_plan(plan_body, &state.queue.registry, &state.config.limits)
+        .map_err(ApiError::Invalid)?;
+    let request_hash =
+        crate::provenance::input_hash(&serde_json::to_value(&plan).unwrap_or(Value::Null));
+    let (c, runs) =
+        new_campaign(&plan, key, request_hash).map_err(|e| ApiError::invalid("box_behnken", e))?;
     let (row, created) = state.store().create_campaign(&c, &runs).await?;
     if created {
         state.queue.wake_workers();
     }
     let mut body = summary(&row);
     body["runs_planned"] = json!(plan.run_count());
-    let status = if created { StatusCode::CREATED } else { StatusCode::OK };
-    Ok((status, [(header::LOCATION, format!("/api/v1/campaigns/{}", row.id))], Json(body)).into_response())
+    let status = if created {
+        StatusCode::CREATED
+    } else {
+        StatusCode::OK
+    };
+    Ok((
+        status,
+        [(header::LOCATION, format!("/api/v1/campaigns/{}", row.id))],
+        Json(body),
+    )
+        .into_response())
 }
 
 pub async fn submit(
@@ -56,38 +72,70 @@ pub async fn submit(
 }
 
 /// `POST /jobs` with `{"kind": "campaign", "spec": <plan>}`.
-pub async fn create_from_job_body(state: &AppState, key: Option<String>, body: &Value) -> Result<Response, ApiError> {
-    let Some(obj) = body.as_object() else { return Err(ApiError::invalid("body", "must be a JSON object")) };
+pub async fn create_from_job_body(
+    state: &AppState,
+    key: Option<String>,
+    body: &Value,
+) -> Result<Response, ApiError> {
+    let Some(obj) = body.as_object() else {
+        return Err(ApiError::invalid("body", "must be a JSON object"));
+    };
     if let Some(k) = obj.keys().find(|k| !matches!(k.as_str(), "kind" | "spec")) {
-        return Err(ApiError::invalid(k.clone(), "unknown field; allowed: kind, spec"));
+        return Err(ApiError::invalid(
+            k.clone(),
+            "unknown field; allowed: kind, spec",
+        ));
     }
-    let plan = obj.get("spec").ok_or_else(|| ApiError::invalid("spec", "required: the campaign plan"))?;
+    let plan = obj
+        .get("spec")
+        .ok_or_else(|| ApiError::invalid("spec", "required: the campaign plan"))?;
     create(state, key, plan).await.map_err(|e| match e {
         ApiError::Invalid(fields) => ApiError::Invalid(
-            fields.into_iter().map(|f| crate::jobs::FieldError::new(format!("spec.{}", f.field), f.message)).collect(),
+            fields
+                .into_iter()
+                .map(|f| crate::jobs::FieldError::new(format!("spec.{}", f.field), f.message))
+                .collect(),
         ),
         other => other,
     })
 }
 
-pub async fn list(State(state): State<AppState>, Query(page): Query<Page>) -> Result<Json<Value>, ApiError> {
+pub async fn list(
+    State(state): State<AppState>,
+    Query(page): Query<Page>,
+) -> Result<Json<Value>, ApiError> {
     let (limit, offset) = page.checked(state.config.limits.max_page_size)?;
     let (rows, total) = state.store().list_campaigns(limit, offset).await?;
-    Ok(Json(json!({ "items": rows.iter().map(summary).collect::<Vec<_>>(), "total": total, "limit": limit, "offset": offset })))
+    Ok(Json(
+        json!({ "items": rows.iter().map(summary).collect::<Vec<_>>(), "total": total, "limit": limit, "offset": offset }),
+    ))
 }
 
 /// Everything stored about a campaign.
-pub async fn detail(state: &AppState, id: &str) -> Result<(CampaignRow, Vec<DoeRunRow>, Vec<(String, Value)>), ApiError> {
-    let c = state.store().campaign(id).await?.ok_or_else(|| ApiError::NotFound(format!("campaign {id}")))?;
+pub async fn detail(
+    state: &AppState,
+    id: &str,
+) -> Result<(CampaignRow, Vec<DoeRunRow>, Vec<(String, Value)>), ApiError> {
+    let c = state
+        .store()
+        .campaign(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("campaign {id}")))?;
     let runs = state.store().doe_runs(id).await?;
     let fits = state.store().fits(id).await?;
     Ok((c, runs, fits))
 }
 
-pub async fn get(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<Value>, ApiError> {
+pub async fn get(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
     let (c, runs, fits) = detail(&state, &id).await?;
     let mut v = summary(&c);
-    let done = runs.iter().filter(|r| r.job_status == JobStatus::Succeeded).count();
+    let done = runs
+        .iter()
+        .filter(|r| r.job_status == JobStatus::Succeeded)
+        .count();
     v["progress"] = json!({ "runs_total": runs.len(), "runs_succeeded": done });
     v["plan"] = c.plan.clone();
     v["steepest"] = c.state.get("steepest").cloned().unwrap_or(Value::Null);
@@ -100,8 +148,13 @@ pub async fn get(State(state): State<AppState>, Path(id): Path<String>) -> Resul
     Ok(Json(v))
 }
 
-pub async fn cancel(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
-    let Some(c) = state.store().campaign(&id).await? else { return Err(ApiError::NotFound(format!("campaign {id}"))) };
+pub async fn cancel(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let Some(c) = state.store().campaign(&id).await? else {
+        return Err(ApiError::NotFound(format!("campaign {id}")));
+    };
     match state.store().cancel_campaign(&id).await? {
         Some(running) => {
             state.queue.flag_running(&running);
@@ -110,11 +163,17 @@ pub async fn cancel(State(state): State<AppState>, Path(id): Path<String>) -> Re
             v["running_jobs_stopping"] = json!(running);
             Ok((StatusCode::OK, Json(v)).into_response())
         }
-        None => Err(ApiError::Conflict(format!("campaign {id} already finished ({})", c.status.as_str()))),
+        None => Err(ApiError::Conflict(format!(
+            "campaign {id} already finished ({})",
+            c.status.as_str()
+        ))),
     }
 }
 
-pub async fn report(State(state): State<AppState>, Path(id): Path<String>) -> Result<Html<String>, ApiError> {
+pub async fn report(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Html<String>, ApiError> {
     let (c, runs, fits) = detail(&state, &id).await?;
     Ok(Html(super::report::render(&c, &runs, &fits)))
 }

@@ -55,27 +55,39 @@ pub enum ConfigError {
     #[error("configuration {origin}: {message}")]
     Parse { origin: String, message: String },
     #[error("configuration: {field}: {message}")]
-    Invalid { field: &'static str, message: String },
+    Invalid {
+        field: &'static str,
+        message: String,
+    },
 }
 
 impl ServerConfig {
     /// The built-in defaults (`configs/default.toml`).
     pub fn defaults() -> ServerConfig {
-        ServerConfig::from_toml(DEFAULT_CONFIG_TOML, "configs/default.toml").expect("configs/default.toml is valid")
+        ServerConfig::from_toml(DEFAULT_CONFIG_TOML, "configs/default.toml")
+            .expect("configs/default.toml is valid")
     }
 
     /// Parse a complete settings file.
     pub fn from_toml(text: &str, origin: &str) -> Result<ServerConfig, ConfigError> {
-        let c: ServerConfig =
-            toml::from_str(text).map_err(|e| ConfigError::Parse { origin: origin.to_string(), message: e.to_string() })?;
+        let c: ServerConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            origin: origin.to_string(),
+            message: e.to_string(),
+        })?;
         c.validate()?;
         Ok(c)
     }
 
     /// Merge a partial settings file over these settings (keys not in `text` keep their value).
     pub fn overlay_toml(&self, text: &str, origin: &str) -> Result<ServerConfig, ConfigError> {
-        let parse = |e: toml::de::Error| ConfigError::Parse { origin: origin.to_string(), message: e.to_string() };
-        let mut base = toml::Value::try_from(self).map_err(|e| ConfigError::Parse { origin: origin.into(), message: e.to_string() })?;
+        let parse = |e: toml::de::Error| ConfigError::Parse {
+            origin: origin.to_string(),
+            message: e.to_string(),
+        };
+        let mut base = toml::Value::try_from(self).map_err(|e| ConfigError::Parse {
+            origin: origin.into(),
+            message: e.to_string(),
+        })?;
         let over: toml::Value = toml::from_str(text).map_err(parse)?;
         merge(&mut base, over);
         let c: ServerConfig = base.try_into().map_err(parse)?;
@@ -87,10 +99,19 @@ impl ServerConfig {
         let q = &self.queue;
         let bad = |field, message: String| Err(ConfigError::Invalid { field, message });
         if !(10..=2_000).contains(&q.heartbeat_ms) {
-            return bad("queue.heartbeat_ms", format!("{} is outside [10, 2000] (progress must reach the store every 2 s)", q.heartbeat_ms));
+            return bad(
+                "queue.heartbeat_ms",
+                format!(
+                    "{} is outside [10, 2000] (progress must reach the store every 2 s)",
+                    q.heartbeat_ms
+                ),
+            );
         }
         if q.lease_ms < 3 * q.heartbeat_ms {
-            return bad("queue.lease_ms", format!("{} must be at least 3 × queue.heartbeat_ms", q.lease_ms));
+            return bad(
+                "queue.lease_ms",
+                format!("{} must be at least 3 × queue.heartbeat_ms", q.lease_ms),
+            );
         }
         if q.max_crashes < 1 {
             return bad("queue.max_crashes", "must be at least 1".into());
@@ -138,7 +159,10 @@ mod tests {
         let c = d.overlay_toml("[queue]\nworkers = 3\n", "test").unwrap();
         assert_eq!(c.queue.workers, 3);
         assert_eq!(c.queue.lease_ms, d.queue.lease_ms);
-        assert!(d.overlay_toml("[queue]\nheartbeat_ms = 5000\n", "test").is_err());
+        assert!(
+            d.overlay_toml("[queue]\nheartbeat_ms = 5000\n", "test")
+                .is_err()
+        );
         assert!(d.overlay_toml("[queue]\nbogus = 1\n", "test").is_err());
     }
 }

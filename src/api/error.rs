@@ -31,7 +31,10 @@ pub enum ApiError {
     #[error("missing or unknown bearer token")]
     Unauthorized,
     #[error("this token's role ({have}) cannot do this; needs {need}")]
-    Forbidden { have: &'static str, need: &'static str },
+    Forbidden {
+        have: &'static str,
+        need: &'static str,
+    },
     /// Anything else: logged, answered with 500 and no detail.
     #[error("internal error")]
     Internal(String),
@@ -40,9 +43,9 @@ pub enum ApiError {
 impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> Self {
         match e {
-            StoreError::IdempotencyConflict => {
-                ApiError::Conflict("Idempotency-Key was already used with a different request body".into())
-            }
+            StoreError::IdempotencyConflict => ApiError::Conflict(
+                "Idempotency-Key was already used with a different request body".into(),
+            ),
             other => ApiError::Internal(other.to_string()),
         }
     }
@@ -88,15 +91,23 @@ impl IntoResponse for ApiError {
             ApiError::Internal(detail) => {
                 let reference = uuid::Uuid::new_v4().simple().to_string();
                 tracing::error!(reference = %reference, detail = %detail, "internal error");
-                (format!("internal error (reference {reference})"), Vec::new())
+                (
+                    format!("internal error (reference {reference})"),
+                    Vec::new(),
+                )
             }
             ApiError::Invalid(fields) => {
-                let summary = fields.iter().map(|f| format!("{}: {}", f.field, f.message)).collect::<Vec<_>>().join("; ");
+                let summary = fields
+                    .iter()
+                    .map(|f| format!("{}: {}", f.field, f.message))
+                    .collect::<Vec<_>>()
+                    .join("; ");
                 (summary, fields.clone())
             }
-            ApiError::BadParameter { field, message } => {
-                (self.to_string(), vec![FieldError::new(field.clone(), message.clone())])
-            }
+            ApiError::BadParameter { field, message } => (
+                self.to_string(),
+                vec![FieldError::new(field.clone(), message.clone())],
+            ),
             other => (other.to_string(), Vec::new()),
         };
         let mut body = json!({ "error": { "code": self.code(), "message": message } });
@@ -105,7 +116,10 @@ impl IntoResponse for ApiError {
         }
         let mut resp = (status, Json(body)).into_response();
         if status == StatusCode::UNAUTHORIZED {
-            resp.headers_mut().insert("www-authenticate", axum::http::HeaderValue::from_static("Bearer"));
+            resp.headers_mut().insert(
+                "www-authenticate",
+                axum::http::HeaderValue::from_static("Bearer"),
+            );
         }
         resp
     }

@@ -20,7 +20,9 @@ pub fn json_body(body: Result<Bytes, BytesRejection>, limit: usize) -> Result<Va
         }
     })?;
     if bytes.iter().all(u8::is_ascii_whitespace) {
-        return Err(ApiError::MalformedJson("the body is empty; send a JSON object".into()));
+        return Err(ApiError::MalformedJson(
+            "the body is empty; send a JSON object".into(),
+        ));
     }
     serde_json::from_slice(&bytes).map_err(|e| ApiError::MalformedJson(e.to_string()))
 }
@@ -28,7 +30,11 @@ pub fn json_body(body: Result<Bytes, BytesRejection>, limit: usize) -> Result<Va
 /// The body of a submission as JSON: a JSON object, or — with `Content-Type: application/toml`
 /// (or `text/toml`) — a TOML document (so `curl --data-binary @configs/campaign_demo.toml` posts a
 /// campaign file as it is). TOML errors are answered like malformed JSON (400).
-pub fn submission_body(headers: &HeaderMap, body: Result<Bytes, BytesRejection>, limit: usize) -> Result<Value, ApiError> {
+pub fn submission_body(
+    headers: &HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+    limit: usize,
+) -> Result<Value, ApiError> {
     let is_toml = headers
         .get(axum::http::header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
@@ -43,14 +49,18 @@ pub fn submission_body(headers: &HeaderMap, body: Result<Bytes, BytesRejection>,
             ApiError::MalformedJson(r.body_text())
         }
     })?;
-    let text = std::str::from_utf8(&bytes).map_err(|e| ApiError::MalformedJson(format!("TOML body is not UTF-8: {e}")))?;
-    let table: toml::Table = toml::from_str(text).map_err(|e| ApiError::MalformedJson(format!("malformed TOML: {e}")))?;
+    let text = std::str::from_utf8(&bytes)
+        .map_err(|e| ApiError::MalformedJson(format!("TOML body is not UTF-8: {e}")))?;
+    let table: toml::Table = toml::from_str(text)
+        .map_err(|e| ApiError::MalformedJson(format!("malformed TOML: {e}")))?;
     serde_json::to_value(table).map_err(|e| ApiError::MalformedJson(format!("TOML body: {e}")))
 }
 
 /// The optional `Idempotency-Key` header: 1–200 visible ASCII characters.
 pub fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, ApiError> {
-    let Some(v) = headers.get("idempotency-key") else { return Ok(None) };
+    let Some(v) = headers.get("idempotency-key") else {
+        return Ok(None);
+    };
     let bad = || ApiError::BadParameter {
         field: "Idempotency-Key".into(),
         message: "must be 1 to 200 visible ASCII characters".into(),
@@ -73,11 +83,17 @@ impl Page {
     pub fn checked(&self, max: i64) -> Result<(i64, i64), ApiError> {
         let limit = self.limit.unwrap_or(50.min(max));
         if !(1..=max).contains(&limit) {
-            return Err(ApiError::BadParameter { field: "limit".into(), message: format!("must be in [1, {max}]") });
+            return Err(ApiError::BadParameter {
+                field: "limit".into(),
+                message: format!("must be in [1, {max}]"),
+            });
         }
         let offset = self.offset.unwrap_or(0);
         if offset < 0 {
-            return Err(ApiError::BadParameter { field: "offset".into(), message: "must be ≥ 0".into() });
+            return Err(ApiError::BadParameter {
+                field: "offset".into(),
+                message: "must be ≥ 0".into(),
+            });
         }
         Ok((limit, offset))
     }

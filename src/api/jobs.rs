@@ -10,7 +10,7 @@ use serde::Deserialize;
 use serde_json::{Value, json};
 
 use super::error::ApiError;
-use super::extract::{Page, idempotency_key, submission_body, opt_timestamp, timestamp};
+use super::extract::{Page, idempotency_key, opt_timestamp, submission_body, timestamp};
 use super::state::AppState;
 use crate::jobs::check_job;
 use crate::store::{CancelOutcome, JobFilter, JobRow, JobStatus};
@@ -61,8 +61,17 @@ pub async fn submit(
     };
     let (job, created) = state.queue.submit(checked, key).await?;
     state.queue.metrics.count_submission(true);
-    let status = if created { StatusCode::CREATED } else { StatusCode::OK };
-    Ok((status, [(header::LOCATION, format!("/api/v1/jobs/{}", job.id))], Json(job_view(&job, false))).into_response())
+    let status = if created {
+        StatusCode::CREATED
+    } else {
+        StatusCode::OK
+    };
+    Ok((
+        status,
+        [(header::LOCATION, format!("/api/v1/jobs/{}", job.id))],
+        Json(job_view(&job, false)),
+    )
+        .into_response())
 }
 
 #[derive(Debug, Deserialize)]
@@ -74,8 +83,15 @@ pub struct ListQuery {
     offset: Option<i64>,
 }
 
-pub async fn list(State(state): State<AppState>, Query(q): Query<ListQuery>) -> Result<Json<Value>, ApiError> {
-    let (limit, offset) = Page { limit: q.limit, offset: q.offset }.checked(state.config.limits.max_page_size)?;
+pub async fn list(
+    State(state): State<AppState>,
+    Query(q): Query<ListQuery>,
+) -> Result<Json<Value>, ApiError> {
+    let (limit, offset) = Page {
+        limit: q.limit,
+        offset: q.offset,
+    }
+    .checked(state.config.limits.max_page_size)?;
     let status = q
         .status
         .as_deref()
@@ -86,7 +102,11 @@ pub async fn list(State(state): State<AppState>, Query(q): Query<ListQuery>) -> 
             })
         })
         .transpose()?;
-    let filter = JobFilter { status, kind: q.kind, campaign_id: q.campaign_id };
+    let filter = JobFilter {
+        status,
+        kind: q.kind,
+        campaign_id: q.campaign_id,
+    };
     let (jobs, total) = state.store().list_jobs(&filter, limit, offset).await?;
     Ok(Json(json!({
         "items": jobs.iter().map(|j| job_view(j, false)).collect::<Vec<_>>(),
@@ -95,42 +115,86 @@ pub async fn list(State(state): State<AppState>, Query(q): Query<ListQuery>) -> 
 }
 
 async fn find(state: &AppState, id: &str) -> Result<JobRow, ApiError> {
-    state.store().job(id).await?.ok_or_else(|| ApiError::NotFound(format!("job {id}")))
+    state
+        .store()
+        .job(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("job {id}")))
 }
 
-pub async fn get(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<Value>, ApiError> {
+pub async fn get(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
     Ok(Json(job_view(&find(&state, &id).await?, true)))
 }
 
-pub async fn cancel(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+pub async fn cancel(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
     match state.queue.cancel(&id).await? {
         None => Err(ApiError::NotFound(format!("job {id}"))),
-        Some(CancelOutcome::Cancelled(job)) => Ok((StatusCode::OK, Json(job_view(&job, false))).into_response()),
-        Some(CancelOutcome::Requested(job)) => Ok((StatusCode::ACCEPTED, Json(job_view(&job, false))).into_response()),
-        Some(CancelOutcome::AlreadyFinished(job)) => {
-            Err(ApiError::Conflict(format!("job {id} already finished ({})", job.status.as_str())))
+        Some(CancelOutcome::Cancelled(job)) => {
+            Ok((StatusCode::OK, Json(job_view(&job, false))).into_response())
         }
+        Some(CancelOutcome::Requested(job)) => {
+            Ok((StatusCode::ACCEPTED, Json(job_view(&job, false))).into_response())
+        }
+        Some(CancelOutcome::AlreadyFinished(job)) => Err(ApiError::Conflict(format!(
+            "job {id} already finished ({})",
+            job.status.as_str()
+        ))),
     }
 }
 
 /// The stored result of a succeeded job, exactly as `demcal run` prints it.
-pub async fn result(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<Value>, ApiError> {
+pub async fn result(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
     let job = find(&state, &id).await?;
     if job.status != JobStatus::Succeeded {
-        let why = job.error.as_deref().map(|e| format!(": {e}")).unwrap_or_default();
-        return Err(ApiError::Conflict(format!("job {id} is {}; no result{why}", job.status.as_str())));
+        let why = job
+            .error
+            .as_deref()
+            .map(|e| format!(": {e}"))
+            .unwrap_or_default();
+        return Err(ApiError::Conflict(format!(
+            "job {id} is {}; no result{why}",
+            job.status.as_str()
+        )));
     }
-    let run = state.store().run(&id).await?.ok_or_else(|| ApiError::Internal(format!("succeeded job {id} has no run row")))?;
+    let run = state
+        .store()
+        .run(&id)
+        .await?
+        .ok_or_else(|| ApiError::Internal(format!("succeeded job {id} has no run row")))?;
     Ok(Json(run.result))
 }
 
-pub async fn plot(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+pub async fn plot(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
     let job = find(&state, &id).await?;
     if job.status != JobStatus::Succeeded {
-        return Err(ApiError::Conflict(format!("job {id} is {}; nothing to plot yet", job.status.as_str())));
+        return Err(ApiError::Conflict(format!(
+            "job {id} is {}; nothing to plot yet",
+            job.status.as_str()
+        )));
     }
-    let run = state.store().run(&id).await?.ok_or_else(|| ApiError::Internal(format!("succeeded job {id} has no run row")))?;
-    let kind = state.queue.registry.get(&job.kind).ok_or_else(|| ApiError::NotFound(format!("plot for kind {}", job.kind)))?;
-    let svg = (kind.plot)(&run.result).ok_or_else(|| ApiError::NotFound(format!("plot for job {id} (its kind draws none)")))?;
+    let run = state
+        .store()
+        .run(&id)
+        .await?
+        .ok_or_else(|| ApiError::Internal(format!("succeeded job {id} has no run row")))?;
+    let kind = state
+        .queue
+        .registry
+        .get(&job.kind)
+        .ok_or_else(|| ApiError::NotFound(format!("plot for kind {}", job.kind)))?;
+    let svg = (kind.plot)(&run.result)
+        .ok_or_else(|| ApiError::NotFound(format!("plot for job {id} (its kind draws none)")))?;
     Ok(([(header::CONTENT_TYPE, "image/svg+xml")], svg).into_response())
 }

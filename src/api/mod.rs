@@ -92,9 +92,14 @@ pub fn app(state: AppState) -> Router {
             open = open.route(path, handler(method, path));
         }
     }
-    let api = api.route_layer(axum::middleware::from_fn_with_state(state.clone(), auth::require_token));
+    let api = api.route_layer(axum::middleware::from_fn_with_state(
+        state.clone(),
+        auth::require_token,
+    ));
     open.merge(api)
-        .fallback(|uri: axum::http::Uri| async move { ApiError::NotFound(format!("route {}", uri.path())) })
+        .fallback(|uri: axum::http::Uri| async move {
+            ApiError::NotFound(format!("route {}", uri.path()))
+        })
         .layer(DefaultBodyLimit::max(state.config.limits.max_body_bytes))
         .layer(tower_http::trace::TraceLayer::new_for_http())
         .with_state(state)

@@ -25,7 +25,11 @@ pub async fn health(State(state): State<AppState>) -> Response {
         .into_response(),
         Err(e) => {
             tracing::error!(error = %e, "health check: store unreachable");
-            (StatusCode::SERVICE_UNAVAILABLE, Json(json!({"status": "unavailable"}))).into_response()
+            (
+                StatusCode::SERVICE_UNAVAILABLE,
+                Json(json!({"status": "unavailable"})),
+            )
+                .into_response()
         }
     }
 }
@@ -35,32 +39,82 @@ pub async fn metrics(State(state): State<AppState>) -> Result<Response, ApiError
     let campaigns = state.store().running_campaign_ids().await?.len();
     let m = &state.queue.metrics;
     let mut out = String::new();
-    let _ = writeln!(out, "# HELP demcal_jobs Jobs in the store by kind and state.\n# TYPE demcal_jobs gauge");
+    let _ = writeln!(
+        out,
+        "# HELP demcal_jobs Jobs in the store by kind and state.\n# TYPE demcal_jobs gauge"
+    );
     for (kind, status, n) in &counts {
-        let _ = writeln!(out, "demcal_jobs{{kind=\"{kind}\",state=\"{}\"}} {n}", status.as_str());
+        let _ = writeln!(
+            out,
+            "demcal_jobs{{kind=\"{kind}\",state=\"{}\"}} {n}",
+            status.as_str()
+        );
     }
-    let depth: i64 = counts.iter().filter(|(_, s, _)| *s == JobStatus::Queued).map(|(_, _, n)| n).sum();
-    let running: i64 = counts.iter().filter(|(_, s, _)| *s == JobStatus::Running).map(|(_, _, n)| n).sum();
-    let _ = writeln!(out, "# HELP demcal_queue_depth Jobs waiting for a worker.\n# TYPE demcal_queue_depth gauge\ndemcal_queue_depth {depth}");
-    let _ = writeln!(out, "# HELP demcal_jobs_running Jobs running now.\n# TYPE demcal_jobs_running gauge\ndemcal_jobs_running {running}");
-    let _ = writeln!(out, "# HELP demcal_workers Simulation worker slots.\n# TYPE demcal_workers gauge\ndemcal_workers {}", state.queue.config.worker_count());
-    let _ = writeln!(out, "# HELP demcal_campaigns_running Campaigns still running.\n# TYPE demcal_campaigns_running gauge\ndemcal_campaigns_running {campaigns}");
+    let depth: i64 = counts
+        .iter()
+        .filter(|(_, s, _)| *s == JobStatus::Queued)
+        .map(|(_, _, n)| n)
+        .sum();
+    let running: i64 = counts
+        .iter()
+        .filter(|(_, s, _)| *s == JobStatus::Running)
+        .map(|(_, _, n)| n)
+        .sum();
+    let _ = writeln!(
+        out,
+        "# HELP demcal_queue_depth Jobs waiting for a worker.\n# TYPE demcal_queue_depth gauge\ndemcal_queue_depth {depth}"
+    );
+    let _ = writeln!(
+        out,
+        "# HELP demcal_jobs_running Jobs running now.\n# TYPE demcal_jobs_running gauge\ndemcal_jobs_running {running}"
+    );
+    let _ = writeln!(
+        out,
+        "# HELP demcal_workers Simulation worker slots.\n# TYPE demcal_workers gauge\ndemcal_workers {}",
+        state.queue.config.worker_count()
+    );
+    let _ = writeln!(
+        out,
+        "# HELP demcal_campaigns_running Campaigns still running.\n# TYPE demcal_campaigns_running gauge\ndemcal_campaigns_running {campaigns}"
+    );
     let _ = writeln!(
         out,
         "# HELP demcal_submissions_total Job submissions since start, by outcome.\n# TYPE demcal_submissions_total counter\n\
          demcal_submissions_total{{outcome=\"accepted\"}} {}\ndemcal_submissions_total{{outcome=\"rejected\"}} {}",
         m.submissions.load(std::sync::atomic::Ordering::Relaxed),
-        m.rejected_submissions.load(std::sync::atomic::Ordering::Relaxed)
+        m.rejected_submissions
+            .load(std::sync::atomic::Ordering::Relaxed)
     );
-    let _ = writeln!(out, "# HELP demcal_run_duration_seconds Wall time of finished runs since start.\n# TYPE demcal_run_duration_seconds histogram");
+    let _ = writeln!(
+        out,
+        "# HELP demcal_run_duration_seconds Wall time of finished runs since start.\n# TYPE demcal_run_duration_seconds histogram"
+    );
     for ((kind, outcome), h) in m.durations() {
         let labels = format!("kind=\"{kind}\",outcome=\"{outcome}\"");
         for (le, n) in DURATION_BUCKETS_S.iter().zip(h.buckets) {
-            let _ = writeln!(out, "demcal_run_duration_seconds_bucket{{{labels},le=\"{le}\"}} {n}");
+            let _ = writeln!(
+                out,
+                "demcal_run_duration_seconds_bucket{{{labels},le=\"{le}\"}} {n}"
+            );
         }
-        let _ = writeln!(out, "demcal_run_duration_seconds_bucket{{{labels},le=\"+Inf\"}} {}", h.count);
+        let _ = writeln!(
+            out,
+            "demcal_run_duration_seconds_bucket{{{labels},le=\"+Inf\"}} {}",
+            h.count
+        );
         let _ = writeln!(out, "demcal_run_duration_seconds_sum{{{labels}}} {}", h.sum);
-        let _ = writeln!(out, "demcal_run_duration_seconds_count{{{labels}}} {}", h.count);
+        let _ = writeln!(
+            out,
+            "demcal_run_duration_seconds_count{{{labels}}} {}",
+            h.count
+        );
     }
-    Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")], out).into_response())
+    Ok((
+        [(
+            header::CONTENT_TYPE,
+            "text/plain; version=0.0.4; charset=utf-8",
+        )],
+        out,
+    )
+        .into_response())
 }

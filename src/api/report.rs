@@ -25,7 +25,12 @@ fn inline(svg: String) -> String {
 fn runs_table(out: &mut String, plan: &CampaignPlan, runs: &[&DoeRunRow], highlight: Option<i64>) {
     let _ = write!(out, "<table><tr><th>run</th><th>label</th>");
     for f in &plan.factors {
-        let _ = write!(out, "<th>{} (coded)</th><th>{}</th>", escape(&f.name), escape(&f.name));
+        let _ = write!(
+            out,
+            "<th>{} (coded)</th><th>{}</th>",
+            escape(&f.name),
+            escape(&f.name)
+        );
     }
     let _ = write!(out, "<th>seed</th><th>job</th>");
     for r in &plan.responses {
@@ -33,15 +38,32 @@ fn runs_table(out: &mut String, plan: &CampaignPlan, runs: &[&DoeRunRow], highli
     }
     out.push_str("</tr>");
     for r in runs {
-        let class = if Some(r.run_order) == highlight { " class=\"best\"" } else { "" };
-        let _ = write!(out, "<tr{class}><td>{}</td><td>{}</td>", r.run_order + 1, escape(&r.label));
+        let class = if Some(r.run_order) == highlight {
+            " class=\"best\""
+        } else {
+            ""
+        };
+        let _ = write!(
+            out,
+            "<tr{class}><td>{}</td><td>{}</td>",
+            r.run_order + 1,
+            escape(&r.label)
+        );
         for (i, a) in r.actual.iter().enumerate() {
-            let coded = if r.stage == DoeStage::Steepest { "–".to_string() } else { r.coded.get(i).map_or("–".into(), |c| format_value(*c)) };
+            let coded = if r.stage == DoeStage::Steepest {
+                "–".to_string()
+            } else {
+                r.coded.get(i).map_or("–".into(), |c| format_value(*c))
+            };
             let _ = write!(out, "<td>{coded}</td><td>{}</td>", format_value(*a));
         }
         let _ = write!(out, "<td>{}</td><td>{}</td>", r.seed, r.job_status.as_str());
         for rp in &plan.responses {
-            let v = r.responses.as_ref().map(|v| num(&v[&rp.name])).unwrap_or_else(|| "–".into());
+            let v = r
+                .responses
+                .as_ref()
+                .map(|v| num(&v[&rp.name]))
+                .unwrap_or_else(|| "–".into());
             let _ = write!(out, "<td>{v}</td>");
         }
         out.push_str("</tr>");
@@ -50,21 +72,40 @@ fn runs_table(out: &mut String, plan: &CampaignPlan, runs: &[&DoeRunRow], highli
 }
 
 fn fit_section(out: &mut String, response: &str, fit: &Value) {
-    let _ = write!(out, "<h3>Fit of {}</h3><p><code>{}</code></p>", escape(response), escape(fit["equation"].as_str().unwrap_or("")));
+    let _ = write!(
+        out,
+        "<h3>Fit of {}</h3><p><code>{}</code></p>",
+        escape(response),
+        escape(fit["equation"].as_str().unwrap_or(""))
+    );
     out.push_str("<table><tr><th>term</th><th>coded coefficient</th><th>std. error</th><th>actual coefficient</th></tr>");
     let pairs = |v: &Value| -> Vec<(String, Value)> {
         match v {
             Value::Object(m) => m.iter().map(|(k, v)| (k.clone(), v.clone())).collect(),
-            Value::Array(a) => a.iter().filter_map(|p| Some((p.get(0)?.as_str()?.to_string(), p.get(1)?.clone()))).collect(),
+            Value::Array(a) => a
+                .iter()
+                .filter_map(|p| Some((p.get(0)?.as_str()?.to_string(), p.get(1)?.clone())))
+                .collect(),
             _ => Vec::new(),
         }
     };
     let se = pairs(&fit["coded_std_errors"]);
     let actual = pairs(&fit["actual_coefficients"]);
     for (term, c) in pairs(&fit["coded_coefficients"]) {
-        let s = se.iter().find(|(t, _)| *t == term).map_or("–".into(), |(_, v)| num(v));
-        let a = actual.iter().find(|(t, _)| *t == term).map_or("–".into(), |(_, v)| num(v));
-        let _ = write!(out, "<tr><td>{}</td><td>{}</td><td>{s}</td><td>{a}</td></tr>", escape(&term), num(&c));
+        let s = se
+            .iter()
+            .find(|(t, _)| *t == term)
+            .map_or("–".into(), |(_, v)| num(v));
+        let a = actual
+            .iter()
+            .find(|(t, _)| *t == term)
+            .map_or("–".into(), |(_, v)| num(v));
+        let _ = write!(
+            out,
+            "<tr><td>{}</td><td>{}</td><td>{s}</td><td>{a}</td></tr>",
+            escape(&term),
+            num(&c)
+        );
     }
     out.push_str("</table><table><tr><th>source</th><th>SS</th><th>df</th><th>MS</th><th>F</th><th>p</th></tr>");
     let mut rows: Vec<(String, Value)> = vec![("model".into(), fit["model"].clone())];
@@ -78,13 +119,22 @@ fn fit_section(out: &mut String, response: &str, fit: &Value) {
         let _ = write!(
             out,
             "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-            escape(&name), num(&s["ss"]), s["df"], num(&s["ms"]), num(&s["f"]), num(&s["p"])
+            escape(&name),
+            num(&s["ss"]),
+            s["df"],
+            num(&s["ms"]),
+            num(&s["f"]),
+            num(&s["p"])
         );
     }
     let _ = write!(
         out,
         "</table><p>R² {} · adjusted R² {} · predicted R² {} · adequate precision {} · CV {} %</p>",
-        num(&fit["r2"]), num(&fit["adj_r2"]), num(&fit["pred_r2"]), num(&fit["adeq_precision"]), num(&fit["cv_percent"])
+        num(&fit["r2"]),
+        num(&fit["adj_r2"]),
+        num(&fit["pred_r2"]),
+        num(&fit["adeq_precision"]),
+        num(&fit["cv_percent"])
     );
 }
 
@@ -102,7 +152,11 @@ pub fn render(c: &CampaignRow, runs: &[DoeRunRow], fits: &[(String, Value)]) -> 
     let _ = write!(
         out,
         "<h1>Campaign {}</h1><p>id {} · experiment {} · status <b>{}</b> · stage {}</p>",
-        escape(&c.name), escape(&c.id), escape(&c.kind), c.status.as_str(), c.stage.as_str()
+        escape(&c.name),
+        escape(&c.id),
+        escape(&c.kind),
+        c.status.as_str(),
+        c.stage.as_str()
     );
     if let Some(e) = &c.error {
         let _ = write!(out, "<p><b>error:</b> {}</p>", escape(e));
@@ -113,7 +167,12 @@ pub fn render(c: &CampaignRow, runs: &[DoeRunRow], fits: &[(String, Value)]) -> 
     };
     out.push_str("<h2>Targets</h2><ul>");
     for r in &plan.responses {
-        let _ = write!(out, "<li>{} = {}</li>", escape(&r.name), format_value(r.target));
+        let _ = write!(
+            out,
+            "<li>{} = {}</li>",
+            escape(&r.name),
+            format_value(r.target)
+        );
     }
     out.push_str("</ul>");
     let of = |s: DoeStage| runs.iter().filter(|r| r.stage == s).collect::<Vec<_>>();
@@ -125,15 +184,28 @@ pub fn render(c: &CampaignRow, runs: &[DoeRunRow], fits: &[(String, Value)]) -> 
         for rp in &plan.responses {
             let pts: Vec<(f64, f64)> = path
                 .iter()
-                .filter_map(|r| Some(((r.run_order + 1) as f64, r.responses.as_ref()?[&rp.name].as_f64()?)))
+                .filter_map(|r| {
+                    Some((
+                        (r.run_order + 1) as f64,
+                        r.responses.as_ref()?[&rp.name].as_f64()?,
+                    ))
+                })
                 .collect();
-            let chart = Chart::new(&format!("{} along the path", rp.name)).x_label("path point").y_label(&rp.name).line("simulated", &pts).hline("target", rp.target);
+            let chart = Chart::new(&format!("{} along the path", rp.name))
+                .x_label("path point")
+                .y_label(&rp.name)
+                .line("simulated", &pts)
+                .hline("target", rp.target);
             out.push_str(&inline(chart.to_svg()));
         }
     }
     let bbd = of(DoeStage::BoxBehnken);
     if !bbd.is_empty() {
-        let _ = write!(out, "<h2>Box–Behnken design</h2><p>centre {} · half range {}</p>", c.state["box_behnken"]["centre"], c.state["box_behnken"]["half_range"]);
+        let _ = write!(
+            out,
+            "<h2>Box–Behnken design</h2><p>centre {} · half range {}</p>",
+            c.state["box_behnken"]["centre"], c.state["box_behnken"]["half_range"]
+        );
         runs_table(&mut out, &plan, &bbd, None);
     }
     if !fits.is_empty() {
@@ -141,11 +213,21 @@ pub fn render(c: &CampaignRow, runs: &[DoeRunRow], fits: &[(String, Value)]) -> 
         for (name, fit) in fits {
             fit_section(&mut out, name, fit);
         }
-        let optimum_coded: Vec<f64> = serde_json::from_value(c.state["optimum"]["coded"].clone()).unwrap_or_default();
+        let optimum_coded: Vec<f64> =
+            serde_json::from_value(c.state["optimum"]["coded"].clone()).unwrap_or_default();
         if let Some(models) = campaign_fits(c, runs) {
             for fit in &models {
-                let observed: Vec<(f64, f64)> = fit.fitted.iter().copied().zip(fit.observed.iter().copied()).collect();
-                let (lo, hi) = observed.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (x, y)| (a.min(x.min(*y)), b.max(x.max(*y))));
+                let observed: Vec<(f64, f64)> = fit
+                    .fitted
+                    .iter()
+                    .copied()
+                    .zip(fit.observed.iter().copied())
+                    .collect();
+                let (lo, hi) = observed
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (x, y)| {
+                        (a.min(x.min(*y)), b.max(x.max(*y)))
+                    });
                 let chart = Chart::new(&format!("{}: observed vs predicted", fit.response))
                     .x_label("predicted")
                     .y_label("observed")
@@ -155,7 +237,10 @@ pub fn render(c: &CampaignRow, runs: &[DoeRunRow], fits: &[(String, Value)]) -> 
                 if optimum_coded.len() >= 2 {
                     let at = optimum_coded.clone();
                     let contour = Contour::from_fn(
-                        &format!("{} over {} and {} (others at the optimum)", fit.response, plan.factors[0].name, plan.factors[1].name),
+                        &format!(
+                            "{} over {} and {} (others at the optimum)",
+                            fit.response, plan.factors[0].name, plan.factors[1].name
+                        ),
                         (-1.0, 1.0),
                         (-1.0, 1.0),
                         41,
@@ -177,15 +262,35 @@ pub fn render(c: &CampaignRow, runs: &[DoeRunRow], fits: &[(String, Value)]) -> 
     }
     let opt = &c.state["optimum"];
     if !opt.is_null() {
-        out.push_str("<h2>Optimum</h2><table><tr><th>factor</th><th>coded</th><th>actual</th></tr>");
+        out.push_str(
+            "<h2>Optimum</h2><table><tr><th>factor</th><th>coded</th><th>actual</th></tr>",
+        );
         for (i, f) in plan.factors.iter().enumerate() {
-            let _ = write!(out, "<tr><td>{}</td><td>{}</td><td>{}</td></tr>", escape(&f.name), num(&opt["coded"][i]), num(&opt["actual"][i]));
+            let _ = write!(
+                out,
+                "<tr><td>{}</td><td>{}</td><td>{}</td></tr>",
+                escape(&f.name),
+                num(&opt["coded"][i]),
+                num(&opt["actual"][i])
+            );
         }
-        out.push_str("</table><table><tr><th>response</th><th>predicted</th><th>desirability</th></tr>");
+        out.push_str(
+            "</table><table><tr><th>response</th><th>predicted</th><th>desirability</th></tr>",
+        );
         for p in opt["predictions"].as_array().into_iter().flatten() {
-            let _ = write!(out, "<tr><td>{}</td><td>{}</td><td>{}</td></tr>", escape(p["response"].as_str().unwrap_or("")), num(&p["value"]), num(&p["desirability"]));
+            let _ = write!(
+                out,
+                "<tr><td>{}</td><td>{}</td><td>{}</td></tr>",
+                escape(p["response"].as_str().unwrap_or("")),
+                num(&p["value"]),
+                num(&p["desirability"])
+            );
         }
-        let _ = write!(out, "</table><p>overall desirability {}</p>", num(&opt["desirability"]));
+        let _ = write!(
+            out,
+            "</table><p>overall desirability {}</p>",
+            num(&opt["desirability"])
+        );
         if let Some(s) = c.state["target_set"]["summary"].as_str() {
             let _ = write!(out, "<p>non-uniqueness: {}</p>", escape(s));
         }
@@ -200,8 +305,17 @@ pub fn render(c: &CampaignRow, runs: &[DoeRunRow], fits: &[(String, Value)]) -> 
                 let _ = write!(
                     out,
                     "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>[{}, {}]</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-                    escape(v["response"].as_str().unwrap_or("")), v["n"], num(&v["mean"]), num(&v["sd"]), num(&v["predicted"]),
-                    num(&v["pi"][0]), num(&v["pi"][1]), v["within"], num(&v["relative_error_percent"]), num(&v["target"]), num(&v["error_vs_target_percent"])
+                    escape(v["response"].as_str().unwrap_or("")),
+                    v["n"],
+                    num(&v["mean"]),
+                    num(&v["sd"]),
+                    num(&v["predicted"]),
+                    num(&v["pi"][0]),
+                    num(&v["pi"][1]),
+                    v["within"],
+                    num(&v["relative_error_percent"]),
+                    num(&v["target"]),
+                    num(&v["error_vs_target_percent"])
                 );
             }
             out.push_str("</table>");

@@ -29,7 +29,11 @@ pub enum ServerError {
 }
 
 /// Serve with the standard job kinds.
-pub async fn run(config: ServerConfig, listener: TcpListener, shutdown: impl Future<Output = ()> + Send + 'static) -> Result<(), ServerError> {
+pub async fn run(
+    config: ServerConfig,
+    listener: TcpListener,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServerError> {
     run_with(config, Registry::standard(), listener, shutdown).await
 }
 
@@ -62,7 +66,9 @@ pub async fn run_with(
         stop_rx,
     ));
     info!(%addr, workers = queue.config.worker_count(), "demcal server listening");
-    let served = axum::serve(listener, super::app(state)).with_graceful_shutdown(shutdown).await;
+    let served = axum::serve(listener, super::app(state))
+        .with_graceful_shutdown(shutdown)
+        .await;
     info!("shutting down: stopping workers");
     let _ = stop_tx.send(true);
     for t in tasks {

@@ -21,7 +21,12 @@ pub struct AppState {
 impl AppState {
     pub fn new(queue: Arc<Queue>, config: ServerConfig) -> AppState {
         let required = config.auth.required;
-        AppState { queue, config: Arc::new(config), auth_on: Arc::new(AtomicBool::new(required)), started: Instant::now() }
+        AppState {
+            queue,
+            config: Arc::new(config),
+            auth_on: Arc::new(AtomicBool::new(required)),
+            started: Instant::now(),
+        }
     }
 
     pub fn store(&self) -> &Store {

@@ -19,7 +19,11 @@ pub struct BenchArgs {
     #[arg(long, value_enum, default_value = "hm")]
     pub variant: VariantArg,
     /// Packing CSV (`id,x,y,z,radius`, `.gz` allowed).
-    #[arg(long, default_value = "../shared/bench/packing_10k.csv", env = "DEMCAL_BENCH_PACKING")]
+    #[arg(
+        long,
+        default_value = "../shared/bench/packing_10k.csv",
+        env = "DEMCAL_BENCH_PACKING"
+    )]
     pub packing: PathBuf,
     /// Box side (m); default: the packing's extent rounded to whole centimetres (0.08 for 10k).
     #[arg(long)]
@@ -38,7 +42,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         .with_context(|| format!("reading {}", args.packing.display()))?;
     let gz = args.packing.extension().is_some_and(|e| e == "gz");
     let packing = benchmark::read_packing(&bytes, gz)?;
-    let box_side_m = args.box_m.unwrap_or_else(|| benchmark::box_side_for(&packing));
+    let box_side_m = args
+        .box_m
+        .unwrap_or_else(|| benchmark::box_side_for(&packing));
     let config = BenchConfig {
         variant: match args.variant {
             VariantArg::Hm => Variant::Hm,

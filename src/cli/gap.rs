@@ -56,7 +56,10 @@ fn read(path: &PathBuf) -> anyhow::Result<String> {
 
 fn bar() -> ProgressBar {
     let pb = ProgressBar::new(1000);
-    pb.set_style(ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {percent:>3}% {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
+    pb.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {percent:>3}% {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
     pb
 }
 
@@ -84,10 +87,12 @@ pub fn run(args: GapArgs) -> anyhow::Result<()> {
     pb.finish_and_clear();
     eprintln!("{}", report.verdict);
     if let Some(p) = &args.plot {
-        std::fs::write(p, svg::report_svg(&report)).with_context(|| format!("writing {}", p.display()))?;
+        std::fs::write(p, svg::report_svg(&report))
+            .with_context(|| format!("writing {}", p.display()))?;
     }
     if let (Some(p), Some(ext)) = (&args.extended_model, &report.extended_model) {
-        std::fs::write(p, serde_json::to_string_pretty(ext)?).with_context(|| format!("writing {}", p.display()))?;
+        std::fs::write(p, serde_json::to_string_pretty(ext)?)
+            .with_context(|| format!("writing {}", p.display()))?;
     }
     write_or_print(&args.out, &serde_json::to_string_pretty(&report)?)
 }
@@ -95,8 +100,13 @@ pub fn run(args: GapArgs) -> anyhow::Result<()> {
 pub fn synth(args: SynthArgs) -> anyhow::Result<()> {
     let mut model = Model::parse(&read(&args.model)?)?;
     for m in &args.mechanisms {
-        let (k, v) = m.split_once('=').with_context(|| format!("--mechanism {m:?}: expected NAME=VALUE"))?;
-        let v: f64 = v.trim().parse().with_context(|| format!("--mechanism {m:?}: value is not a number"))?;
+        let (k, v) = m
+            .split_once('=')
+            .with_context(|| format!("--mechanism {m:?}: expected NAME=VALUE"))?;
+        let v: f64 = v
+            .trim()
+            .parse()
+            .with_context(|| format!("--mechanism {m:?}: value is not a number"))?;
         model.mechanism_values.insert(k.trim().to_string(), v);
     }
     let plan = Plan::parse(&read(&args.plan)?)?;

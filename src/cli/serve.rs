@@ -36,7 +36,8 @@ pub struct ServeArgs {
 pub fn resolve_config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
     let mut config = ServerConfig::defaults();
     if let Some(path) = &args.config {
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         config = config.overlay_toml(&text, &path.display().to_string())?;
     }
     if let Some(bind) = args.bind {
@@ -57,14 +58,22 @@ pub fn resolve_config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
 fn init_logging(json: bool) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,sqlx=warn"));
-    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
-    let _ = if json { builder.json().try_init() } else { builder.try_init() };
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
+    let _ = if json {
+        builder.json().try_init()
+    } else {
+        builder.try_init()
+    };
 }
 
 pub fn run(args: ServeArgs) -> anyhow::Result<()> {
     let config = resolve_config(&args)?;
     init_logging(config.server.json_logs);
-    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
     runtime.block_on(async move {
         let listener = tokio::net::TcpListener::bind(config.server.bind)
             .await
@@ -120,25 +129,45 @@ pub enum TokenCommand {
 }
 
 pub fn token(args: TokenArgs) -> anyhow::Result<()> {
-    let url = args.db.clone().unwrap_or_else(|| ServerConfig::defaults().server.database_url);
-    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let url = args
+        .db
+        .clone()
+        .unwrap_or_else(|| ServerConfig::defaults().server.database_url);
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
     runtime.block_on(async move {
-        let store = Store::open(&StoreOptions::new(url.clone())).await.with_context(|| format!("opening {url}"))?;
+        let store = Store::open(&StoreOptions::new(url.clone()))
+            .await
+            .with_context(|| format!("opening {url}"))?;
         match args.command {
             TokenCommand::Create { role, name } => {
-                let role = Role::parse(&role).with_context(|| format!("--role {role:?}: expected read, submit or admin"))?;
+                let role = Role::parse(&role)
+                    .with_context(|| format!("--role {role:?}: expected read, submit or admin"))?;
                 let (token, row) = store.create_token(&name, role).await?;
-                eprintln!("created token {} ({}, role {}); it is shown only once:", row.id, row.name, row.role.as_str());
+                eprintln!(
+                    "created token {} ({}, role {}); it is shown only once:",
+                    row.id,
+                    row.name,
+                    row.role.as_str()
+                );
                 println!("{token}");
             }
             TokenCommand::List => {
                 for t in store.list_tokens().await? {
-                    let state = if t.revoked_at.is_some() { "revoked" } else { "active" };
+                    let state = if t.revoked_at.is_some() {
+                        "revoked"
+                    } else {
+                        "active"
+                    };
                     println!("{}\t{}\t{}\t{state}", t.id, t.role.as_str(), t.name);
                 }
             }
             TokenCommand::Revoke { id } => {
-                anyhow::ensure!(store.revoke_token(id).await?, "no active token with id {id}");
+                anyhow::ensure!(
+                    store.revoke_token(id).await?,
+                    "no active token with id {id}"
+                );
                 eprintln!("revoked token {id}");
             }
         }

@@ -34,14 +34,22 @@ pub fn cutoff_overlap(gamma: f64, e_star: f64, r_star: f64) -> f64 {
 /// Newton converges monotonically after at most one overshoot (§3.1).
 #[inline]
 pub fn contact_radius_sqrt(delta: f64, gamma: f64, e_star: f64, r_star: f64, warm: f64) -> f64 {
-    root(2.0 * r_star * (PI * gamma / e_star).sqrt(), r_star * delta, warm)
+    root(
+        2.0 * r_star * (PI * gamma / e_star).sqrt(),
+        r_star * delta,
+        warm,
+    )
 }
 
 /// Largest root of `x⁴ − c x − rd = 0` (`c = 2R*√(πγ/E*)`, `rd = R*δ`), warm-started.
 #[inline]
 pub(crate) fn root(c: f64, rd: f64, warm: f64) -> f64 {
     let cold = || (2.0 * c).cbrt().max((2.0 * rd.max(0.0)).sqrt().sqrt());
-    let mut x = if warm > 0.0 && 4.0 * warm * warm * warm > c { warm } else { cold() };
+    let mut x = if warm > 0.0 && 4.0 * warm * warm * warm > c {
+        warm
+    } else {
+        cold()
+    };
     for _ in 0..60 {
         let x2 = x * x;
         let f = x2 * x2 - c * x - rd;

@@ -101,14 +101,29 @@ pub fn analyze(
     let data = if model.analysis.experiments.is_empty() {
         data
     } else {
-        let wanted = |m: &super::measurements::Measurement| model.analysis.experiments.contains(&m.experiment);
-        skipped = data.measurements.iter().filter(|m| !wanted(m)).map(|m| m.id.clone()).collect();
+        let wanted = |m: &super::measurements::Measurement| {
+            model.analysis.experiments.contains(&m.experiment)
+        };
+        skipped = data
+            .measurements
+            .iter()
+            .filter(|m| !wanted(m))
+            .map(|m| m.id.clone())
+            .collect();
         kept = MeasurementsFile {
             name: data.name.clone(),
-            measurements: data.measurements.iter().filter(|m| wanted(m)).cloned().collect(),
+            measurements: data
+                .measurements
+                .iter()
+                .filter(|m| wanted(m))
+                .cloned()
+                .collect(),
         };
         if kept.measurements.is_empty() {
-            return Err(GapError::invalid("analysis.experiments", "no measurement of these experiments in the data"));
+            return Err(GapError::invalid(
+                "analysis.experiments",
+                "no measurement of these experiments in the data",
+            ));
         }
         &kept
     };
@@ -158,20 +173,35 @@ pub fn analyze(
     say(0.25, "recalibrating baseline");
     let nuisance: Vec<usize> = (0..p.layout.slots.len()).collect();
     let iters = model.analysis.refit_iterations;
-    let recal = refit(&p, &base, &FitVars { slots: nuisance.clone(), mechanism: None }, &all, iters)?;
+    let recal = refit(
+        &p,
+        &base,
+        &FitVars {
+            slots: nuisance.clone(),
+            mechanism: None,
+        },
+        &all,
+        iters,
+    )?;
     let significant: Vec<usize> = candidates
         .iter()
         .enumerate()
         .filter(|(_, c)| c.p_value < alpha && c.explained_fraction > 0.0)
         .map(|(i, _)| i)
         .collect();
-    let mut leading: Vec<usize> = significant.iter().copied().take(model.analysis.max_refit).collect();
+    let mut leading: Vec<usize> = significant
+        .iter()
+        .copied()
+        .take(model.analysis.max_refit)
+        .collect();
     // Ties (parallel signatures explain the same share): which of them is cut off would be an
     // accident of ordering, so every candidate tied with the last one taken is refitted too.
     if let Some(&last) = leading.last() {
         let cut = candidates[last].explained_fraction;
         for &i in significant.iter().skip(leading.len()) {
-            if candidates[i].explained_fraction >= cut - 0.01 * cut.max(1e-12) && leading.len() < model.analysis.max_refit + 3 {
+            if candidates[i].explained_fraction >= cut - 0.01 * cut.max(1e-12)
+                && leading.len() < model.analysis.max_refit + 3
+            {
                 leading.push(i);
             }
         }
@@ -189,21 +219,47 @@ pub fn analyze(
     }
     let mut fits: Vec<(usize, FitResult)> = Vec::new();
     for (n, &ci) in leading.iter().enumerate() {
-        say(0.3 + 0.4 * n as f64 / leading.len() as f64, &format!("refitting {}", candidates[ci].mechanism));
+        say(
+            0.3 + 0.4 * n as f64 / leading.len() as f64,
+            &format!("refitting {}", candidates[ci].mechanism),
+        );
         let c = &candidates[ci];
-        let mech = p.registry.get(&c.mechanism).ok_or_else(|| GapError::invalid("candidates", "unknown mechanism"))?;
-        let theta0 = if c.linear_estimate != 0.0 { c.linear_estimate.clamp(mech.lower, mech.upper) } else { mech.step };
+        let mech = p
+            .registry
+            .get(&c.mechanism)
+            .ok_or_else(|| GapError::invalid("candidates", "unknown mechanism"))?;
+        let theta0 = if c.linear_estimate != 0.0 {
+            c.linear_estimate.clamp(mech.lower, mech.upper)
+        } else {
+            mech.step
+        };
         let start = recal.point.with_mechanism(&c.mechanism, theta0);
-        let vars = FitVars { slots: nuisance.clone(), mechanism: Some(c.mechanism.clone()) };
+        let vars = FitVars {
+            slots: nuisance.clone(),
+            mechanism: Some(c.mechanism.clone()),
+        };
         let fit = refit(&p, &start, &vars, &all, iters)?;
         // The start at the linear estimate may be worse than the recalibrated baseline for a very
         // nonlinear mechanism; never report an extension that fits worse than θ = 0.
-        let fit = if fit.sse > recal.sse { refit(&p, &recal.point.with_mechanism(&c.mechanism, mech.step), &vars, &all, iters)? } else { fit };
+        let fit = if fit.sse > recal.sse {
+            refit(
+                &p,
+                &recal.point.with_mechanism(&c.mechanism, mech.step),
+                &vars,
+                &all,
+                iters,
+            )?
+        } else {
+            fit
+        };
         let k = fit.values.len() - 1;
         let (v, s) = (fit.values[k], fit.sd[k]);
         candidates[ci].refit = Some(CandidateFit {
             value: v,
-            interval: [(v - 1.96 * s).max(mech.lower), (v + 1.96 * s).min(mech.upper)],
+            interval: [
+                (v - 1.96 * s).max(mech.lower),
+                (v + 1.96 * s).min(mech.upper),
+            ],
             sse: fit.sse,
             p_value: stats::nested_p((recal.sse - fit.sse).max(0.0), p.noise_df),
         });
@@ -214,7 +270,12 @@ pub fn analyze(
         c.explained_fraction = ((recal.sse - f.sse) / recal.sse.max(1e-300)).clamp(0.0, 1.0);
         c.explained_by = "refit".into();
     }
-    let best_idx = fits.iter().enumerate().min_by(|a, b| a.1.1.sse.total_cmp(&b.1.1.sse)).map(|(i, _)| i).unwrap_or(0);
+    let best_idx = fits
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.1.sse.total_cmp(&b.1.1.sse))
+        .map(|(i, _)| i)
+        .unwrap_or(0);
     let (best_ci, best_fit) = (fits[best_idx].0, fits[best_idx].1.clone());
     let best_name = candidates[best_ci].mechanism.clone();
     let crit = stats::chi2_quantile(0.95, 1.0);
@@ -233,16 +294,29 @@ pub fn analyze(
         if c.mechanism != best_name
             && c.refit.is_none()
             && c.explained_fraction >= 0.5 * best_expl
-            && attribution::cosine(&sig, &best_name, &c.mechanism).abs() >= model.analysis.confounding_cosine
+            && attribution::cosine(&sig, &best_name, &c.mechanism).abs()
+                >= model.analysis.confounding_cosine
         {
             confounded.push(c.mechanism.clone());
         }
     }
     say(0.7, "held-out gain");
     let exact = model.analysis.heldout == "exact";
-    let vars_best = FitVars { slots: nuisance.clone(), mechanism: Some(best_name.clone()) };
+    let vars_best = FitVars {
+        slots: nuisance.clone(),
+        mechanism: Some(best_name.clone()),
+    };
     let ho_after = gain::heldout(&p, &base, &best_fit, &vars_best, exact)?;
-    let ho_before = gain::heldout(&p, &base, &recal, &FitVars { slots: nuisance.clone(), mechanism: None }, exact)?;
+    let ho_before = gain::heldout(
+        &p,
+        &base,
+        &recal,
+        &FitVars {
+            slots: nuisance.clone(),
+            mechanism: None,
+        },
+        exact,
+    )?;
     let g = gain::measure(
         &p,
         GainInputs {
@@ -256,26 +330,36 @@ pub fn analyze(
     );
     let bonferroni = alpha / leading.len() as f64;
     let best = &candidates[best_ci];
-    let bf = best.refit.clone().ok_or_else(|| GapError::invalid("internal", "best candidate without refit"))?;
+    let bf = best
+        .refit
+        .clone()
+        .ok_or_else(|| GapError::invalid("internal", "best candidate without refit"))?;
     let gain_significant = g.p_value < bonferroni;
     let predicts_better = g.heldout_rmse_after < g.heldout_rmse_before;
     if !confounded.is_empty() {
         say(0.9, "discriminating measurement");
-        report.discriminating_measurement = attribution::discriminating_measurement(&p, &alternatives)?;
-        let d = report.discriminating_measurement.as_ref().map_or(String::new(), |d| {
-            format!(
-                "; measuring {} at {} would separate them by {:.1} sd",
-                d.response,
-                serde_json::to_string(&d.conditions).unwrap_or_default(),
-                d.separation_sigma
-            )
-        });
+        report.discriminating_measurement =
+            attribution::discriminating_measurement(&p, &alternatives)?;
+        let d = report
+            .discriminating_measurement
+            .as_ref()
+            .map_or(String::new(), |d| {
+                format!(
+                    "; measuring {} at {} would separate them by {:.1} sd",
+                    d.response,
+                    serde_json::to_string(&d.conditions).unwrap_or_default(),
+                    d.separation_sigma
+                )
+            });
         report.verdict = format!(
             "misfit beyond noise; {best_name} and {} explain these data equally well (confounded): no cause named{d}",
             confounded.join(", ")
         );
     } else if gain_significant && predicts_better {
-        let mech = p.registry.get(&best_name).ok_or_else(|| GapError::invalid("internal", "unknown mechanism"))?;
+        let mech = p
+            .registry
+            .get(&best_name)
+            .ok_or_else(|| GapError::invalid("internal", "unknown mechanism"))?;
         let explanation = format!(
             "{}: {} = {:.4} {} (95 % interval {:.4} to {:.4}) explains {:.0} % of the misfit; held-out rmse {:.2} → {:.2} \
              (noise {:.2}), nested test p = {:.1e}",
@@ -318,7 +402,10 @@ pub fn analyze(
     let mut order: Vec<usize> = (0..candidates.len()).collect();
     order.sort_by(|&a, &b| {
         let (ca, cb) = (&candidates[a], &candidates[b]);
-        cb.refit.is_some().cmp(&ca.refit.is_some()).then(cb.explained_fraction.total_cmp(&ca.explained_fraction))
+        cb.refit
+            .is_some()
+            .cmp(&ca.refit.is_some())
+            .then(cb.explained_fraction.total_cmp(&ca.explained_fraction))
     });
     report.candidates = order.into_iter().map(|i| candidates[i].clone()).collect();
     report.simulations = p.simulations.load(Ordering::Relaxed);
@@ -330,7 +417,12 @@ pub fn analyze(
 fn extended_model(model: &Model, p: &Problem, point: &Point) -> Value {
     let mut m = model.clone();
     m.parent = Some(model.name.clone());
-    let names: Vec<&str> = point.mechanisms.iter().filter(|(_, v)| **v != 0.0).map(|(k, _)| k.as_str()).collect();
+    let names: Vec<&str> = point
+        .mechanisms
+        .iter()
+        .filter(|(_, v)| **v != 0.0)
+        .map(|(k, _)| k.as_str())
+        .collect();
     m.name = format!("{}+{}", model.name, names.join("+"));
     for (s, v) in p.layout.slots.iter().zip(&point.slots) {
         if let Some(def) = m.parameters.get_mut(&s.param) {
@@ -342,10 +434,17 @@ fn extended_model(model: &Model, p: &Problem, point: &Point) -> Value {
             }
         }
     }
-    m.mechanism_values = point.mechanisms.iter().filter(|(_, v)| **v != 0.0).map(|(k, v)| (k.clone(), *v)).collect();
+    m.mechanism_values = point
+        .mechanisms
+        .iter()
+        .filter(|(_, v)| **v != 0.0)
+        .map(|(k, v)| (k.clone(), *v))
+        .collect();
     // Mechanism references fixed from these data travel with the model.
     for mech in &p.registry.mechanisms {
-        if let super::mechanism::Mapping::ParameterShift { reference: Some(r), .. } = &mech.mapping
+        if let super::mechanism::Mapping::ParameterShift {
+            reference: Some(r), ..
+        } = &mech.mapping
             && m.mechanism_values.contains_key(&mech.name)
         {
             m.mechanisms.entry(mech.name.clone()).or_default().reference = Some(*r);

@@ -63,22 +63,40 @@ pub struct Signatures {
 /// ranked by what they can explain at a finite size.
 const SCREEN: [f64; 2] = [4.0, 16.0];
 
-pub fn signatures(p: &Problem, base: &Point, base_pred: &Prediction) -> Result<Signatures, GapError> {
+pub fn signatures(
+    p: &Problem,
+    base: &Point,
+    base_pred: &Prediction,
+) -> Result<Signatures, GapError> {
     let all = p.all();
     let rows = rows_of(p, &all);
-    let nuis = FitVars { slots: (0..p.layout.slots.len()).collect(), mechanism: None };
+    let nuis = FitVars {
+        slots: (0..p.layout.slots.len()).collect(),
+        mechanism: None,
+    };
     let jn = jacobian(p, base, &nuis, &all, &rows, base_pred)?;
     let z = p.z(base_pred);
     let r = DVector::from_iterator(rows.len(), rows.iter().map(|&i| z[i]));
     let residual = stats::project_out(&jn, &r);
-    let names: Vec<String> = p.registry.mechanisms.iter().map(|m| m.name.clone()).collect();
+    let names: Vec<String> = p
+        .registry
+        .mechanisms
+        .iter()
+        .map(|m| m.name.clone())
+        .collect();
     let rr = residual.dot(&residual);
     let sigs: Vec<(String, DVector<f64>, (f64, f64))> = names
         .par_iter()
         .map(|name| {
-            let vars = FitVars { slots: Vec::new(), mechanism: Some(name.clone()) };
+            let vars = FitVars {
+                slots: Vec::new(),
+                mechanism: Some(name.clone()),
+            };
             let g = jacobian(p, base, &vars, &all, &rows, base_pred)?;
-            let mech = p.registry.get(name).ok_or_else(|| GapError::invalid("candidates", "unknown mechanism"))?;
+            let mech = p
+                .registry
+                .get(name)
+                .ok_or_else(|| GapError::invalid("candidates", "unknown mechanism"))?;
             let which = p.mechanism_measurements(name);
             let theta0 = base.mechanisms.get(name).copied().unwrap_or(0.0);
             let mut best = (0.0, theta0);
@@ -96,7 +114,10 @@ pub fn signatures(p: &Problem, base: &Point, base_pred: &Prediction) -> Result<S
                             }
                         }
                         let z = p.z(&pred);
-                        let r = stats::project_out(&jn, &DVector::from_iterator(rows.len(), rows.iter().map(|&i| z[i])));
+                        let r = stats::project_out(
+                            &jn,
+                            &DVector::from_iterator(rows.len(), rows.iter().map(|&i| z[i])),
+                        );
                         let drop = rr - r.dot(&r);
                         if drop > best.0 {
                             best = (drop, theta);
@@ -104,11 +125,19 @@ pub fn signatures(p: &Problem, base: &Point, base_pred: &Prediction) -> Result<S
                     }
                 }
             }
-            Ok((name.clone(), stats::project_out(&jn, &g.column(0).into_owned()), best))
+            Ok((
+                name.clone(),
+                stats::project_out(&jn, &g.column(0).into_owned()),
+                best,
+            ))
         })
         .collect::<Result<_, GapError>>()?;
     let screened = sigs.iter().map(|(n, _, b)| (n.clone(), *b)).collect();
-    Ok(Signatures { projected: sigs.into_iter().map(|(n, g, _)| (n, g)).collect(), residual, screened })
+    Ok(Signatures {
+        projected: sigs.into_iter().map(|(n, g, _)| (n, g)).collect(),
+        residual,
+        screened,
+    })
 }
 
 /// Candidates ranked by explained fraction (score test).
@@ -123,16 +152,33 @@ pub fn rank(p: &Problem, sig: &Signatures) -> Vec<Candidate> {
             let g = &sig.projected[&m.name];
             let gg = g.dot(g);
             let gr = g.dot(r);
-            let (theta, lm) = if gg > 1e-24 { (gr / gg, gr * gr / gg) } else { (0.0, 0.0) };
-            let base = p.model.mechanism_values.get(&m.name).copied().unwrap_or(0.0);
+            let (theta, lm) = if gg > 1e-24 {
+                (gr / gg, gr * gr / gg)
+            } else {
+                (0.0, 0.0)
+            };
+            let base = p
+                .model
+                .mechanism_values
+                .get(&m.name)
+                .copied()
+                .unwrap_or(0.0);
             let allowed = (base + theta) >= m.lower && (base + theta) <= m.upper || theta == 0.0;
             let lm = if allowed { lm } else { 0.0 };
             let (drop, at) = sig.screened.get(&m.name).copied().unwrap_or((0.0, 0.0));
-            let (stat, estimate) = if drop > lm { (drop, at) } else { (lm, base + theta) };
+            let (stat, estimate) = if drop > lm {
+                (drop, at)
+            } else {
+                (lm, base + theta)
+            };
             let (frac, pv) = if stat > 0.0 {
                 let pv = stats::chi2_sf(stat, 1.0);
                 // One-sided when the bound at 0 rules out the other sign.
-                let pv = if m.lower == 0.0 || m.upper == 0.0 { 0.5 * pv } else { pv };
+                let pv = if m.lower == 0.0 || m.upper == 0.0 {
+                    0.5 * pv
+                } else {
+                    pv
+                };
                 (stat / rr, pv)
             } else {
                 (0.0, 1.0)
@@ -149,7 +195,11 @@ pub fn rank(p: &Problem, sig: &Signatures) -> Vec<Candidate> {
             }
         })
         .collect();
-    out.sort_by(|a, b| b.explained_fraction.total_cmp(&a.explained_fraction).then(a.mechanism.cmp(&b.mechanism)));
+    out.sort_by(|a, b| {
+        b.explained_fraction
+            .total_cmp(&a.explained_fraction)
+            .then(a.mechanism.cmp(&b.mechanism))
+    });
     out
 }
 
@@ -184,7 +234,10 @@ pub fn probe_conditions(p: &Problem) -> Vec<(usize, ProbeCondition)> {
             }
         }
     }
-    let exists = |c: &ProbeCondition| data.iter().any(|m| m.experiment == c.experiment && m.conditions == c.conditions);
+    let exists = |c: &ProbeCondition| {
+        data.iter()
+            .any(|m| m.experiment == c.experiment && m.conditions == c.conditions)
+    };
     let mut out: Vec<(usize, ProbeCondition)> = Vec::new();
     for c in &p.model.analysis.probe_conditions {
         if let Some(t) = data.iter().position(|m| m.experiment == c.experiment) {
@@ -199,7 +252,10 @@ pub fn probe_conditions(p: &Problem) -> Vec<(usize, ProbeCondition)> {
                 }
                 let mut conditions = m.conditions.clone();
                 conditions.insert(k.clone(), v.clone());
-                let c = ProbeCondition { experiment: m.experiment.clone(), conditions };
+                let c = ProbeCondition {
+                    experiment: m.experiment.clone(),
+                    conditions,
+                };
                 if !exists(&c) && !out.iter().any(|(_, o)| o == &c) {
                     out.push((t, c));
                 }
@@ -211,7 +267,10 @@ pub fn probe_conditions(p: &Problem) -> Vec<(usize, ProbeCondition)> {
 }
 
 /// The probe that best separates two refitted alternatives.
-pub fn discriminating_measurement(p: &Problem, alternatives: &[(String, Point)]) -> Result<Option<Discriminator>, GapError> {
+pub fn discriminating_measurement(
+    p: &Problem,
+    alternatives: &[(String, Point)],
+) -> Result<Option<Discriminator>, GapError> {
     if alternatives.len() < 2 {
         return Ok(None);
     }
@@ -232,10 +291,16 @@ pub fn discriminating_measurement(p: &Problem, alternatives: &[(String, Point)])
             let mut preds: Vec<BTreeMap<String, (f64, f64)>> = Vec::new();
             for (_, point) in alternatives.iter().take(2) {
                 let (params, mechs) = p.layout.resolve(p.model, &p.registry, point, &m);
-                let outs: Vec<_> = seeds.iter().map(|&sd| p.simulate_case(&m, &params, &mechs, sd)).collect::<Result<_, _>>()?;
+                let outs: Vec<_> = seeds
+                    .iter()
+                    .map(|&sd| p.simulate_case(&m, &params, &mechs, sd))
+                    .collect::<Result<_, _>>()?;
                 let mut by: BTreeMap<String, (f64, f64)> = BTreeMap::new();
                 for r in m.responses.keys() {
-                    let v: Vec<f64> = outs.iter().filter_map(|o| o.responses.get(r).copied()).collect();
+                    let v: Vec<f64> = outs
+                        .iter()
+                        .filter_map(|o| o.responses.get(r).copied())
+                        .collect();
                     if v.len() == outs.len() {
                         by.insert(r.clone(), mean_var(&v));
                     }
@@ -244,7 +309,9 @@ pub fn discriminating_measurement(p: &Problem, alternatives: &[(String, Point)])
             }
             let mut best: Option<Discriminator> = None;
             for (r, data) in &m.responses {
-                let (Some(a), Some(b)) = (preds[0].get(r), preds[1].get(r)) else { continue };
+                let (Some(a), Some(b)) = (preds[0].get(r), preds[1].get(r)) else {
+                    continue;
+                };
                 let scales: Vec<f64> = p
                     .entries
                     .iter()
@@ -259,7 +326,12 @@ pub fn discriminating_measurement(p: &Problem, alternatives: &[(String, Point)])
                         experiment: m.experiment.clone(),
                         conditions: m.conditions.clone(),
                         response: r.clone(),
-                        predictions: [(alternatives[0].0.clone(), a.0), (alternatives[1].0.clone(), b.0)].into_iter().collect(),
+                        predictions: [
+                            (alternatives[0].0.clone(), a.0),
+                            (alternatives[1].0.clone(), b.0),
+                        ]
+                        .into_iter()
+                        .collect(),
                         separation_sigma: sep,
                     });
                 }
@@ -267,11 +339,24 @@ pub fn discriminating_measurement(p: &Problem, alternatives: &[(String, Point)])
             Ok(best)
         })
         .collect::<Result<_, GapError>>()?;
-    Ok(scored.into_iter().flatten().max_by(|a, b| a.separation_sigma.total_cmp(&b.separation_sigma)))
+    Ok(scored
+        .into_iter()
+        .flatten()
+        .max_by(|a, b| a.separation_sigma.total_cmp(&b.separation_sigma)))
 }
 
 /// `DMatrix` rows of a fit's Jacobian restricted to the entries of `keep` measurements.
-pub fn rows_where(j: &DMatrix<f64>, rows: &[usize], p: &Problem, keep: impl Fn(usize) -> bool) -> (DMatrix<f64>, Vec<usize>) {
-    let sel: Vec<usize> = (0..rows.len()).filter(|&r| keep(p.entries[rows[r]].measurement)).collect();
-    (DMatrix::from_fn(sel.len(), j.ncols(), |r, k| j[(sel[r], k)]), sel.iter().map(|&r| rows[r]).collect())
+pub fn rows_where(
+    j: &DMatrix<f64>,
+    rows: &[usize],
+    p: &Problem,
+    keep: impl Fn(usize) -> bool,
+) -> (DMatrix<f64>, Vec<usize>) {
+    let sel: Vec<usize> = (0..rows.len())
+        .filter(|&r| keep(p.entries[rows[r]].measurement))
+        .collect();
+    (
+        DMatrix::from_fn(sel.len(), j.ncols(), |r, k| j[(sel[r], k)]),
+        sel.iter().map(|&r| rows[r]).collect(),
+    )
 }

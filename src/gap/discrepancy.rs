@@ -84,7 +84,11 @@ pub struct Trend {
 }
 
 /// rmse and noise level (module header units) over the entries selected by `keep`.
-pub fn rmse_in_noise_units(p: &Problem, pred: &Prediction, keep: impl Fn(usize) -> bool) -> (f64, f64) {
+pub fn rmse_in_noise_units(
+    p: &Problem,
+    pred: &Prediction,
+    keep: impl Fn(usize) -> bool,
+) -> (f64, f64) {
     let (mut s, mut v, mut n) = (0.0, 0.0, 0usize);
     for (i, e) in p.entries.iter().enumerate() {
         if !keep(i) || !pred.mean[i].is_finite() {
@@ -111,18 +115,37 @@ pub fn assess(p: &Problem, pred: &Prediction) -> Discrepancy {
     let trends = trends(p, &z, alpha);
     let significant = p_value < alpha;
     let mut summary = if significant {
-        format!("misfit beyond noise: χ² = {q:.1} over {n} residuals (p = {p_value:.2e}), rmse {rmse:.2} vs noise {noise_sd:.2}")
+        format!(
+            "misfit beyond noise: χ² = {q:.1} over {n} residuals (p = {p_value:.2e}), rmse {rmse:.2} vs noise {noise_sd:.2}"
+        )
     } else {
-        format!("no misfit beyond noise: χ² = {q:.1} over {n} residuals (p = {p_value:.3}); the model is adequate for these data")
+        format!(
+            "no misfit beyond noise: χ² = {q:.1} over {n} residuals (p = {p_value:.3}); the model is adequate for these data"
+        )
     };
     for t in trends.iter().filter(|t| t.significant) {
         summary.push_str("; ");
         summary.push_str(&t.description);
     }
-    for f in by_measurement.iter().filter_map(|m| m.curve.as_ref().and_then(|c| c.finding.as_ref().map(|f| (m, f)))) {
+    for f in by_measurement.iter().filter_map(|m| {
+        m.curve
+            .as_ref()
+            .and_then(|c| c.finding.as_ref().map(|f| (m, f)))
+    }) {
         summary.push_str(&format!("; {}: {}", f.0.id, f.1));
     }
-    Discrepancy { significant, p_value, rmse, noise_sd, chi2: q, n_residuals: n, noise_df: p.noise_df, by_measurement, trends, summary }
+    Discrepancy {
+        significant,
+        p_value,
+        rmse,
+        noise_sd,
+        chi2: q,
+        n_residuals: n,
+        noise_df: p.noise_df,
+        by_measurement,
+        trends,
+        summary,
+    }
 }
 
 fn per_measurement(p: &Problem, pred: &Prediction, z: &[f64]) -> Vec<MeasurementResidual> {
@@ -133,8 +156,15 @@ fn per_measurement(p: &Problem, pred: &Prediction, z: &[f64]) -> Vec<Measurement
         .map(|(mi, m)| {
             let mut responses = Vec::new();
             let mut points = Vec::new();
-            let curve_peak = m.curve.as_ref().map_or(0.0, |c| c.points.iter().map(|p| p[1].abs()).fold(0.0, f64::max));
-            for (i, e) in p.entries.iter().enumerate().filter(|(_, e)| e.measurement == mi) {
+            let curve_peak = m.curve.as_ref().map_or(0.0, |c| {
+                c.points.iter().map(|p| p[1].abs()).fold(0.0, f64::max)
+            });
+            for (i, e) in p
+                .entries
+                .iter()
+                .enumerate()
+                .filter(|(_, e)| e.measurement == mi)
+            {
                 let sim = pred.mean[i];
                 let rel = 100.0 * (e.y - sim) / sim.abs().max(1e-300);
                 match &e.kind {
@@ -149,11 +179,20 @@ fn per_measurement(p: &Problem, pred: &Prediction, z: &[f64]) -> Vec<Measurement
                     }),
                     EntryKind::CurvePoint { x, .. } => {
                         let peak = curve_peak.max(1e-300);
-                        points.push(CurvePoint { x: *x, measured: e.y, simulated: sim, relative_percent: 100.0 * (e.y - sim) / peak, z: z[i] })
+                        points.push(CurvePoint {
+                            x: *x,
+                            measured: e.y,
+                            simulated: sim,
+                            relative_percent: 100.0 * (e.y - sim) / peak,
+                            z: z[i],
+                        })
                     }
                 }
             }
-            let curve = m.curve.as_ref().map(|c| CurveResidual { finding: curve_finding(&points, &c.x, &c.y), points });
+            let curve = m.curve.as_ref().map(|c| CurveResidual {
+                finding: curve_finding(&points, &c.x, &c.y),
+                points,
+            });
             MeasurementResidual {
                 id: m.id.clone(),
                 experiment: m.experiment.clone(),
@@ -167,15 +206,29 @@ fn per_measurement(p: &Problem, pred: &Prediction, z: &[f64]) -> Vec<Measurement
 
 /// The longest run (≥ 2 points) of same-signed residuals beyond 2 sd, in words.
 fn curve_finding(points: &[CurvePoint], x_name: &str, y_name: &str) -> Option<String> {
-    let sign = |c: &CurvePoint| if c.z > 2.0 { 1 } else if c.z < -2.0 { -1 } else { 0 };
+    let sign = |c: &CurvePoint| {
+        if c.z > 2.0 {
+            1
+        } else if c.z < -2.0 {
+            -1
+        } else {
+            0
+        }
+    };
     let (mut best, mut start) = ((0usize, 0usize), 0usize);
     for i in 0..=points.len() {
-        let brk = i == points.len() || sign(&points[i]) == 0 || (i > start && sign(&points[i]) != sign(&points[start]));
+        let brk = i == points.len()
+            || sign(&points[i]) == 0
+            || (i > start && sign(&points[i]) != sign(&points[start]));
         if brk {
             if i > start && i - start > best.1 - best.0 {
                 best = (start, i);
             }
-            start = if i < points.len() && sign(&points[i]) != 0 { i } else { i + 1 };
+            start = if i < points.len() && sign(&points[i]) != 0 {
+                i
+            } else {
+                i + 1
+            };
         }
     }
     let (a, b) = best;
@@ -183,7 +236,9 @@ fn curve_finding(points: &[CurvePoint], x_name: &str, y_name: &str) -> Option<St
         return None;
     }
     let run = &points[a..b];
-    let (ms, ss) = run.iter().fold((0.0, 0.0), |(m, s), c| (m + c.measured, s + c.simulated));
+    let (ms, ss) = run
+        .iter()
+        .fold((0.0, 0.0), |(m, s), c| (m + c.measured, s + c.simulated));
     let pct = 100.0 * (ms - ss).abs() / ms.abs().max(ss.abs()).max(1e-300);
     let word = if ms > ss { "low" } else { "high" };
     let unit = x_name.rsplit_once('_').map_or("", |(_, u)| u);
@@ -192,14 +247,26 @@ fn curve_finding(points: &[CurvePoint], x_name: &str, y_name: &str) -> Option<St
     } else if a == 0 {
         format!("below {:.1} {unit}", run[run.len() - 1].x)
     } else {
-        format!("between {:.1} and {:.1} {unit}", run[0].x, run[run.len() - 1].x)
+        format!(
+            "between {:.1} and {:.1} {unit}",
+            run[0].x,
+            run[run.len() - 1].x
+        )
     };
-    Some(format!("simulated {y_name} {pct:.0} % {word} {}", where_.trim_end()))
+    Some(format!(
+        "simulated {y_name} {pct:.0} % {word} {}",
+        where_.trim_end()
+    ))
 }
 
 fn trends(p: &Problem, z: &[f64], alpha: f64) -> Vec<Trend> {
     // covariate → response → (numeric x or category, z)
-    let mut keys: Vec<String> = p.data.measurements.iter().flat_map(|m| m.conditions.keys().cloned()).collect();
+    let mut keys: Vec<String> = p
+        .data
+        .measurements
+        .iter()
+        .flat_map(|m| m.conditions.keys().cloned())
+        .collect();
     keys.sort();
     keys.dedup();
     let mut out = Vec::new();
@@ -207,7 +274,9 @@ fn trends(p: &Problem, z: &[f64], alpha: f64) -> Vec<Trend> {
         let mut by_resp: BTreeMap<String, Vec<(Value, f64)>> = BTreeMap::new();
         for (i, e) in p.entries.iter().enumerate() {
             let m = &p.data.measurements[e.measurement];
-            let Some(v) = m.conditions.get(&key) else { continue };
+            let Some(v) = m.conditions.get(&key) else {
+                continue;
+            };
             let name = match &e.kind {
                 EntryKind::Response(r) => r.clone(),
                 EntryKind::CurvePoint { .. } => format!("curve {}", e.response_name(p.data)),
@@ -225,7 +294,10 @@ fn trends(p: &Problem, z: &[f64], alpha: f64) -> Vec<Trend> {
                 None => {
                     let mut groups: BTreeMap<String, Vec<f64>> = BTreeMap::new();
                     for (v, z) in &pts {
-                        groups.entry(super::model::group_name(v)).or_default().push(*z);
+                        groups
+                            .entry(super::model::group_name(v))
+                            .or_default()
+                            .push(*z);
                     }
                     match stats::group_test(&groups.into_values().collect::<Vec<_>>()) {
                         Some(pv) => (None, pv),
@@ -240,7 +312,14 @@ fn trends(p: &Problem, z: &[f64], alpha: f64) -> Vec<Trend> {
                 ),
                 None => format!("{resp}: residuals differ between {key} groups (p = {pv:.2e})"),
             };
-            out.push(Trend { covariate: key.clone(), response: resp, slope, p_value: pv, significant: pv < alpha, description });
+            out.push(Trend {
+                covariate: key.clone(),
+                response: resp,
+                slope,
+                p_value: pv,
+                significant: pv < alpha,
+                description,
+            });
         }
     }
     out

@@ -18,13 +18,19 @@ pub enum GapError {
     },
     /// A simulation returned a result without a response the measurement needs.
     #[error("simulation of measurement {measurement} returned no finite `{response}`")]
-    MissingResponse { measurement: String, response: String },
+    MissingResponse {
+        measurement: String,
+        response: String,
+    },
     #[error("cancelled")]
     Cancelled,
 }
 
 impl GapError {
     pub fn invalid(field: impl Into<String>, message: impl Into<String>) -> Self {
-        GapError::Invalid { field: field.into(), message: message.into() }
+        GapError::Invalid {
+            field: field.into(),
+            message: message.into(),
+        }
     }
 }

@@ -38,18 +38,39 @@ pub struct Gain {
 }
 
 /// Held-out seed-mean predictions of every entry (each from the fold that left it out).
-pub fn heldout(p: &Problem, start: &Point, fit: &FitResult, vars: &FitVars, exact: bool) -> Result<Prediction, GapError> {
+pub fn heldout(
+    p: &Problem,
+    start: &Point,
+    fit: &FitResult,
+    vars: &FitVars,
+    exact: bool,
+) -> Result<Prediction, GapError> {
     let n_m = p.data.measurements.len();
-    let mut out = Prediction { mean: vec![f64::NAN; p.entries.len()], var: vec![f64::NAN; p.entries.len()], curves: Default::default() };
+    let mut out = Prediction {
+        mean: vec![f64::NAN; p.entries.len()],
+        var: vec![f64::NAN; p.entries.len()],
+        curves: Default::default(),
+    };
     let x_star = vars.get(&fit.point);
     let x_start = vars.get(start);
     let z = p.z(&fit.pred);
     for k in 0..n_m {
-        let keep: Vec<usize> = (0..fit.rows.len()).filter(|&r| p.entries[fit.rows[r]].measurement != k).collect();
-        let col_norm = |rows: &[usize], c: usize| rows.iter().map(|&r| fit.jacobian[(r, c)].powi(2)).sum::<f64>().sqrt();
+        let keep: Vec<usize> = (0..fit.rows.len())
+            .filter(|&r| p.entries[fit.rows[r]].measurement != k)
+            .collect();
+        let col_norm = |rows: &[usize], c: usize| {
+            rows.iter()
+                .map(|&r| fit.jacobian[(r, c)].powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
         let all_rows: Vec<usize> = (0..fit.rows.len()).collect();
-        let ident: Vec<bool> =
-            (0..vars.len()).map(|c| { let full = col_norm(&all_rows, c); full > 0.0 && col_norm(&keep, c) > 1e-6 * full }).collect();
+        let ident: Vec<bool> = (0..vars.len())
+            .map(|c| {
+                let full = col_norm(&all_rows, c);
+                full > 0.0 && col_norm(&keep, c) > 1e-6 * full
+            })
+            .collect();
         let mut x = x_star.clone();
         for c in 0..vars.len() {
             if !ident[c] {
@@ -59,14 +80,29 @@ pub fn heldout(p: &Problem, start: &Point, fit: &FitResult, vars: &FitVars, exac
         let point = if exact {
             let others: Vec<usize> = (0..n_m).filter(|&m| m != k).collect();
             let sub = FitVars {
-                slots: vars.slots.iter().enumerate().filter(|(c, _)| ident[*c]).map(|(_, s)| *s).collect(),
+                slots: vars
+                    .slots
+                    .iter()
+                    .enumerate()
+                    .filter(|(c, _)| ident[*c])
+                    .map(|(_, s)| *s)
+                    .collect(),
                 mechanism: vars.mechanism.clone().filter(|_| ident[vars.len() - 1]),
             };
-            refit(p, &vars.set(&fit.point, &x), &sub, &others, p.model.analysis.refit_iterations)?.point
+            refit(
+                p,
+                &vars.set(&fit.point, &x),
+                &sub,
+                &others,
+                p.model.analysis.refit_iterations,
+            )?
+            .point
         } else {
             let cols: Vec<usize> = (0..vars.len()).filter(|&c| ident[c]).collect();
             if !cols.is_empty() && !keep.is_empty() {
-                let j = nalgebra::DMatrix::from_fn(keep.len(), cols.len(), |r, c| fit.jacobian[(keep[r], cols[c])]);
+                let j = nalgebra::DMatrix::from_fn(keep.len(), cols.len(), |r, c| {
+                    fit.jacobian[(keep[r], cols[c])]
+                });
                 let zr = DVector::from_iterator(keep.len(), keep.iter().map(|&r| z[fit.rows[r]]));
                 let step = pinv_sym_scaled(&(j.transpose() * &j), 1e-12) * (j.transpose() * zr);
                 for (c, &col) in cols.iter().enumerate() {
@@ -91,7 +127,11 @@ pub fn heldout(p: &Problem, start: &Point, fit: &FitResult, vars: &FitVars, exac
 }
 
 fn vars_bounds(p: &Problem, vars: &FitVars) -> Vec<(f64, f64)> {
-    let mut b: Vec<(f64, f64)> = vars.slots.iter().map(|&s| (p.layout.slots[s].lower, p.layout.slots[s].upper)).collect();
+    let mut b: Vec<(f64, f64)> = vars
+        .slots
+        .iter()
+        .map(|&s| (p.layout.slots[s].lower, p.layout.slots[s].upper))
+        .collect();
     if let Some(m) = vars.mechanism.as_deref().and_then(|m| p.registry.get(m)) {
         b.push((m.lower, m.upper));
     }
@@ -125,6 +165,10 @@ pub fn measure(p: &Problem, g: GainInputs) -> Gain {
         bic_before: g.recalibrated.sse + k0 * n.ln(),
         bic_after: g.extended.sse + k1 * n.ln(),
         p_value: stats::nested_p(delta, p.noise_df),
-        heldout_method: if g.exact { "exact".into() } else { "linearised".into() },
+        heldout_method: if g.exact {
+            "exact".into()
+        } else {
+            "linearised".into()
+        },
     }
 }

@@ -27,9 +27,14 @@ const FIELDS: [&str; 3] = ["model", "measurements", "baseline_parameter_set_id"]
 
 fn to_lab(e: GapError, prefix: &str) -> LabError {
     match e {
-        GapError::Invalid { field, message } => LabError::invalid(format!("{prefix}{field}"), message),
+        GapError::Invalid { field, message } => {
+            LabError::invalid(format!("{prefix}{field}"), message)
+        }
         GapError::Cancelled => LabError::Cancelled,
-        GapError::Simulation { source: LabError::Cancelled, .. } => LabError::Cancelled,
+        GapError::Simulation {
+            source: LabError::Cancelled,
+            ..
+        } => LabError::Cancelled,
         other => LabError::Other(other.to_string()),
     }
 }
@@ -43,24 +48,40 @@ fn text_or_json(v: &Value) -> String {
 
 /// Parse and check the spec's model and measurements (no simulation runs).
 pub fn parse_spec(spec: &Value) -> Result<(Model, MeasurementsFile), LabError> {
-    let obj = spec.as_object().ok_or_else(|| LabError::invalid("spec", "must be an object with model and measurements"))?;
+    let obj = spec.as_object().ok_or_else(|| {
+        LabError::invalid("spec", "must be an object with model and measurements")
+    })?;
     for k in obj.keys() {
         if !FIELDS.contains(&k.as_str()) {
-            return Err(LabError::invalid(k.clone(), format!("unknown field; allowed: {}", FIELDS.join(", "))));
+            return Err(LabError::invalid(
+                k.clone(),
+                format!("unknown field; allowed: {}", FIELDS.join(", ")),
+            ));
         }
     }
-    let model = obj.get("model").ok_or_else(|| LabError::invalid("model", "required: the model file (object or TOML text)"))?;
-    let data = obj
-        .get("measurements")
-        .ok_or_else(|| LabError::invalid("measurements", "required: the measurements file (object or text)"))?;
+    let model = obj.get("model").ok_or_else(|| {
+        LabError::invalid("model", "required: the model file (object or TOML text)")
+    })?;
+    let data = obj.get("measurements").ok_or_else(|| {
+        LabError::invalid(
+            "measurements",
+            "required: the measurements file (object or text)",
+        )
+    })?;
     if let Some(id) = obj.get("baseline_parameter_set_id")
         && id.as_i64().is_none_or(|i| i < 1)
     {
-        return Err(LabError::invalid("baseline_parameter_set_id", "must be a positive integer (a stored parameter set id)"));
+        return Err(LabError::invalid(
+            "baseline_parameter_set_id",
+            "must be a positive integer (a stored parameter set id)",
+        ));
     }
     let model = Model::parse(&text_or_json(model)).map_err(|e| to_lab(e, "model."))?;
-    let data = MeasurementsFile::parse(&text_or_json(data)).map_err(|e| to_lab(e, "measurements."))?;
-    model.check_against(&data).map_err(|e| to_lab(e, "model."))?;
+    let data =
+        MeasurementsFile::parse(&text_or_json(data)).map_err(|e| to_lab(e, "measurements."))?;
+    model
+        .check_against(&data)
+        .map_err(|e| to_lab(e, "model."))?;
     Registry::for_model(&model, &data.measurements).map_err(|e| to_lab(e, "model."))?;
     Ok((model, data))
 }
@@ -73,7 +94,8 @@ pub fn validate_job(spec: &Value) -> Result<(), LabError> {
 /// what [`plot_job`] needs to draw the SVG from the stored result alone.
 pub fn run_job(spec: &Value, ctx: &RunContext) -> Result<Value, LabError> {
     let (model, data) = parse_spec(spec)?;
-    let registry = Registry::for_model(&model, &data.measurements).map_err(|e| to_lab(e, "model."))?;
+    let registry =
+        Registry::for_model(&model, &data.measurements).map_err(|e| to_lab(e, "model."))?;
     let sim = LabSimulator::new(&model, &registry);
     // The analysis polls an AtomicBool; mirror the job's cancellation into it while it runs.
     let cancel = AtomicBool::new(false);
@@ -94,7 +116,8 @@ pub fn run_job(spec: &Value, ctx: &RunContext) -> Result<Value, LabError> {
         r
     })
     .map_err(|e| to_lab(e, ""))?;
-    serde_json::to_value(&report).map_err(|e| LabError::Other(format!("serialising the report: {e}")))
+    serde_json::to_value(&report)
+        .map_err(|e| LabError::Other(format!("serialising the report: {e}")))
 }
 
 pub fn plot_job(result: &Value) -> Option<String> {
@@ -107,15 +130,27 @@ pub fn plot_job(result: &Value) -> Option<String> {
 /// `parameter_sets = {baseline_id, extended_id}`. Other kinds and reports without a cause are
 /// returned unchanged. A failing store write is reported in the result (`parameter_sets.error`)
 /// rather than failing a finished analysis.
-pub async fn store_parameter_sets(store: &Store, kind: &str, spec: &Value, mut result: Value) -> Value {
+pub async fn store_parameter_sets(
+    store: &Store,
+    kind: &str,
+    spec: &Value,
+    mut result: Value,
+) -> Value {
     if kind != "gap" {
         return result;
     }
-    let Some(ext) = result.get("extended_model").filter(|v| !v.is_null()).cloned() else {
+    let Some(ext) = result
+        .get("extended_model")
+        .filter(|v| !v.is_null())
+        .cloned()
+    else {
         return result;
     };
     let outcome = async {
-        let baseline_id = match spec.get("baseline_parameter_set_id").and_then(Value::as_i64) {
+        let baseline_id = match spec
+            .get("baseline_parameter_set_id")
+            .and_then(Value::as_i64)
+        {
             Some(id) => store.parameter_set(id).await?.map(|s| s.id),
             None => None,
         };
@@ -126,7 +161,11 @@ pub async fn store_parameter_sets(store: &Store, kind: &str, spec: &Value, mut r
                     .ok()
                     .and_then(|m| serde_json::to_value(m).ok())
                     .unwrap_or(Value::Null);
-                let name = model["name"].as_str().filter(|s| !s.is_empty()).unwrap_or("gap baseline").to_string();
+                let name = model["name"]
+                    .as_str()
+                    .filter(|s| !s.is_empty())
+                    .unwrap_or("gap baseline")
+                    .to_string();
                 let parent = store.latest_parameter_set(&name).await?.map(|s| s.id);
                 store
                     .insert_parameter_set(&NewParameterSet {
@@ -153,7 +192,9 @@ pub async fn store_parameter_sets(store: &Store, kind: &str, spec: &Value, mut r
                 note,
             })
             .await?;
-        Ok::<_, crate::store::StoreError>(json!({"baseline_id": baseline_id, "extended_id": extended.id}))
+        Ok::<_, crate::store::StoreError>(
+            json!({"baseline_id": baseline_id, "extended_id": extended.id}),
+        )
     }
     .await;
     result["parameter_sets"] = match outcome {

@@ -9,7 +9,8 @@ use super::GapError;
 use super::measurements::{Measurement, MeasurementsFile, ResponseData};
 
 fn num(v: &Value, field: &str) -> Result<f64, GapError> {
-    v.as_f64().ok_or_else(|| GapError::invalid(field, "must be a number"))
+    v.as_f64()
+        .ok_or_else(|| GapError::invalid(field, "must be a number"))
 }
 
 pub fn measurements_from_korla(v: &Value) -> Result<MeasurementsFile, GapError> {
@@ -20,7 +21,9 @@ pub fn measurements_from_korla(v: &Value) -> Result<MeasurementsFile, GapError> 
         let angles = rep
             .get("angle_deg")
             .and_then(Value::as_object)
-            .ok_or_else(|| GapError::invalid("measured.repose.angle_deg", "must be a table layer → angle"))?;
+            .ok_or_else(|| {
+                GapError::invalid("measured.repose.angle_deg", "must be a table layer → angle")
+            })?;
         for (layer, a) in angles {
             let mut c = Map::new();
             c.insert("layer".into(), json!(layer));
@@ -31,9 +34,16 @@ pub fn measurements_from_korla(v: &Value) -> Result<MeasurementsFile, GapError> 
                 id: format!("repose {layer}"),
                 experiment: "repose".into(),
                 conditions: c,
-                responses: [("angle_deg".to_string(), ResponseData::Summary { mean: num(a, &format!("measured.repose.angle_deg.{layer}"))?, n, sd: None })]
-                    .into_iter()
-                    .collect(),
+                responses: [(
+                    "angle_deg".to_string(),
+                    ResponseData::Summary {
+                        mean: num(a, &format!("measured.repose.angle_deg.{layer}"))?,
+                        n,
+                        sd: None,
+                    },
+                )]
+                .into_iter()
+                .collect(),
                 curve: None,
             });
         }
@@ -43,9 +53,16 @@ pub fn measurements_from_korla(v: &Value) -> Result<MeasurementsFile, GapError> 
             id: "mixture".into(),
             experiment: "mixture_repose".into(),
             conditions: Map::new(),
-            responses: [("angle_deg".to_string(), ResponseData::Summary { mean: num(&mix["angle_deg"], "measured.mixture_repose.angle_deg")?, n: 1, sd: None })]
-                .into_iter()
-                .collect(),
+            responses: [(
+                "angle_deg".to_string(),
+                ResponseData::Summary {
+                    mean: num(&mix["angle_deg"], "measured.mixture_repose.angle_deg")?,
+                    n: 1,
+                    sd: None,
+                },
+            )]
+            .into_iter()
+            .collect(),
             curve: None,
         });
     }
@@ -57,12 +74,28 @@ pub fn measurements_from_korla(v: &Value) -> Result<MeasurementsFile, GapError> 
         let mut responses = std::collections::BTreeMap::new();
         for r in ["peak_force_n", "tensile_distance_mm"] {
             if let Some(x) = t.get(r) {
-                responses.insert(r.to_string(), ResponseData::Summary { mean: num(x, &format!("measured.tensile.{r}"))?, n: 1, sd: None });
+                responses.insert(
+                    r.to_string(),
+                    ResponseData::Summary {
+                        mean: num(x, &format!("measured.tensile.{r}"))?,
+                        n: 1,
+                        sd: None,
+                    },
+                );
             }
         }
-        out.push(Measurement { id: "tensile".into(), experiment: "tensile".into(), conditions: c, responses, curve: None });
+        out.push(Measurement {
+            id: "tensile".into(),
+            experiment: "tensile".into(),
+            conditions: c,
+            responses,
+            curve: None,
+        });
     }
-    let mut file = MeasurementsFile { name: v["site"]["name"].as_str().map(String::from), measurements: out };
+    let mut file = MeasurementsFile {
+        name: v["site"]["name"].as_str().map(String::from),
+        measurements: out,
+    };
     file.validate()?;
     Ok(file)
 }

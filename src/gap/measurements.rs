@@ -81,7 +81,9 @@ impl ResponseData {
                 let m = self.mean();
                 Some((v.iter().map(|x| (x - m).powi(2)).sum(), v.len() - 1))
             }
-            ResponseData::Summary { n, sd: Some(sd), .. } if *n >= 2 => Some((sd * sd * (*n - 1) as f64, n - 1)),
+            ResponseData::Summary {
+                n, sd: Some(sd), ..
+            } if *n >= 2 => Some((sd * sd * (*n - 1) as f64, n - 1)),
             _ => None,
         }
     }
@@ -109,10 +111,11 @@ impl MeasurementsFile {
     /// A Korla-style data file (`[measured.*]` tables, see `super::korla`) is converted.
     pub fn parse(text: &str) -> Result<Self, GapError> {
         let value: Value = if text.trim_start().starts_with('{') {
-            serde_json::from_str(text).map_err(|e| GapError::invalid("measurements", format!("not valid JSON: {e}")))?
+            serde_json::from_str(text)
+                .map_err(|e| GapError::invalid("measurements", format!("not valid JSON: {e}")))?
         } else {
-            let t: toml::Value =
-                toml::from_str(text).map_err(|e| GapError::invalid("measurements", format!("not valid TOML: {e}")))?;
+            let t: toml::Value = toml::from_str(text)
+                .map_err(|e| GapError::invalid("measurements", format!("not valid TOML: {e}")))?;
             serde_json::to_value(t).map_err(|e| GapError::invalid("measurements", e.to_string()))?
         };
         if value.get("measured").is_some() && value.get("measurements").is_none() {
@@ -127,7 +130,10 @@ impl MeasurementsFile {
     /// Fill default ids and check every invariant of the module header.
     pub fn validate(&mut self) -> Result<(), GapError> {
         if self.measurements.is_empty() {
-            return Err(GapError::invalid("measurements", "at least one measurement is required"));
+            return Err(GapError::invalid(
+                "measurements",
+                "at least one measurement is required",
+            ));
         }
         let mut seen = std::collections::BTreeSet::new();
         for (i, m) in self.measurements.iter_mut().enumerate() {
@@ -136,23 +142,36 @@ impl MeasurementsFile {
                 m.id = format!("m{i}");
             }
             if !seen.insert(m.id.clone()) {
-                return Err(GapError::invalid(format!("{f}.id"), format!("duplicate id {:?}", m.id)));
+                return Err(GapError::invalid(
+                    format!("{f}.id"),
+                    format!("duplicate id {:?}", m.id),
+                ));
             }
             if !EXPERIMENTS.contains(&m.experiment.as_str()) {
                 return Err(GapError::invalid(
                     format!("{f}.experiment"),
-                    format!("{:?} is not one of {}", m.experiment, EXPERIMENTS.join(", ")),
+                    format!(
+                        "{:?} is not one of {}",
+                        m.experiment,
+                        EXPERIMENTS.join(", ")
+                    ),
                 ));
             }
             if m.responses.is_empty() && m.curve.is_none() {
-                return Err(GapError::invalid(&f, "needs at least one response or a curve"));
+                return Err(GapError::invalid(
+                    &f,
+                    "needs at least one response or a curve",
+                ));
             }
             for (name, r) in &m.responses {
                 let rf = format!("{f}.responses.{name}");
                 match r {
                     ResponseData::Replicates(v) => {
                         if v.is_empty() {
-                            return Err(GapError::invalid(rf, "needs at least one replicate value"));
+                            return Err(GapError::invalid(
+                                rf,
+                                "needs at least one replicate value",
+                            ));
                         }
                         if v.iter().any(|x| !x.is_finite()) {
                             return Err(GapError::invalid(rf, "values must be finite numbers"));
@@ -160,7 +179,10 @@ impl MeasurementsFile {
                     }
                     ResponseData::Summary { mean, n, sd } => {
                         if !mean.is_finite() {
-                            return Err(GapError::invalid(format!("{rf}.mean"), "must be a finite number"));
+                            return Err(GapError::invalid(
+                                format!("{rf}.mean"),
+                                "must be a finite number",
+                            ));
                         }
                         if *n == 0 {
                             return Err(GapError::invalid(format!("{rf}.n"), "must be >= 1"));
@@ -168,7 +190,10 @@ impl MeasurementsFile {
                         if let Some(s) = sd
                             && !(s.is_finite() && *s >= 0.0)
                         {
-                            return Err(GapError::invalid(format!("{rf}.sd"), "must be finite and >= 0"));
+                            return Err(GapError::invalid(
+                                format!("{rf}.sd"),
+                                "must be finite and >= 0",
+                            ));
                         }
                     }
                 }
@@ -178,7 +203,10 @@ impl MeasurementsFile {
                 if c.points.len() < 3 {
                     return Err(GapError::invalid(cf, "needs at least 3 points"));
                 }
-                if c.points.iter().any(|p| !p[0].is_finite() || !p[1].is_finite()) {
+                if c.points
+                    .iter()
+                    .any(|p| !p[0].is_finite() || !p[1].is_finite())
+                {
                     return Err(GapError::invalid(cf, "values must be finite numbers"));
                 }
                 if c.points.windows(2).any(|w| w[1][0] <= w[0][0]) {
@@ -227,7 +255,10 @@ mod tests {
     #[test]
     fn covariates_become_numbers() {
         assert_eq!(numeric_covariate(&serde_json::json!("50-100")), Some(75.0));
-        assert_eq!(numeric_covariate(&serde_json::json!({"small": 3, "large": 1})), Some(4.0));
+        assert_eq!(
+            numeric_covariate(&serde_json::json!({"small": 3, "large": 1})),
+            Some(4.0)
+        );
         assert_eq!(numeric_covariate(&serde_json::json!("md")), None);
     }
 }

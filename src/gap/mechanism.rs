@@ -21,8 +21,14 @@ use super::{GapError, Model, spec_path};
 #[derive(Debug, Clone, Serialize, PartialEq)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Mapping {
-    Spec { paths: Vec<String> },
-    ParameterShift { parameter: String, covariate: String, reference: Option<f64> },
+    Spec {
+        paths: Vec<String>,
+    },
+    ParameterShift {
+        parameter: String,
+        covariate: String,
+        reference: Option<f64>,
+    },
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -88,7 +94,9 @@ fn spec(
         unit: unit.into(),
         physics: physics.into(),
         experiments: experiments.iter().map(|s| s.to_string()).collect(),
-        mapping: Mapping::Spec { paths: vec![path.into()] },
+        mapping: Mapping::Spec {
+            paths: vec![path.into()],
+        },
         step,
         lower: 0.0,
         upper,
@@ -145,7 +153,9 @@ pub fn builtin() -> Vec<Mechanism> {
             name: "moisture_cohesion".into(),
             parameter: "surface_energy_per_moisture".into(),
             unit: "J/m² per unit moisture".into(),
-            physics: "capillary cohesion: the soil's JKR surface energy rises linearly with moisture".into(),
+            physics:
+                "capillary cohesion: the soil's JKR surface energy rises linearly with moisture"
+                    .into(),
             experiments: vec!["repose".into(), "mixture_repose".into()],
             mapping: Mapping::ParameterShift {
                 parameter: "surface_energy".into(),
@@ -175,7 +185,10 @@ impl Registry {
                 Some(i) => i,
                 None => {
                     let physics = o.physics.clone().ok_or_else(|| {
-                        GapError::invalid(format!("{f}.physics"), "required for a mechanism that is not built in")
+                        GapError::invalid(
+                            format!("{f}.physics"),
+                            "required for a mechanism that is not built in",
+                        )
                     })?;
                     list.push(Mechanism {
                         name: name.clone(),
@@ -183,7 +196,9 @@ impl Registry {
                         unit: o.unit.clone().unwrap_or_default(),
                         physics,
                         experiments: o.experiments.clone().unwrap_or_default(),
-                        mapping: Mapping::Spec { paths: o.paths.clone().unwrap_or_default() },
+                        mapping: Mapping::Spec {
+                            paths: o.paths.clone().unwrap_or_default(),
+                        },
                         step: o.step.unwrap_or(0.0),
                         lower: o.lower.unwrap_or(0.0),
                         upper: o.upper.unwrap_or(f64::INFINITY),
@@ -226,7 +241,11 @@ impl Registry {
                         };
                     }
                 }
-                Mapping::ParameterShift { parameter, covariate, reference } => {
+                Mapping::ParameterShift {
+                    parameter,
+                    covariate,
+                    reference,
+                } => {
                     if let Some(p) = &o.shift_parameter {
                         *parameter = p.clone();
                     }
@@ -259,18 +278,28 @@ impl Registry {
                 return Err(GapError::invalid(format!("{f}.step"), "must be > 0"));
             }
             if !(m.lower <= 0.0 && m.upper > 0.0) {
-                return Err(GapError::invalid(format!("{f}.lower"), "bounds must contain 0 (0 = baseline) with upper > 0"));
+                return Err(GapError::invalid(
+                    format!("{f}.lower"),
+                    "bounds must contain 0 (0 = baseline) with upper > 0",
+                ));
             }
             match &mut m.mapping {
                 Mapping::Spec { paths } => {
                     if paths.is_empty() {
-                        return Err(GapError::invalid(format!("{f}.paths"), "at least one spec path is required"));
+                        return Err(GapError::invalid(
+                            format!("{f}.paths"),
+                            "at least one spec path is required",
+                        ));
                     }
                     for p in paths.iter() {
                         spec_path::check(p, &format!("{f}.paths"))?;
                     }
                 }
-                Mapping::ParameterShift { parameter, covariate, reference } => {
+                Mapping::ParameterShift {
+                    parameter,
+                    covariate,
+                    reference,
+                } => {
                     if !model.parameters.contains_key(parameter.as_str()) {
                         // Without the parameter it shifts, the mechanism cannot act on this model.
                         m.experiments.clear();
@@ -279,16 +308,27 @@ impl Registry {
                     if reference.is_none() {
                         let vals: Vec<f64> = data
                             .iter()
-                            .filter_map(|d| d.conditions.get(covariate.as_str()).and_then(numeric_covariate))
+                            .filter_map(|d| {
+                                d.conditions
+                                    .get(covariate.as_str())
+                                    .and_then(numeric_covariate)
+                            })
                             .collect();
-                        *reference = Some(if vals.is_empty() { 0.0 } else { vals.iter().sum::<f64>() / vals.len() as f64 });
+                        *reference = Some(if vals.is_empty() {
+                            0.0
+                        } else {
+                            vals.iter().sum::<f64>() / vals.len() as f64
+                        });
                     }
                 }
             }
         }
         for (name, v) in &model.mechanism_values {
             let m = list.iter().find(|m| &m.name == name).ok_or_else(|| {
-                GapError::invalid(format!("mechanism_values.{name}"), format!("unknown mechanism; registered: {}", names(&list)))
+                GapError::invalid(
+                    format!("mechanism_values.{name}"),
+                    format!("unknown mechanism; registered: {}", names(&list)),
+                )
             })?;
             if *v < m.lower || *v > m.upper {
                 return Err(GapError::invalid(
@@ -306,7 +346,10 @@ impl Registry {
 }
 
 fn names(list: &[Mechanism]) -> String {
-    list.iter().map(|m| m.name.as_str()).collect::<Vec<_>>().join(", ")
+    list.iter()
+        .map(|m| m.name.as_str())
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 impl Mechanism {
@@ -317,7 +360,11 @@ impl Mechanism {
         }
         match &self.mapping {
             Mapping::Spec { .. } => true,
-            Mapping::ParameterShift { covariate, reference, .. } => m
+            Mapping::ParameterShift {
+                covariate,
+                reference,
+                ..
+            } => m
                 .conditions
                 .get(covariate)
                 .and_then(numeric_covariate)

@@ -98,7 +98,11 @@ fn yes() -> bool {
 
 impl ParamDef {
     pub fn all_paths(&self) -> Vec<&str> {
-        self.path.iter().map(String::as_str).chain(self.paths.iter().map(String::as_str)).collect()
+        self.path
+            .iter()
+            .map(String::as_str)
+            .chain(self.paths.iter().map(String::as_str))
+            .collect()
     }
     pub fn applies_to(&self, experiment: &str) -> bool {
         self.experiments.is_empty() || self.experiments.iter().any(|e| e == experiment)
@@ -119,7 +123,12 @@ impl NoiseSpec {
     /// Parse `"0.5"`, `"2%"` or a number into an absolute or relative sd.
     pub fn parse_text(text: &str, field: &str) -> Result<NoiseSpec, GapError> {
         let t = text.trim();
-        let bad = || GapError::invalid(field, format!("{text:?} is not a number or a percentage such as \"2%\""));
+        let bad = || {
+            GapError::invalid(
+                field,
+                format!("{text:?} is not a number or a percentage such as \"2%\""),
+            )
+        };
         if let Some(p) = t.strip_suffix('%') {
             let v: f64 = p.trim().parse().map_err(|_| bad())?;
             if !(v.is_finite() && v > 0.0) {
@@ -139,7 +148,11 @@ impl NoiseSpec {
     pub fn sd_at(&self, y: f64) -> f64 {
         match self {
             NoiseSpec::Absolute(v) => *v,
-            NoiseSpec::Text(t) => match t.trim().strip_suffix('%').and_then(|p| p.trim().parse::<f64>().ok()) {
+            NoiseSpec::Text(t) => match t
+                .trim()
+                .strip_suffix('%')
+                .and_then(|p| p.trim().parse::<f64>().ok())
+            {
                 Some(p) => p / 100.0 * y.abs(),
                 None => t.trim().parse().unwrap_or(f64::NAN),
             },
@@ -205,9 +218,11 @@ impl Model {
     /// Parse TOML or JSON text and validate.
     pub fn parse(text: &str) -> Result<Model, GapError> {
         let mut model: Model = if text.trim_start().starts_with('{') {
-            serde_json::from_str(text).map_err(|e| GapError::invalid("model", format!("not valid JSON: {e}")))?
+            serde_json::from_str(text)
+                .map_err(|e| GapError::invalid("model", format!("not valid JSON: {e}")))?
         } else {
-            toml::from_str(text).map_err(|e| GapError::invalid("model", format!("not valid TOML: {e}")))?
+            toml::from_str(text)
+                .map_err(|e| GapError::invalid("model", format!("not valid TOML: {e}")))?
         };
         model.validate()?;
         Ok(model)
@@ -220,7 +235,10 @@ impl Model {
         for (name, p) in &self.parameters {
             let f = format!("parameters.{name}");
             if !(p.lower.is_finite() && p.upper.is_finite() && p.lower < p.upper) {
-                return Err(GapError::invalid(format!("{f}.lower"), "lower and upper must be finite with lower < upper"));
+                return Err(GapError::invalid(
+                    format!("{f}.lower"),
+                    "lower and upper must be finite with lower < upper",
+                ));
             }
             for path in p.all_paths() {
                 spec_path::check(path, &format!("{f}.paths"))?;
@@ -229,13 +247,24 @@ impl Model {
             match (&p.by, p.value) {
                 (None, Some(v)) => {
                     if !in_range(v) {
-                        return Err(GapError::invalid(format!("{f}.value"), format!("{v} outside [{}, {}]", p.lower, p.upper)));
+                        return Err(GapError::invalid(
+                            format!("{f}.value"),
+                            format!("{v} outside [{}, {}]", p.lower, p.upper),
+                        ));
                     }
                 }
-                (None, None) => return Err(GapError::invalid(format!("{f}.value"), "required (or `by` with `values`)")),
+                (None, None) => {
+                    return Err(GapError::invalid(
+                        format!("{f}.value"),
+                        "required (or `by` with `values`)",
+                    ));
+                }
                 (Some(_), _) => {
                     if p.values.is_empty() {
-                        return Err(GapError::invalid(format!("{f}.values"), "required when `by` is set"));
+                        return Err(GapError::invalid(
+                            format!("{f}.values"),
+                            "required when `by` is set",
+                        ));
                     }
                     for (g, v) in &p.values {
                         if !in_range(*v) {
@@ -270,28 +299,46 @@ impl Model {
             return Err(GapError::invalid("analysis.alpha", "must be in (0, 0.5)"));
         }
         if !(2..=200).contains(&a.curve_points) {
-            return Err(GapError::invalid("analysis.curve_points", "must be in 2..=200"));
+            return Err(GapError::invalid(
+                "analysis.curve_points",
+                "must be in 2..=200",
+            ));
         }
         if !(0.5..1.0).contains(&a.confounding_cosine) {
-            return Err(GapError::invalid("analysis.confounding_cosine", "must be in [0.5, 1)"));
+            return Err(GapError::invalid(
+                "analysis.confounding_cosine",
+                "must be in [0.5, 1)",
+            ));
         }
         if a.refit_iterations == 0 || a.refit_iterations > 100 {
-            return Err(GapError::invalid("analysis.refit_iterations", "must be in 1..=100"));
+            return Err(GapError::invalid(
+                "analysis.refit_iterations",
+                "must be in 1..=100",
+            ));
         }
         if a.heldout != "linearised" && a.heldout != "exact" {
-            return Err(GapError::invalid("analysis.heldout", "must be \"linearised\" or \"exact\""));
+            return Err(GapError::invalid(
+                "analysis.heldout",
+                "must be \"linearised\" or \"exact\"",
+            ));
         }
         for (i, e) in a.experiments.iter().enumerate() {
             if !super::measurements::EXPERIMENTS.contains(&e.as_str()) {
                 return Err(GapError::invalid(
                     format!("analysis.experiments[{i}]"),
-                    format!("{e:?} is not one of {}", super::measurements::EXPERIMENTS.join(", ")),
+                    format!(
+                        "{e:?} is not one of {}",
+                        super::measurements::EXPERIMENTS.join(", ")
+                    ),
                 ));
             }
         }
         for (name, v) in &self.mechanism_values {
             if !v.is_finite() {
-                return Err(GapError::invalid(format!("mechanism_values.{name}"), "must be finite"));
+                return Err(GapError::invalid(
+                    format!("mechanism_values.{name}"),
+                    "must be finite",
+                ));
             }
         }
         Ok(())

@@ -47,7 +47,12 @@ impl Point {
         let mut k: Vec<u64> = self.slots.iter().map(|v| v.to_bits()).collect();
         for (name, v) in &self.mechanisms {
             if *v != 0.0 {
-                k.push(name.len() as u64 ^ name.bytes().fold(0u64, |h, b| h.wrapping_mul(131).wrapping_add(b as u64)));
+                k.push(
+                    name.len() as u64
+                        ^ name
+                            .bytes()
+                            .fold(0u64, |h, b| h.wrapping_mul(131).wrapping_add(b as u64)),
+                );
                 k.push(v.to_bits());
             }
         }
@@ -71,11 +76,18 @@ impl Layout {
             }
             let step = p.fd_step();
             match &p.by {
-                None => slots.push(Slot { param: name.clone(), group: None, lower: p.lower, upper: p.upper, step }),
+                None => slots.push(Slot {
+                    param: name.clone(),
+                    group: None,
+                    lower: p.lower,
+                    upper: p.upper,
+                    step,
+                }),
                 Some(by) => {
                     for g in p.values.keys() {
                         let measured = data.iter().any(|m| {
-                            p.applies_to(&m.experiment) && m.conditions.get(by).map(group_name).as_deref() == Some(g)
+                            p.applies_to(&m.experiment)
+                                && m.conditions.get(by).map(group_name).as_deref() == Some(g)
                         });
                         if measured {
                             slots.push(Slot {
@@ -106,7 +118,10 @@ impl Layout {
                 }
             })
             .collect();
-        Point { slots, mechanisms: model.mechanism_values.clone() }
+        Point {
+            slots,
+            mechanisms: model.mechanism_values.clone(),
+        }
     }
 
     /// The parameter values and spec-mechanism values one measurement is simulated with.
@@ -122,8 +137,14 @@ impl Layout {
             if !p.applies_to(&m.experiment) {
                 continue;
             }
-            let group = p.by.as_ref().and_then(|by| m.conditions.get(by)).map(group_name);
-            let slot = self.slots.iter().position(|s| &s.param == name && s.group == group);
+            let group =
+                p.by.as_ref()
+                    .and_then(|by| m.conditions.get(by))
+                    .map(group_name);
+            let slot = self
+                .slots
+                .iter()
+                .position(|s| &s.param == name && s.group == group);
             let v = match (slot, &group) {
                 (Some(i), _) => point.slots[i],
                 (None, Some(g)) => match p.values.get(g) {
@@ -142,7 +163,9 @@ impl Layout {
             if theta == 0.0 {
                 continue;
             }
-            let Some(mech) = registry.get(name) else { continue };
+            let Some(mech) = registry.get(name) else {
+                continue;
+            };
             if !mech.acts_on(m) {
                 continue;
             }
@@ -150,8 +173,16 @@ impl Layout {
                 Mapping::Spec { .. } => {
                     mechs.insert(name.clone(), theta);
                 }
-                Mapping::ParameterShift { parameter, covariate, reference } => {
-                    let c = m.conditions.get(covariate).and_then(numeric_covariate).unwrap_or(0.0);
+                Mapping::ParameterShift {
+                    parameter,
+                    covariate,
+                    reference,
+                } => {
+                    let c = m
+                        .conditions
+                        .get(covariate)
+                        .and_then(numeric_covariate)
+                        .unwrap_or(0.0);
                     if let Some(v) = params.get_mut(parameter) {
                         *v += theta * (c - reference.unwrap_or(0.0));
                         // The shifted value stays a valid value of the parameter (a surface

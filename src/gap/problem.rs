@@ -23,7 +23,11 @@ use super::{GapError, Model};
 pub enum EntryKind {
     Response(String),
     /// Mean of the curve over the bin `[lo, hi]` centred on `x`.
-    CurvePoint { x: f64, lo: f64, hi: f64 },
+    CurvePoint {
+        x: f64,
+        lo: f64,
+        hi: f64,
+    },
 }
 
 /// One scalar residual of the analysis.
@@ -48,7 +52,10 @@ impl Entry {
     pub fn response_name<'a>(&'a self, data: &'a MeasurementsFile) -> &'a str {
         match &self.kind {
             EntryKind::Response(r) => r,
-            EntryKind::CurvePoint { .. } => data.measurements[self.measurement].curve.as_ref().map_or("curve", |c| c.y.as_str()),
+            EntryKind::CurvePoint { .. } => data.measurements[self.measurement]
+                .curve
+                .as_ref()
+                .map_or("curve", |c| c.y.as_str()),
         }
     }
 }
@@ -93,7 +100,10 @@ impl<'a> Problem<'a> {
             if !model.templates.is_empty() && !model.templates.contains_key(&m.experiment) {
                 return Err(GapError::invalid(
                     format!("templates.{}", m.experiment),
-                    format!("missing: measurements[{i}] uses experiment {}", m.experiment),
+                    format!(
+                        "missing: measurements[{i}] uses experiment {}",
+                        m.experiment
+                    ),
                 ));
             }
         }
@@ -124,7 +134,9 @@ impl<'a> Problem<'a> {
     }
 
     pub fn seeds(&self) -> Vec<u64> {
-        (0..self.model.seeds as u64).map(|k| self.model.seed0 + k).collect()
+        (0..self.model.seeds as u64)
+            .map(|k| self.model.seed0 + k)
+            .collect()
     }
 
     fn fixed_sd(&self, pred: &Prediction) -> Vec<f64> {
@@ -163,7 +175,12 @@ impl<'a> Problem<'a> {
     }
 
     /// Simulate one measurement at one point and seed (cached).
-    pub fn simulate_one(&self, point: &Point, mi: usize, seed: u64) -> Result<Arc<SimOutput>, GapError> {
+    pub fn simulate_one(
+        &self,
+        point: &Point,
+        mi: usize,
+        seed: u64,
+    ) -> Result<Arc<SimOutput>, GapError> {
         let m = &self.data.measurements[mi];
         let (params, mechs) = self.layout.resolve(self.model, &self.registry, point, m);
         let key = (mi, seed, resolved_key(&params, &mechs));
@@ -174,7 +191,10 @@ impl<'a> Problem<'a> {
         let out = self.simulate_case(m, &params, &mechs, seed)?;
         let out = Arc::new(out);
         self.simulations.fetch_add(1, Ordering::Relaxed);
-        self.cache.lock().map_err(|_| poisoned())?.insert(key, out.clone());
+        self.cache
+            .lock()
+            .map_err(|_| poisoned())?
+            .insert(key, out.clone());
         Ok(out)
     }
 
@@ -198,9 +218,14 @@ impl<'a> Problem<'a> {
     /// Seed-mean predictions of the entries of `which` measurements (others NaN).
     pub fn predict(&self, point: &Point, which: &[usize]) -> Result<Prediction, GapError> {
         let seeds = self.seeds();
-        let jobs: Vec<(usize, u64)> = which.iter().flat_map(|&m| seeds.iter().map(move |&s| (m, s))).collect();
-        let outs: Vec<Arc<SimOutput>> =
-            jobs.par_iter().map(|&(m, s)| self.simulate_one(point, m, s)).collect::<Result<_, _>>()?;
+        let jobs: Vec<(usize, u64)> = which
+            .iter()
+            .flat_map(|&m| seeds.iter().map(move |&s| (m, s)))
+            .collect();
+        let outs: Vec<Arc<SimOutput>> = jobs
+            .par_iter()
+            .map(|&(m, s)| self.simulate_one(point, m, s))
+            .collect::<Result<_, _>>()?;
         let mut by_m: BTreeMap<usize, Vec<&SimOutput>> = BTreeMap::new();
         for ((m, _), o) in jobs.iter().zip(&outs) {
             by_m.entry(*m).or_default().push(o);
@@ -208,12 +233,17 @@ impl<'a> Problem<'a> {
         let mut mean = vec![f64::NAN; self.entries.len()];
         let mut var = vec![f64::NAN; self.entries.len()];
         for (i, e) in self.entries.iter().enumerate() {
-            let Some(runs) = by_m.get(&e.measurement) else { continue };
+            let Some(runs) = by_m.get(&e.measurement) else {
+                continue;
+            };
             let vals: Vec<f64> = runs
                 .iter()
                 .map(|o| match &e.kind {
                     EntryKind::Response(r) => o.responses.get(r).copied().unwrap_or(f64::NAN),
-                    EntryKind::CurvePoint { lo, hi, .. } => o.curve.as_deref().map_or(f64::NAN, |c| bin_mean(c, *lo, *hi)),
+                    EntryKind::CurvePoint { lo, hi, .. } => o
+                        .curve
+                        .as_deref()
+                        .map_or(f64::NAN, |c| bin_mean(c, *lo, *hi)),
                 })
                 .collect();
             if vals.iter().any(|v| !v.is_finite()) {
@@ -247,7 +277,13 @@ impl<'a> Problem<'a> {
                 let m = &self.data.measurements[i];
                 p.applies_to(&m.experiment)
                     && match (&s.group, &p.by) {
-                        (Some(g), Some(by)) => m.conditions.get(by).map(super::model::group_name).as_deref() == Some(g),
+                        (Some(g), Some(by)) => {
+                            m.conditions
+                                .get(by)
+                                .map(super::model::group_name)
+                                .as_deref()
+                                == Some(g)
+                        }
                         _ => true,
                     }
             })
@@ -257,7 +293,11 @@ impl<'a> Problem<'a> {
     /// Measurements a mechanism acts on.
     pub fn mechanism_measurements(&self, name: &str) -> Vec<usize> {
         match self.registry.get(name) {
-            Some(mech) => self.all().into_iter().filter(|&i| mech.acts_on(&self.data.measurements[i])).collect(),
+            Some(mech) => self
+                .all()
+                .into_iter()
+                .filter(|&i| mech.acts_on(&self.data.measurements[i]))
+                .collect(),
             None => Vec::new(),
         }
     }
@@ -267,13 +307,22 @@ impl<'a> Problem<'a> {
         self.entries
             .iter()
             .enumerate()
-            .map(|(i, e)| if pred.mean[i].is_finite() { (e.y - pred.mean[i]) / self.sd[i] } else { 0.0 })
+            .map(|(i, e)| {
+                if pred.mean[i].is_finite() {
+                    (e.y - pred.mean[i]) / self.sd[i]
+                } else {
+                    0.0
+                }
+            })
             .collect()
     }
 }
 
 fn poisoned() -> GapError {
-    GapError::invalid("internal", "simulation cache lock poisoned by a panicking simulation")
+    GapError::invalid(
+        "internal",
+        "simulation cache lock poisoned by a panicking simulation",
+    )
 }
 
 fn resolved_key(params: &BTreeMap<String, f64>, mechs: &BTreeMap<String, f64>) -> Vec<u64> {
@@ -283,7 +332,9 @@ fn resolved_key(params: &BTreeMap<String, f64>, mechs: &BTreeMap<String, f64>) -
     }
     k.push(u64::MAX);
     for (name, v) in mechs {
-        k.push(name.bytes().fold(0xcbf29ce484222325u64, |h, b| (h ^ b as u64).wrapping_mul(0x100000001b3)));
+        k.push(name.bytes().fold(0xcbf29ce484222325u64, |h, b| {
+            (h ^ b as u64).wrapping_mul(0x100000001b3)
+        }));
         k.push(v.to_bits());
     }
     k
@@ -299,7 +350,11 @@ fn pool_key(e: &Entry, data: &MeasurementsFile) -> String {
 pub fn mean_var(v: &[f64]) -> (f64, f64) {
     let n = v.len() as f64;
     let m = v.iter().sum::<f64>() / n;
-    let var = if v.len() > 1 { v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
+    let var = if v.len() > 1 {
+        v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
     (m, var)
 }
 
@@ -307,21 +362,30 @@ pub fn mean_var(v: &[f64]) -> (f64, f64) {
 fn mean_curve(runs: &[&SimOutput]) -> Option<Vec<[f64; 2]>> {
     let curves: Vec<&Vec<[f64; 2]>> = runs.iter().filter_map(|o| o.curve.as_ref()).collect();
     let first = curves.first()?;
-    let xmax = curves.iter().filter_map(|c| c.last().map(|p| p[0])).fold(f64::NEG_INFINITY, f64::max);
+    let xmax = curves
+        .iter()
+        .filter_map(|c| c.last().map(|p| p[0]))
+        .fold(f64::NEG_INFINITY, f64::max);
     let x0 = first[0][0];
     let k = first.len().clamp(20, 400);
     Some(
         (0..k)
             .map(|j| {
                 let x = x0 + (xmax - x0) * j as f64 / (k - 1) as f64;
-                [x, curves.iter().map(|c| interpolate(c, x)).sum::<f64>() / curves.len() as f64]
+                [
+                    x,
+                    curves.iter().map(|c| interpolate(c, x)).sum::<f64>() / curves.len() as f64,
+                ]
             })
             .collect(),
     )
 }
 
 /// Residual entries and the pure-error degrees of freedom of the estimated noise.
-fn build_entries(model: &Model, data: &MeasurementsFile) -> Result<(Vec<Entry>, Option<usize>), GapError> {
+fn build_entries(
+    model: &Model,
+    data: &MeasurementsFile,
+) -> Result<(Vec<Entry>, Option<usize>), GapError> {
     // Pooled replicate sd per response name.
     let mut pe: BTreeMap<&str, (f64, usize)> = BTreeMap::new();
     for m in &data.measurements {
@@ -348,14 +412,26 @@ fn build_entries(model: &Model, data: &MeasurementsFile) -> Result<(Vec<Entry>, 
                 _ => {
                     return Err(GapError::invalid(
                         format!("noise.{name}"),
-                        format!("required: measurement {} has no replicates to estimate the noise of `{name}` from (give an sd, or a percentage such as \"2%\")", m.id),
+                        format!(
+                            "required: measurement {} has no replicates to estimate the noise of `{name}` from (give an sd, or a percentage such as \"2%\")",
+                            m.id
+                        ),
                     ));
                 }
             };
             if !(scale.is_finite() && scale > 0.0) {
-                return Err(GapError::invalid(format!("noise.{name}"), "gives a zero or invalid sd for this measurement"));
+                return Err(GapError::invalid(
+                    format!("noise.{name}"),
+                    "gives a zero or invalid sd for this measurement",
+                ));
             }
-            entries.push(Entry { measurement: mi, kind: EntryKind::Response(name.clone()), y, n: r.n(), scale });
+            entries.push(Entry {
+                measurement: mi,
+                kind: EntryKind::Response(name.clone()),
+                y,
+                n: r.n(),
+                scale,
+            });
         }
         if let Some(c) = &m.curve {
             let noise = model.noise.get("curve").or_else(|| model.noise.get(&c.y)).ok_or_else(|| {
@@ -364,17 +440,29 @@ fn build_entries(model: &Model, data: &MeasurementsFile) -> Result<(Vec<Entry>, 
             let peak = c.points.iter().map(|p| p[1].abs()).fold(0.0, f64::max);
             let point_sd = noise.sd_at(peak);
             if !(point_sd.is_finite() && point_sd > 0.0) {
-                return Err(GapError::invalid("noise.curve", "gives a zero or invalid sd for this curve"));
+                return Err(GapError::invalid(
+                    "noise.curve",
+                    "gives a zero or invalid sd for this curve",
+                ));
             }
             let k = model.analysis.curve_points;
             let (x0, x1) = (c.points[0][0], c.points[c.points.len() - 1][0]);
             for j in 0..k {
                 let lo = x0 + (x1 - x0) * j as f64 / k as f64;
                 let hi = x0 + (x1 - x0) * (j + 1) as f64 / k as f64;
-                let inside = c.points.iter().filter(|p| p[0] >= lo && p[0] < hi).count().max(1);
+                let inside = c
+                    .points
+                    .iter()
+                    .filter(|p| p[0] >= lo && p[0] < hi)
+                    .count()
+                    .max(1);
                 entries.push(Entry {
                     measurement: mi,
-                    kind: EntryKind::CurvePoint { x: 0.5 * (lo + hi), lo, hi },
+                    kind: EntryKind::CurvePoint {
+                        x: 0.5 * (lo + hi),
+                        lo,
+                        hi,
+                    },
                     y: bin_mean(&c.points, lo, hi),
                     n: inside,
                     scale: point_sd,

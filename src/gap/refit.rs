@@ -29,7 +29,11 @@ impl FitVars {
     }
 
     pub fn names(&self, p: &Problem) -> Vec<String> {
-        let mut v: Vec<String> = self.slots.iter().map(|&s| p.layout.slots[s].label()).collect();
+        let mut v: Vec<String> = self
+            .slots
+            .iter()
+            .map(|&s| p.layout.slots[s].label())
+            .collect();
         if let Some(m) = &self.mechanism {
             v.push(m.clone());
         }
@@ -56,8 +60,14 @@ impl FitVars {
     }
 
     fn bounds_steps(&self, p: &Problem) -> Vec<(f64, f64, f64)> {
-        let mut v: Vec<(f64, f64, f64)> =
-            self.slots.iter().map(|&s| { let sl = &p.layout.slots[s]; (sl.lower, sl.upper, sl.step) }).collect();
+        let mut v: Vec<(f64, f64, f64)> = self
+            .slots
+            .iter()
+            .map(|&s| {
+                let sl = &p.layout.slots[s];
+                (sl.lower, sl.upper, sl.step)
+            })
+            .collect();
         if let Some(m) = &self.mechanism
             && let Some(mech) = p.registry.get(m)
         {
@@ -96,7 +106,12 @@ pub struct FitResult {
 
 /// Entries (row indices) belonging to the measurements in `which`.
 pub fn rows_of(p: &Problem, which: &[usize]) -> Vec<usize> {
-    p.entries.iter().enumerate().filter(|(_, e)| which.contains(&e.measurement)).map(|(i, _)| i).collect()
+    p.entries
+        .iter()
+        .enumerate()
+        .filter(|(_, e)| which.contains(&e.measurement))
+        .map(|(i, _)| i)
+        .collect()
 }
 
 pub fn sse(p: &Problem, pred: &Prediction, rows: &[usize]) -> f64 {
@@ -119,8 +134,18 @@ pub fn jacobian(
         .into_par_iter()
         .map(|k| {
             let (lo, hi, h) = bs[k];
-            let h = if x[k] + h <= hi { h } else if x[k] - h >= lo { -h } else { 0.5 * (hi - lo) * (hi - x[k]).signum() };
-            let affected: Vec<usize> = vars.affected(p, k).into_iter().filter(|m| which.contains(m)).collect();
+            let h = if x[k] + h <= hi {
+                h
+            } else if x[k] - h >= lo {
+                -h
+            } else {
+                0.5 * (hi - lo) * (hi - x[k]).signum()
+            };
+            let affected: Vec<usize> = vars
+                .affected(p, k)
+                .into_iter()
+                .filter(|m| which.contains(m))
+                .collect();
             let mut col = vec![0.0; rows.len()];
             if affected.is_empty() || h == 0.0 {
                 return Ok(col);
@@ -140,7 +165,13 @@ pub fn jacobian(
 }
 
 /// Levenberg–Marquardt from `start` over the measurements `which`.
-pub fn refit(p: &Problem, start: &Point, vars: &FitVars, which: &[usize], iterations: usize) -> Result<FitResult, GapError> {
+pub fn refit(
+    p: &Problem,
+    start: &Point,
+    vars: &FitVars,
+    which: &[usize],
+    iterations: usize,
+) -> Result<FitResult, GapError> {
     let rows = rows_of(p, which);
     let bs = vars.bounds_steps(p);
     let clip = |x: &mut Vec<f64>| {
@@ -172,7 +203,11 @@ pub fn refit(p: &Problem, start: &Point, vars: &FitVars, which: &[usize], iterat
                 let step = pinv_sym_scaled(&damped, 1e-12) * &b;
                 let mut x1: Vec<f64> = x0.iter().zip(step.iter()).map(|(a, d)| a + d).collect();
                 clip(&mut x1);
-                let moved = x1.iter().zip(&x0).zip(&bs).any(|((a, b), s)| (a - b).abs() > 1e-6 * s.2);
+                let moved = x1
+                    .iter()
+                    .zip(&x0)
+                    .zip(&bs)
+                    .any(|((a, b), s)| (a - b).abs() > 1e-6 * s.2);
                 if !moved {
                     break;
                 }

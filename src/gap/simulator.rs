@@ -53,7 +53,12 @@ impl LabSimulator {
             param_paths: model
                 .parameters
                 .iter()
-                .map(|(k, p)| (k.clone(), p.all_paths().into_iter().map(String::from).collect()))
+                .map(|(k, p)| {
+                    (
+                        k.clone(),
+                        p.all_paths().into_iter().map(String::from).collect(),
+                    )
+                })
                 .collect(),
             mechanism_paths: registry
                 .mechanisms
@@ -68,27 +73,52 @@ impl LabSimulator {
 
     /// The full spec of one case (what `demcal run` would be given).
     pub fn spec(&self, case: &SimCase, seed: u64) -> Result<Value, GapError> {
-        let mut spec = self.templates.get(case.experiment).cloned().ok_or_else(|| {
-            GapError::invalid(format!("templates.{}", case.experiment), "missing: the model has no template for this experiment")
-        })?;
+        let mut spec = self
+            .templates
+            .get(case.experiment)
+            .cloned()
+            .ok_or_else(|| {
+                GapError::invalid(
+                    format!("templates.{}", case.experiment),
+                    "missing: the model has no template for this experiment",
+                )
+            })?;
         if !spec.is_object() {
-            return Err(GapError::invalid(format!("templates.{}", case.experiment), "must be a table/object"));
+            return Err(GapError::invalid(
+                format!("templates.{}", case.experiment),
+                "must be a table/object",
+            ));
         }
         spec["experiment"] = Value::String(case.experiment.to_string());
         for (k, v) in case.conditions {
             if self.covariates.contains(k) {
                 continue;
             }
-            spec_path::set(&mut spec, k, v.clone(), &format!("measurements.{}.conditions.{k}", case.id))?;
+            spec_path::set(
+                &mut spec,
+                k,
+                v.clone(),
+                &format!("measurements.{}.conditions.{k}", case.id),
+            )?;
         }
         for (name, v) in case.parameters {
             for path in self.param_paths.get(name).into_iter().flatten() {
-                spec_path::set(&mut spec, path, Value::from(*v), &format!("parameters.{name}.paths"))?;
+                spec_path::set(
+                    &mut spec,
+                    path,
+                    Value::from(*v),
+                    &format!("parameters.{name}.paths"),
+                )?;
             }
         }
         for (name, v) in case.mechanisms {
             for path in self.mechanism_paths.get(name).into_iter().flatten() {
-                spec_path::set(&mut spec, path, Value::from(*v), &format!("mechanisms.{name}.paths"))?;
+                spec_path::set(
+                    &mut spec,
+                    path,
+                    Value::from(*v),
+                    &format!("mechanisms.{name}.paths"),
+                )?;
             }
         }
         spec["seed"] = Value::from(seed);
@@ -102,13 +132,21 @@ impl LabSimulator {
 impl Simulator for LabSimulator {
     fn simulate(&self, case: &SimCase, seed: u64) -> Result<SimOutput, GapError> {
         let spec = self.spec(case, seed)?;
-        let result = crate::lab::run_experiment(&spec, &RunContext::serial()).map_err(|e| match e {
-            crate::lab::LabError::Invalid { field, message } => GapError::Invalid {
-                field: format!("templates.{} (after overrides of {}): {field}", case.experiment, case.id),
-                message,
-            },
-            other => GapError::Simulation { measurement: case.id.to_string(), seed, source: other },
-        })?;
+        let result =
+            crate::lab::run_experiment(&spec, &RunContext::serial()).map_err(|e| match e {
+                crate::lab::LabError::Invalid { field, message } => GapError::Invalid {
+                    field: format!(
+                        "templates.{} (after overrides of {}): {field}",
+                        case.experiment, case.id
+                    ),
+                    message,
+                },
+                other => GapError::Simulation {
+                    measurement: case.id.to_string(),
+                    seed,
+                    source: other,
+                },
+            })?;
         Ok(output_from_result(&result))
     }
 }
@@ -140,8 +178,14 @@ fn parse_curve(v: &Value) -> Option<Vec<[f64; 2]>> {
                 Value::Array(a) if a.len() >= 2 => Some([a[0].as_f64()?, a[1].as_f64()?]),
                 Value::Object(o) => {
                     let nums: Vec<f64> = o.values().filter_map(Value::as_f64).collect();
-                    let x = o.get("displacement_mm").and_then(Value::as_f64).or(nums.first().copied())?;
-                    let y = o.get("force_n").and_then(Value::as_f64).or(nums.get(1).copied())?;
+                    let x = o
+                        .get("displacement_mm")
+                        .and_then(Value::as_f64)
+                        .or(nums.first().copied())?;
+                    let y = o
+                        .get("force_n")
+                        .and_then(Value::as_f64)
+                        .or(nums.get(1).copied())?;
                     Some([x, y])
                 }
                 _ => None,
@@ -150,7 +194,10 @@ fn parse_curve(v: &Value) -> Option<Vec<[f64; 2]>> {
         Value::Object(o) => {
             let xs = o.get("displacement_mm").and_then(Value::as_array)?;
             let ys = o.get("force_n").and_then(Value::as_array)?;
-            xs.iter().zip(ys).filter_map(|(x, y)| Some([x.as_f64()?, y.as_f64()?])).collect()
+            xs.iter()
+                .zip(ys)
+                .filter_map(|(x, y)| Some([x.as_f64()?, y.as_f64()?]))
+                .collect()
         }
         _ => return None,
     };
@@ -186,7 +233,10 @@ pub fn bin_mean(curve: &[[f64; 2]], a: f64, b: f64) -> f64 {
     let mut xs: Vec<f64> = vec![a];
     xs.extend(curve.iter().map(|p| p[0]).filter(|&x| x > a && x < b));
     xs.push(b);
-    let area: f64 = xs.windows(2).map(|w| 0.5 * (w[1] - w[0]) * (interpolate(curve, w[0]) + interpolate(curve, w[1]))).sum();
+    let area: f64 = xs
+        .windows(2)
+        .map(|w| 0.5 * (w[1] - w[0]) * (interpolate(curve, w[0]) + interpolate(curve, w[1])))
+        .sum();
     area / (b - a)
 }
 
@@ -225,18 +275,39 @@ upper = 2.0e8
         let sim = LabSimulator::new(&model, &reg);
         let base = layout.baseline(&model);
         let (params, mechs) = layout.resolve(&model, &reg, &base, &m);
-        let case = SimCase { id: "a", experiment: "tensile", conditions: &m.conditions, parameters: &params, mechanisms: &mechs };
+        let case = SimCase {
+            id: "a",
+            experiment: "tensile",
+            conditions: &m.conditions,
+            parameters: &params,
+            mechanisms: &mechs,
+        };
         let s0 = sim.spec(&case, 5).unwrap();
         assert_eq!(s0["speed_mm_s"], json!(50));
-        assert!(s0.get("moisture").is_none(), "covariates stay out of the spec");
+        assert!(
+            s0.get("moisture").is_none(),
+            "covariates stay out of the spec"
+        );
         assert!(s0.get("replicates").is_none());
         assert_eq!(s0["seed"], json!(5));
         assert_eq!(s0["bond"]["normal_stiffness_n_m3"], json!(8.0e7));
-        assert!(s0["bond"].get("plasticity").is_none(), "θ = 0 leaves the spec untouched");
+        assert!(
+            s0["bond"].get("plasticity").is_none(),
+            "θ = 0 leaves the spec untouched"
+        );
         let on = base.with_mechanism("bond_plasticity", 0.3);
         let (params, mechs) = layout.resolve(&model, &reg, &on, &m);
-        let case = SimCase { id: "a", experiment: "tensile", conditions: &m.conditions, parameters: &params, mechanisms: &mechs };
-        assert_eq!(sim.spec(&case, 5).unwrap()["bond"]["plasticity"], json!(0.3));
+        let case = SimCase {
+            id: "a",
+            experiment: "tensile",
+            conditions: &m.conditions,
+            parameters: &params,
+            mechanisms: &mechs,
+        };
+        assert_eq!(
+            sim.spec(&case, 5).unwrap()["bond"]["plasticity"],
+            json!(0.3)
+        );
     }
 
     #[test]

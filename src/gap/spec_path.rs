@@ -23,22 +23,31 @@ fn parse(path: &str, field: &str) -> Result<Vec<Step>, GapError> {
             None => (part, ""),
         };
         if key.is_empty() && rest.is_empty() {
-            return Err(GapError::invalid(field, format!("spec path {path:?} has an empty component")));
+            return Err(GapError::invalid(
+                field,
+                format!("spec path {path:?} has an empty component"),
+            ));
         }
         if !key.is_empty() {
             steps.push(Step::Key(key.to_string()));
         }
         while !rest.is_empty() {
-            let close = rest
-                .find(']')
-                .ok_or_else(|| GapError::invalid(field, format!("spec path {path:?}: unclosed `[`")))?;
-            let idx: usize = rest[1..close]
-                .parse()
-                .map_err(|_| GapError::invalid(field, format!("spec path {path:?}: index must be a non-negative integer")))?;
+            let close = rest.find(']').ok_or_else(|| {
+                GapError::invalid(field, format!("spec path {path:?}: unclosed `[`"))
+            })?;
+            let idx: usize = rest[1..close].parse().map_err(|_| {
+                GapError::invalid(
+                    field,
+                    format!("spec path {path:?}: index must be a non-negative integer"),
+                )
+            })?;
             steps.push(Step::Index(idx));
             rest = &rest[close + 1..];
             if !rest.is_empty() && !rest.starts_with('[') {
-                return Err(GapError::invalid(field, format!("spec path {path:?}: unexpected text after `]`")));
+                return Err(GapError::invalid(
+                    field,
+                    format!("spec path {path:?}: unexpected text after `]`"),
+                ));
             }
         }
     }
@@ -73,18 +82,28 @@ pub fn set(spec: &mut Value, path: &str, value: Value, field: &str) -> Result<()
                 if cur.is_null() {
                     *cur = Value::Object(Default::default());
                 }
-                let obj = cur
-                    .as_object_mut()
-                    .ok_or_else(|| GapError::invalid(field, format!("spec path {path:?}: `{k}` is not inside an object")))?;
+                let obj = cur.as_object_mut().ok_or_else(|| {
+                    GapError::invalid(
+                        field,
+                        format!("spec path {path:?}: `{k}` is not inside an object"),
+                    )
+                })?;
                 obj.entry(k.clone()).or_insert(Value::Null)
             }
             Step::Index(i) => {
-                let arr = cur
-                    .as_array_mut()
-                    .ok_or_else(|| GapError::invalid(field, format!("spec path {path:?}: `[{i}]` is not inside an array")))?;
+                let arr = cur.as_array_mut().ok_or_else(|| {
+                    GapError::invalid(
+                        field,
+                        format!("spec path {path:?}: `[{i}]` is not inside an array"),
+                    )
+                })?;
                 let len = arr.len();
-                arr.get_mut(*i)
-                    .ok_or_else(|| GapError::invalid(field, format!("spec path {path:?}: index {i} out of range (array has {len})")))?
+                arr.get_mut(*i).ok_or_else(|| {
+                    GapError::invalid(
+                        field,
+                        format!("spec path {path:?}: index {i} out of range (array has {len})"),
+                    )
+                })?
             }
         };
     }

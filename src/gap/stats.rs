@@ -16,7 +16,9 @@ pub fn f_sf(x: f64, d1: f64, d2: f64) -> f64 {
     if x.is_nan() || x <= 0.0 {
         return 1.0;
     }
-    FisherSnedecor::new(d1, d2).map(|d| d.sf(x)).unwrap_or(f64::NAN)
+    FisherSnedecor::new(d1, d2)
+        .map(|d| d.sf(x))
+        .unwrap_or(f64::NAN)
 }
 
 /// Two-sided P(|T_df| > |t|); the normal limit for `df = ∞`.
@@ -25,12 +27,16 @@ pub fn t_two_sided(t: f64, df: f64) -> f64 {
     if df.is_infinite() {
         return 2.0 * Normal::new(0.0, 1.0).map(|d| d.sf(t)).unwrap_or(f64::NAN);
     }
-    2.0 * StudentsT::new(0.0, 1.0, df).map(|d| d.sf(t)).unwrap_or(f64::NAN)
+    2.0 * StudentsT::new(0.0, 1.0, df)
+        .map(|d| d.sf(t))
+        .unwrap_or(f64::NAN)
 }
 
 /// Upper α quantile of χ²_df.
 pub fn chi2_quantile(p: f64, df: f64) -> f64 {
-    ChiSquared::new(df).map(|d| d.inverse_cdf(p)).unwrap_or(f64::NAN)
+    ChiSquared::new(df)
+        .map(|d| d.inverse_cdf(p))
+        .unwrap_or(f64::NAN)
 }
 
 /// Lack-of-fit p-value of `q = Σ z²` over `n` standardised residuals: χ²_n when the noise is
@@ -104,7 +110,11 @@ pub fn project_out(j: &DMatrix<f64>, r: &DVector<f64>) -> DVector<f64> {
             c /= n;
         }
     }
-    match j.clone().svd(true, true).solve(r, 1e-10 * j.norm().max(1e-300)) {
+    match j
+        .clone()
+        .svd(true, true)
+        .solve(r, 1e-10 * j.norm().max(1e-300))
+    {
         Ok(beta) => r - j * beta,
         Err(_) => r.clone(),
     }
@@ -116,7 +126,15 @@ pub fn project_out(j: &DMatrix<f64>, r: &DVector<f64>) -> DVector<f64> {
 /// scale, and without the scaling the stiffness direction falls below the eigenvalue cut).
 pub fn pinv_sym_scaled(a: &DMatrix<f64>, rel: f64) -> DMatrix<f64> {
     let n = a.nrows();
-    let d: Vec<f64> = (0..n).map(|k| if a[(k, k)] > 0.0 { a[(k, k)].sqrt() } else { 1.0 }).collect();
+    let d: Vec<f64> = (0..n)
+        .map(|k| {
+            if a[(k, k)] > 0.0 {
+                a[(k, k)].sqrt()
+            } else {
+                1.0
+            }
+        })
+        .collect();
     let scaled = DMatrix::from_fn(n, n, |i, k| a[(i, k)] / (d[i] * d[k]));
     let p = pinv_sym(&scaled, rel);
     DMatrix::from_fn(n, n, |i, k| p[(i, k)] / (d[i] * d[k]))
@@ -158,9 +176,18 @@ mod tests {
         // unit ratio d_1/d_0 ≈ 1e10, so only the scaled error is a dimensionless round-off.
         let (d0, d1) = (a[(0, 0)].sqrt(), a[(1, 1)].sqrt());
         let off = [id[(0, 1)] * d0 / d1, id[(1, 0)] * d1 / d0];
-        assert!((id[(0, 0)] - 1.0).abs() < 1e-9 && (id[(1, 1)] - 1.0).abs() < 1e-9, "{id}");
-        assert!(off.iter().all(|e| e.abs() < 1e-9), "scaled off-diagonal {off:?} of {id}");
-        assert!(pinv_sym(&a, 1e-12)[(0, 0)].abs() < 1e-6 * p[(0, 0)], "the unscaled cut drops the small direction");
+        assert!(
+            (id[(0, 0)] - 1.0).abs() < 1e-9 && (id[(1, 1)] - 1.0).abs() < 1e-9,
+            "{id}"
+        );
+        assert!(
+            off.iter().all(|e| e.abs() < 1e-9),
+            "scaled off-diagonal {off:?} of {id}"
+        );
+        assert!(
+            pinv_sym(&a, 1e-12)[(0, 0)].abs() < 1e-6 * p[(0, 0)],
+            "the unscaled cut drops the small direction"
+        );
     }
 
     #[test]

@@ -10,8 +10,16 @@ use super::Report;
 use super::analysis::PlotData;
 
 pub fn report_svg(r: &Report) -> String {
-    let shares: Vec<(String, f64)> =
-        r.candidates.iter().map(|c| (format!("{} ({})", c.mechanism, c.explained_by), c.explained_fraction)).collect();
+    let shares: Vec<(String, f64)> = r
+        .candidates
+        .iter()
+        .map(|c| {
+            (
+                format!("{} ({})", c.mechanism, c.explained_by),
+                c.explained_fraction,
+            )
+        })
+        .collect();
     render(&r.plot, &shares)
 }
 
@@ -26,24 +34,46 @@ pub fn report_svg_from_json(v: &Value) -> Option<String> {
         .map(|c| {
             let name = c.get("mechanism").and_then(Value::as_str).unwrap_or("?");
             let by = c.get("explained_by").and_then(Value::as_str).unwrap_or("?");
-            (format!("{name} ({by})"), c.get("explained_fraction").and_then(Value::as_f64).unwrap_or(0.0))
+            (
+                format!("{name} ({by})"),
+                c.get("explained_fraction")
+                    .and_then(Value::as_f64)
+                    .unwrap_or(0.0),
+            )
         })
         .collect();
     Some(render(&plot, &shares))
 }
 
 fn render(plot: &PlotData, shares: &[(String, f64)]) -> String {
-    let pts: Vec<_> = plot.points.iter().filter(|p| p.baseline.is_some() && p.measured != 0.0 && p.sd > 0.0).collect();
+    let pts: Vec<_> = plot
+        .points
+        .iter()
+        .filter(|p| p.baseline.is_some() && p.measured != 0.0 && p.sd > 0.0)
+        .collect();
     let idx = |i: usize| (i + 1) as f64;
     let rel = |sim: f64, y: f64| 100.0 * (sim / y - 1.0);
     let zero: Vec<(f64, f64)> = pts.iter().enumerate().map(|(i, _)| (idx(i), 0.0)).collect();
-    let err: Vec<f64> = pts.iter().map(|p| 100.0 * p.sd / p.measured.abs()).collect();
-    let before: Vec<(f64, f64)> =
-        pts.iter().enumerate().filter_map(|(i, p)| Some((idx(i), rel(p.baseline?, p.measured)))).collect();
-    let after: Vec<(f64, f64)> =
-        pts.iter().enumerate().filter_map(|(i, p)| Some((idx(i), rel(p.extended?, p.measured)))).collect();
-    let names: String =
-        pts.iter().enumerate().map(|(i, p)| format!("{}={} {}", i + 1, p.measurement, p.entry)).collect::<Vec<_>>().join("; ");
+    let err: Vec<f64> = pts
+        .iter()
+        .map(|p| 100.0 * p.sd / p.measured.abs())
+        .collect();
+    let before: Vec<(f64, f64)> = pts
+        .iter()
+        .enumerate()
+        .filter_map(|(i, p)| Some((idx(i), rel(p.baseline?, p.measured))))
+        .collect();
+    let after: Vec<(f64, f64)> = pts
+        .iter()
+        .enumerate()
+        .filter_map(|(i, p)| Some((idx(i), rel(p.extended?, p.measured))))
+        .collect();
+    let names: String = pts
+        .iter()
+        .enumerate()
+        .map(|(i, p)| format!("{}={} {}", i + 1, p.measurement, p.entry))
+        .collect::<Vec<_>>()
+        .join("; ");
     let mut mvs = Chart::new("Measured vs simulated (simulated − measured, % of measured)")
         .x_label(&truncate(&names, 110))
         .y_label("%")
@@ -54,10 +84,16 @@ fn render(plot: &PlotData, shares: &[(String, f64)]) -> String {
     if !after.is_empty() {
         mvs = mvs.points("extended", &after);
     }
-    let zb: Vec<(f64, f64)> =
-        pts.iter().enumerate().filter_map(|(i, p)| Some((idx(i), (p.measured - p.baseline?) / p.sd))).collect();
-    let za: Vec<(f64, f64)> =
-        pts.iter().enumerate().filter_map(|(i, p)| Some((idx(i), (p.measured - p.extended?) / p.sd))).collect();
+    let zb: Vec<(f64, f64)> = pts
+        .iter()
+        .enumerate()
+        .filter_map(|(i, p)| Some((idx(i), (p.measured - p.baseline?) / p.sd)))
+        .collect();
+    let za: Vec<(f64, f64)> = pts
+        .iter()
+        .enumerate()
+        .filter_map(|(i, p)| Some((idx(i), (p.measured - p.extended?) / p.sd)))
+        .collect();
     let mut res = Chart::new("Standardised residuals (measured − simulated) / sd")
         .x_label("response #")
         .y_label("z")
@@ -83,7 +119,9 @@ fn render(plot: &PlotData, shares: &[(String, f64)]) -> String {
         }
         curves.push(chart);
     }
-    let mut bars = BarChart::new("Share of the misfit each candidate explains").y_label("%").size(760.0, 260.0);
+    let mut bars = BarChart::new("Share of the misfit each candidate explains")
+        .y_label("%")
+        .size(760.0, 260.0);
     for (name, share) in shares {
         bars = bars.bar(name, 100.0 * share);
     }
@@ -96,5 +134,9 @@ fn render(plot: &PlotData, shares: &[(String, f64)]) -> String {
 }
 
 fn truncate(s: &str, n: usize) -> String {
-    if s.chars().count() <= n { s.to_string() } else { format!("{}…", s.chars().take(n).collect::<String>()) }
+    if s.chars().count() <= n {
+        s.to_string()
+    } else {
+        format!("{}…", s.chars().take(n).collect::<String>())
+    }
 }

@@ -51,26 +51,43 @@ fn three() -> usize {
 impl Plan {
     pub fn parse(text: &str) -> Result<Plan, GapError> {
         let plan: Plan = if text.trim_start().starts_with('{') {
-            serde_json::from_str(text).map_err(|e| GapError::invalid("plan", format!("not valid JSON: {e}")))?
+            serde_json::from_str(text)
+                .map_err(|e| GapError::invalid("plan", format!("not valid JSON: {e}")))?
         } else {
-            toml::from_str(text).map_err(|e| GapError::invalid("plan", format!("not valid TOML: {e}")))?
+            toml::from_str(text)
+                .map_err(|e| GapError::invalid("plan", format!("not valid TOML: {e}")))?
         };
         if plan.measurements.is_empty() {
-            return Err(GapError::invalid("plan.measurements", "at least one item is required"));
+            return Err(GapError::invalid(
+                "plan.measurements",
+                "at least one item is required",
+            ));
         }
         for (i, m) in plan.measurements.iter().enumerate() {
             let f = format!("plan.measurements[{i}]");
             if !super::measurements::EXPERIMENTS.contains(&m.experiment.as_str()) {
-                return Err(GapError::invalid(format!("{f}.experiment"), format!("{:?} is not a known experiment", m.experiment)));
+                return Err(GapError::invalid(
+                    format!("{f}.experiment"),
+                    format!("{:?} is not a known experiment", m.experiment),
+                ));
             }
             if !(1..=100).contains(&m.replicates) {
-                return Err(GapError::invalid(format!("{f}.replicates"), "must be in 1..=100"));
+                return Err(GapError::invalid(
+                    format!("{f}.replicates"),
+                    "must be in 1..=100",
+                ));
             }
             if m.responses.is_empty() && m.curve_points == 0 {
-                return Err(GapError::invalid(format!("{f}.responses"), "name at least one response or set curve_points"));
+                return Err(GapError::invalid(
+                    format!("{f}.responses"),
+                    "name at least one response or set curve_points",
+                ));
             }
             if m.curve_points == 1 || m.curve_points > 2000 {
-                return Err(GapError::invalid(format!("{f}.curve_points"), "must be 0 or in 2..=2000"));
+                return Err(GapError::invalid(
+                    format!("{f}.curve_points"),
+                    "must be 0 or in 2..=2000",
+                ));
             }
         }
         Ok(plan)
@@ -81,10 +98,13 @@ impl Plan {
 pub fn parse_noise(text: &str) -> Result<BTreeMap<String, NoiseSpec>, GapError> {
     let mut out = BTreeMap::new();
     for part in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-        let (k, v) = part
-            .split_once('=')
-            .ok_or_else(|| GapError::invalid("noise", format!("{part:?}: expected NAME=SD or NAME=PCT%")))?;
-        out.insert(k.trim().to_string(), NoiseSpec::parse_text(v, &format!("noise.{}", k.trim()))?);
+        let (k, v) = part.split_once('=').ok_or_else(|| {
+            GapError::invalid("noise", format!("{part:?}: expected NAME=SD or NAME=PCT%"))
+        })?;
+        out.insert(
+            k.trim().to_string(),
+            NoiseSpec::parse_text(v, &format!("noise.{}", k.trim()))?,
+        );
     }
     Ok(out)
 }
@@ -107,7 +127,11 @@ pub fn synthesize(
         .iter()
         .enumerate()
         .map(|(i, it)| Measurement {
-            id: if it.id.is_empty() { format!("m{i}") } else { it.id.clone() },
+            id: if it.id.is_empty() {
+                format!("m{i}")
+            } else {
+                it.id.clone()
+            },
             experiment: it.experiment.clone(),
             conditions: it.conditions.clone(),
             responses: BTreeMap::new(),
@@ -117,24 +141,40 @@ pub fn synthesize(
     for it in &plan.measurements {
         for r in &it.responses {
             if !noise.contains_key(r) {
-                return Err(GapError::invalid(format!("noise.{r}"), "required for every planned response (sd or percentage)"));
+                return Err(GapError::invalid(
+                    format!("noise.{r}"),
+                    "required for every planned response (sd or percentage)",
+                ));
             }
         }
         if it.curve_points > 0 && !noise.contains_key("curve") {
-            return Err(GapError::invalid("noise.curve", "required when a curve is planned"));
+            return Err(GapError::invalid(
+                "noise.curve",
+                "required when a curve is planned",
+            ));
         }
     }
     let registry = Registry::for_model(model, &items)?;
     let layout = Layout::new(model, &items);
     let point = layout.baseline(model);
-    let jobs: Vec<(usize, usize)> =
-        plan.measurements.iter().enumerate().flat_map(|(i, it)| (0..it.replicates).map(move |k| (i, k))).collect();
+    let jobs: Vec<(usize, usize)> = plan
+        .measurements
+        .iter()
+        .enumerate()
+        .flat_map(|(i, it)| (0..it.replicates).map(move |k| (i, k)))
+        .collect();
     let outs: Vec<_> = jobs
         .par_iter()
         .map(|&(i, k)| {
             let m = &items[i];
             let (params, mechs) = layout.resolve(model, &registry, &point, m);
-            let case = SimCase { id: &m.id, experiment: &m.experiment, conditions: &m.conditions, parameters: &params, mechanisms: &mechs };
+            let case = SimCase {
+                id: &m.id,
+                experiment: &m.experiment,
+                conditions: &m.conditions,
+                parameters: &params,
+                mechanisms: &mechs,
+            };
             let s = 1_000_000 + seed.wrapping_mul(7919).wrapping_add((i * 101 + k) as u64);
             sim.simulate(&case, s)
         })
@@ -144,15 +184,28 @@ pub fn synthesize(
     for ((i, k), o) in jobs.iter().zip(&outs) {
         let it = &plan.measurements[*i];
         for r in &it.responses {
-            let v = *o.responses.get(r).ok_or_else(|| GapError::MissingResponse { measurement: out[*i].id.clone(), response: r.clone() })?;
+            let v = *o
+                .responses
+                .get(r)
+                .ok_or_else(|| GapError::MissingResponse {
+                    measurement: out[*i].id.clone(),
+                    response: r.clone(),
+                })?;
             let y = v + noise[r].sd_at(v) * normal(&mut rng);
-            match out[*i].responses.entry(r.clone()).or_insert_with(|| ResponseData::Replicates(Vec::new())) {
+            match out[*i]
+                .responses
+                .entry(r.clone())
+                .or_insert_with(|| ResponseData::Replicates(Vec::new()))
+            {
                 ResponseData::Replicates(vals) => vals.push(y),
                 ResponseData::Summary { .. } => {}
             }
         }
         if *k == 0 && it.curve_points > 0 {
-            let c = o.curve.as_ref().ok_or_else(|| GapError::MissingResponse { measurement: out[*i].id.clone(), response: "curve".into() })?;
+            let c = o.curve.as_ref().ok_or_else(|| GapError::MissingResponse {
+                measurement: out[*i].id.clone(),
+                response: "curve".into(),
+            })?;
             let peak = c.iter().map(|p| p[1].abs()).fold(0.0, f64::max);
             let sd = noise["curve"].sd_at(peak);
             let (x0, x1) = (c[0][0], c[c.len() - 1][0]);
@@ -163,10 +216,17 @@ pub fn synthesize(
                     [x, interpolate(c, x) + sd * normal(&mut rng)]
                 })
                 .collect();
-            out[*i].curve = Some(MeasuredCurve { x: "displacement_mm".into(), y: "force_n".into(), points });
+            out[*i].curve = Some(MeasuredCurve {
+                x: "displacement_mm".into(),
+                y: "force_n".into(),
+                points,
+            });
         }
     }
-    let mut file = MeasurementsFile { name: Some(format!("synthetic from {} (seed {seed})", model.name)), measurements: out };
+    let mut file = MeasurementsFile {
+        name: Some(format!("synthetic from {} (seed {seed})", model.name)),
+        measurements: out,
+    };
     file.validate()?;
     Ok(file)
 }

@@ -6,7 +6,9 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Upper bounds (seconds) of the run-duration histogram buckets.
-pub const DURATION_BUCKETS_S: [f64; 12] = [0.1, 0.5, 1.0, 2.0, 5.0, 10.0, 30.0, 60.0, 300.0, 900.0, 3600.0, 14400.0];
+pub const DURATION_BUCKETS_S: [f64; 12] = [
+    0.1, 0.5, 1.0, 2.0, 5.0, 10.0, 30.0, 60.0, 300.0, 900.0, 3600.0, 14400.0,
+];
 
 #[derive(Debug, Clone, Default)]
 pub struct Histogram {
@@ -39,7 +41,9 @@ pub struct Metrics {
 impl Metrics {
     pub fn record_run(&self, kind: &str, outcome: &'static str, seconds: f64) {
         if let Ok(mut d) = self.durations.lock() {
-            d.entry((kind.to_string(), outcome)).or_default().observe(seconds);
+            d.entry((kind.to_string(), outcome))
+                .or_default()
+                .observe(seconds);
         }
     }
 
@@ -48,7 +52,11 @@ impl Metrics {
     }
 
     pub fn count_submission(&self, accepted: bool) {
-        let c = if accepted { &self.submissions } else { &self.rejected_submissions };
+        let c = if accepted {
+            &self.submissions
+        } else {
+            &self.rejected_submissions
+        };
         c.fetch_add(1, Ordering::Relaxed);
     }
 }

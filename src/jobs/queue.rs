@@ -32,7 +32,9 @@ use super::metrics::Metrics;
 use super::registry::{JobKind, Registry};
 use super::submission::CheckedJob;
 use crate::lab::{LabError, RunContext};
-use crate::store::{CancelOutcome, JobRow, JobStatus, Lease, NewJob, RecoveryReport, Store, StoreError};
+use crate::store::{
+    CancelOutcome, JobRow, JobStatus, Lease, NewJob, RecoveryReport, Store, StoreError,
+};
 
 /// Worker-pool settings (`[queue]` in `configs/default.toml`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -54,13 +56,24 @@ pub struct QueueConfig {
 
 impl Default for QueueConfig {
     fn default() -> Self {
-        QueueConfig { workers: 0, threads_per_job: 1, lease_ms: 30_000, heartbeat_ms: 500, poll_ms: 500, max_crashes: 3 }
+        QueueConfig {
+            workers: 0,
+            threads_per_job: 1,
+            lease_ms: 30_000,
+            heartbeat_ms: 500,
+            poll_ms: 500,
+            max_crashes: 3,
+        }
     }
 }
 
 impl QueueConfig {
     pub fn worker_count(&self) -> usize {
-        if self.workers == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { self.workers }
+        if self.workers == 0 {
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        } else {
+            self.workers
+        }
     }
 }
 
@@ -90,7 +103,11 @@ pub struct Queue {
 }
 
 impl Queue {
-    pub fn new(store: Store, registry: Registry, config: QueueConfig) -> Result<Arc<Queue>, QueueError> {
+    pub fn new(
+        store: Store,
+        registry: Registry,
+        config: QueueConfig,
+    ) -> Result<Arc<Queue>, QueueError> {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(config.worker_count())
             .thread_name(|i| format!("demcal-sim-{i}"))
@@ -111,15 +128,27 @@ impl Queue {
 
     /// At start-up: every job a crash left `running` goes back to the queue (or fails at the cap).
     pub async fn recover(&self) -> Result<RecoveryReport, StoreError> {
-        let report = self.store.recover_orphans(self.config.max_crashes, None).await?;
+        let report = self
+            .store
+            .recover_orphans(self.config.max_crashes, None)
+            .await?;
         if report != RecoveryReport::default() {
-            warn!(requeued = report.requeued, failed = report.failed, cancelled = report.cancelled, "recovered jobs left running by a crash");
+            warn!(
+                requeued = report.requeued,
+                failed = report.failed,
+                cancelled = report.cancelled,
+                "recovered jobs left running by a crash"
+            );
         }
         Ok(report)
     }
 
     /// Store a checked job and wake a worker. A repeated idempotency key returns the first job.
-    pub async fn submit(&self, job: CheckedJob, idempotency_key: Option<String>) -> Result<(JobRow, bool), StoreError> {
+    pub async fn submit(
+        &self,
+        job: CheckedJob,
+        idempotency_key: Option<String>,
+    ) -> Result<(JobRow, bool), StoreError> {
         let new = NewJob {
             id: uuid::Uuid::new_v4().to_string(),
             kind: job.kind,
@@ -182,7 +211,11 @@ impl Queue {
         let owner = format!("{}-{slot}", self.instance);
         let poll = Duration::from_millis(self.config.poll_ms.max(10));
         while !*shutdown.borrow() {
-            match self.store.claim_next(&owner, self.config.lease_ms as i64).await {
+            match self
+                .store
+                .claim_next(&owner, self.config.lease_ms as i64)
+                .await
+            {
                 Ok(Some(job)) => self.execute(job, &owner, &mut shutdown).await,
                 Ok(None) => {
                     tokio::select! {
@@ -206,9 +239,17 @@ impl Queue {
                 _ = tokio::time::sleep(period) => {}
                 _ = shutdown.changed() => break,
             }
-            match self.store.recover_orphans(self.config.max_crashes, Some(crate::store::now_ms())).await {
+            match self
+                .store
+                .recover_orphans(self.config.max_crashes, Some(crate::store::now_ms()))
+                .await
+            {
                 Ok(r) if r != RecoveryReport::default() => {
-                    warn!(requeued = r.requeued, failed = r.failed, "requeued jobs whose lease expired");
+                    warn!(
+                        requeued = r.requeued,
+                        failed = r.failed,
+                        "requeued jobs whose lease expired"
+                    );
                     self.wake_workers();
                 }
                 Ok(_) => {}
@@ -218,10 +259,15 @@ impl Queue {
     }
 
     async fn execute(&self, job: JobRow, owner: &str, shutdown: &mut watch::Receiver<bool>) {
-        let lease = Lease { id: job.id.clone(), owner: owner.to_string(), attempt: job.attempt };
+        let lease = Lease {
+            id: job.id.clone(),
+            owner: owner.to_string(),
+            attempt: job.attempt,
+        };
         let Some(kind) = self.registry.get(&job.kind).cloned() else {
             let msg = format!("this server cannot run jobs of kind {:?}", job.kind);
-            self.write_with_retry(|| self.store.finish_job(&lease, JobStatus::Failed, Some(&msg))).await;
+            self.write_with_retry(|| self.store.finish_job(&lease, JobStatus::Failed, Some(&msg)))
+                .await;
             return;
         };
         info!(job = %job.id, kind = %job.kind, attempt = job.attempt, "job started");
@@ -230,12 +276,21 @@ impl Queue {
             running.insert(job.id.clone(), Arc::clone(&cancel));
         }
         let progress = Arc::new(AtomicU64::new(0f64.to_bits()));
-        let rx = self.start_simulation(&kind, job.spec.clone(), Arc::clone(&cancel), Arc::clone(&progress));
-        let (outcome, lost, stopping) = self.supervise(&lease, rx, &cancel, &progress, shutdown).await;
+        let rx = self.start_simulation(
+            &kind,
+            job.spec.clone(),
+            Arc::clone(&cancel),
+            Arc::clone(&progress),
+        );
+        let (outcome, lost, stopping) = self
+            .supervise(&lease, rx, &cancel, &progress, shutdown)
+            .await;
         if let Ok(mut running) = self.running.lock() {
             running.remove(&job.id);
         }
-        let Some((outcome, seconds)) = outcome else { return };
+        let Some((outcome, seconds)) = outcome else {
+            return;
+        };
         if lost {
             warn!(job = %job.id, "lease lost while running; result discarded");
             return;
@@ -243,27 +298,49 @@ impl Queue {
         let label = match outcome {
             Ok(Ok(result)) => {
                 // A gap analysis that named a cause stores its extended parameter set (lineage).
-                let result = crate::gap::job::store_parameter_sets(&self.store, &job.kind, &job.spec, result).await;
-                let stored = self.write_with_retry(|| self.store.complete_job(&lease, &result, seconds)).await;
+                let result = crate::gap::job::store_parameter_sets(
+                    &self.store,
+                    &job.kind,
+                    &job.spec,
+                    result,
+                )
+                .await;
+                let stored = self
+                    .write_with_retry(|| self.store.complete_job(&lease, &result, seconds))
+                    .await;
                 if stored { "succeeded" } else { "lost" }
             }
             Ok(Err(LabError::Cancelled)) if stopping => {
-                self.write_with_retry(|| self.store.release_job(&lease)).await;
+                self.write_with_retry(|| self.store.release_job(&lease))
+                    .await;
                 "released"
             }
             Ok(Err(LabError::Cancelled)) => {
-                self.write_with_retry(|| self.store.finish_job(&lease, JobStatus::Cancelled, Some("cancelled while running"))).await;
+                self.write_with_retry(|| {
+                    self.store.finish_job(
+                        &lease,
+                        JobStatus::Cancelled,
+                        Some("cancelled while running"),
+                    )
+                })
+                .await;
                 "cancelled"
             }
             Ok(Err(e)) => {
                 let msg = e.to_string();
-                self.write_with_retry(|| self.store.finish_job(&lease, JobStatus::Failed, Some(&msg))).await;
+                self.write_with_retry(|| {
+                    self.store.finish_job(&lease, JobStatus::Failed, Some(&msg))
+                })
+                .await;
                 "failed"
             }
             Err(panic) => {
                 let msg = format!("the simulation panicked: {panic}");
                 error!(job = %job.id, "{msg}");
-                self.write_with_retry(|| self.store.finish_job(&lease, JobStatus::Failed, Some(&msg))).await;
+                self.write_with_retry(|| {
+                    self.store.finish_job(&lease, JobStatus::Failed, Some(&msg))
+                })
+                .await;
                 "panicked"
             }
         };
@@ -314,8 +391,14 @@ impl Queue {
         cancel: &AtomicBool,
         progress: &AtomicU64,
         shutdown: &mut watch::Receiver<bool>,
-    ) -> (Option<(Result<Result<Value, LabError>, String>, f64)>, bool, bool) {
-        let mut tick = tokio::time::interval(Duration::from_millis(self.config.heartbeat_ms.clamp(10, 2_000)));
+    ) -> (
+        Option<(Result<Result<Value, LabError>, String>, f64)>,
+        bool,
+        bool,
+    ) {
+        let mut tick = tokio::time::interval(Duration::from_millis(
+            self.config.heartbeat_ms.clamp(10, 2_000),
+        ));
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
         let (mut lost, mut stopping) = (false, *shutdown.borrow());
         if stopping {

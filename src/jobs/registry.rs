@@ -82,7 +82,12 @@ impl Registry {
         for kind in ExperimentKind::ALL {
             r.register(JobKind::experiment(kind));
         }
-        r.register(JobKind::new("gap", crate::gap::job::validate_job, crate::gap::job::run_job, crate::gap::job::plot_job));
+        r.register(JobKind::new(
+            "gap",
+            crate::gap::job::validate_job,
+            crate::gap::job::run_job,
+            crate::gap::job::plot_job,
+        ));
         r
     }
 

@@ -17,7 +17,10 @@ pub struct FieldError {
 
 impl FieldError {
     pub fn new(field: impl Into<String>, message: impl Into<String>) -> Self {
-        FieldError { field: field.into(), message: message.into() }
+        FieldError {
+            field: field.into(),
+            message: message.into(),
+        }
     }
 }
 
@@ -39,7 +42,13 @@ pub struct Limits {
 
 impl Default for Limits {
     fn default() -> Self {
-        Limits { max_particles: 200_000, max_replicates: 32, max_body_bytes: 1 << 20, max_page_size: 500, max_campaign_runs: 200 }
+        Limits {
+            max_particles: 200_000,
+            max_replicates: 32,
+            max_body_bytes: 1 << 20,
+            max_page_size: 500,
+            max_campaign_runs: 200,
+        }
     }
 }
 
@@ -58,9 +67,16 @@ pub struct CheckedJob {
 pub const PRIORITY_RANGE: std::ops::RangeInclusive<i64> = -100..=100;
 
 /// Check `{"kind", "spec", "priority"?}`.
-pub fn check_job(body: &Value, registry: &Registry, limits: &Limits) -> Result<CheckedJob, Vec<FieldError>> {
+pub fn check_job(
+    body: &Value,
+    registry: &Registry,
+    limits: &Limits,
+) -> Result<CheckedJob, Vec<FieldError>> {
     let Some(obj) = body.as_object() else {
-        return Err(vec![FieldError::new("body", "must be a JSON object with fields kind and spec")]);
+        return Err(vec![FieldError::new(
+            "body",
+            "must be a JSON object with fields kind and spec",
+        )]);
     };
     let mut errors: Vec<FieldError> = obj
         .keys()
@@ -70,13 +86,19 @@ pub fn check_job(body: &Value, registry: &Registry, limits: &Limits) -> Result<C
     let known = || registry.names().collect::<Vec<_>>().join(", ");
     let kind = match obj.get("kind") {
         None => {
-            errors.push(FieldError::new("kind", format!("required; one of {}, campaign", known())));
+            errors.push(FieldError::new(
+                "kind",
+                format!("required; one of {}, campaign", known()),
+            ));
             None
         }
         Some(Value::String(k)) => match registry.get(k) {
             Some(kind) => Some(kind),
             None => {
-                errors.push(FieldError::new("kind", format!("unknown kind {k:?}; one of {}, campaign", known())));
+                errors.push(FieldError::new(
+                    "kind",
+                    format!("unknown kind {k:?}; one of {}, campaign", known()),
+                ));
                 None
             }
         },
@@ -90,14 +112,20 @@ pub fn check_job(body: &Value, registry: &Registry, limits: &Limits) -> Result<C
         Some(v) => match v.as_i64().filter(|p| PRIORITY_RANGE.contains(p)) {
             Some(p) => p,
             None => {
-                errors.push(FieldError::new("priority", "must be an integer in [-100, 100]"));
+                errors.push(FieldError::new(
+                    "priority",
+                    "must be an integer in [-100, 100]",
+                ));
                 0
             }
         },
     };
     let spec = match obj.get("spec") {
         None => {
-            errors.push(FieldError::new("spec", "required: the experiment object `demcal run` reads"));
+            errors.push(FieldError::new(
+                "spec",
+                "required: the experiment object `demcal run` reads",
+            ));
             None
         }
         Some(Value::Object(m)) => Some(m.clone()),
@@ -117,7 +145,10 @@ pub fn check_job(body: &Value, registry: &Registry, limits: &Limits) -> Result<C
             Some(Value::String(e)) if *e == kind.name => {}
             Some(other) => errors.push(FieldError::new(
                 "spec.experiment",
-                format!("is {other} but kind is {:?}; leave it out or make them equal", kind.name),
+                format!(
+                    "is {other} but kind is {:?}; leave it out or make them equal",
+                    kind.name
+                ),
             )),
         }
     }
@@ -132,26 +163,44 @@ pub fn check_job(body: &Value, registry: &Registry, limits: &Limits) -> Result<C
     let request_hash = crate::provenance::input_hash(&serde_json::json!({
         "kind": kind.name, "spec": spec, "priority": priority,
     }));
-    Ok(CheckedJob { kind: kind.name.clone(), spec, input_hash, priority, request_hash })
+    Ok(CheckedJob {
+        kind: kind.name.clone(),
+        spec,
+        input_hash,
+        priority,
+        request_hash,
+    })
 }
 
 /// A lab validation error as a field error under `prefix` (`spec`, `template`, …).
 pub fn lab_field_error(prefix: &str, e: LabError) -> FieldError {
     match e {
-        LabError::Invalid { field, message } if field.is_empty() => FieldError::new(prefix, message),
-        LabError::Invalid { field, message } => FieldError::new(format!("{prefix}.{field}"), message),
+        LabError::Invalid { field, message } if field.is_empty() => {
+            FieldError::new(prefix, message)
+        }
+        LabError::Invalid { field, message } => {
+            FieldError::new(format!("{prefix}.{field}"), message)
+        }
         other => FieldError::new(prefix, other.to_string()),
     }
 }
 
 /// Particle-count and replicate limits of the server, checked on the raw spec.
-pub fn check_limits(spec: &Map<String, Value>, limits: &Limits, prefix: &str, errors: &mut Vec<FieldError>) {
+pub fn check_limits(
+    spec: &Map<String, Value>,
+    limits: &Limits,
+    prefix: &str,
+    errors: &mut Vec<FieldError>,
+) {
     if let Some(r) = spec.get("replicates") {
         match r.as_u64() {
             Some(n) if (1..=limits.max_replicates).contains(&n) => {}
             _ => errors.push(FieldError::new(
                 format!("{prefix}.replicates"),
-                format!("must be an integer in [1, {}] (server limit)", limits.max_replicates),
+                format!(
+                    "must be an integer in [1, {}] (server limit)",
+                    limits.max_replicates
+                ),
             )),
         }
     }
@@ -159,10 +208,17 @@ pub fn check_limits(spec: &Map<String, Value>, limits: &Limits, prefix: &str, er
     count_particles(&Value::Object(spec.clone()), prefix, &mut found);
     let total: u64 = found.iter().map(|(_, n)| n).sum();
     if total > limits.max_particles {
-        let worst = found.iter().max_by_key(|(_, n)| *n).map(|(p, _)| p.clone()).unwrap_or_else(|| prefix.to_string());
+        let worst = found
+            .iter()
+            .max_by_key(|(_, n)| *n)
+            .map(|(p, _)| p.clone())
+            .unwrap_or_else(|| prefix.to_string());
         errors.push(FieldError::new(
             worst,
-            format!("asks for {total} particles in total; this server allows at most {}", limits.max_particles),
+            format!(
+                "asks for {total} particles in total; this server allows at most {}",
+                limits.max_particles
+            ),
         ));
     }
 }
@@ -172,11 +228,17 @@ pub fn check_limits(spec: &Map<String, Value>, limits: &Limits, prefix: &str, er
 /// kinds whose size is stated explicitly (and caught by [`check_limits`]).
 pub fn implied_particles(kind: &str, spec: &Value) -> Option<(&'static str, u64)> {
     match kind {
-        "repose" => crate::lab::repose::ReposeConfig::from_spec(spec).ok().map(|c| {
-            let per_seed = c.particles as u64;
-            let field = if spec.get("particles").is_some() { "particles" } else { "sample_mass_g" };
-            (field, per_seed.saturating_mul(c.replicates.max(1) as u64))
-        }),
+        "repose" => crate::lab::repose::ReposeConfig::from_spec(spec)
+            .ok()
+            .map(|c| {
+                let per_seed = c.particles as u64;
+                let field = if spec.get("particles").is_some() {
+                    "particles"
+                } else {
+                    "sample_mass_g"
+                };
+                (field, per_seed.saturating_mul(c.replicates.max(1) as u64))
+            }),
         "tensile" => {
             let c = crate::lab::tensile::parse_spec(spec).ok()?;
             let sheet = c.sheet_spec(c.seed).ok()?;
@@ -188,11 +250,19 @@ pub fn implied_particles(kind: &str, spec: &Value) -> Option<(&'static str, u64)
 }
 
 /// [`implied_particles`] against `limits.max_particles` (replicates run side by side, so they count).
-pub fn check_implied_particles(kind: &str, spec: &Value, limits: &Limits, prefix: &str) -> Result<(), FieldError> {
+pub fn check_implied_particles(
+    kind: &str,
+    spec: &Value,
+    limits: &Limits,
+    prefix: &str,
+) -> Result<(), FieldError> {
     match implied_particles(kind, spec) {
         Some((field, n)) if n > limits.max_particles => Err(FieldError::new(
             format!("{prefix}.{field}"),
-            format!("implies {n} particles (all replicates); this server allows at most {}", limits.max_particles),
+            format!(
+                "implies {n} particles (all replicates); this server allows at most {}",
+                limits.max_particles
+            ),
         )),
         _ => Ok(()),
     }
@@ -209,10 +279,17 @@ fn count_particles(v: &Value, path: &str, out: &mut Vec<(String, u64)>) {
                 if PARTICLE_KEYS.contains(&k.as_str()) {
                     match child {
                         Value::Number(n) => {
-                            out.push((p, n.as_f64().filter(|x| *x > 0.0).map_or(0, |x| x.min(u64::MAX as f64) as u64)));
+                            out.push((
+                                p,
+                                n.as_f64()
+                                    .filter(|x| *x > 0.0)
+                                    .map_or(0, |x| x.min(u64::MAX as f64) as u64),
+                            ));
                             continue;
                         }
-                        Value::Array(a) if k == "particles" => out.push((p.clone(), a.len() as u64)),
+                        Value::Array(a) if k == "particles" => {
+                            out.push((p.clone(), a.len() as u64))
+                        }
                         _ => {}
                     }
                 }

@@ -16,11 +16,23 @@ pub struct RunContext<'a> {
 impl<'a> RunContext<'a> {
     /// Serial, no progress reporting, never cancelled.
     pub fn serial() -> Self {
-        RunContext { threads: 1, progress: None, cancel: None }
+        RunContext {
+            threads: 1,
+            progress: None,
+            cancel: None,
+        }
     }
 
-    pub fn new(threads: usize, progress: Option<&'a (dyn Fn(f64) + Sync)>, cancel: Option<&'a AtomicBool>) -> Self {
-        RunContext { threads: threads.max(1), progress, cancel }
+    pub fn new(
+        threads: usize,
+        progress: Option<&'a (dyn Fn(f64) + Sync)>,
+        cancel: Option<&'a AtomicBool>,
+    ) -> Self {
+        RunContext {
+            threads: threads.max(1),
+            progress,
+            cancel,
+        }
     }
 
     /// Report the completed fraction, clamped to [0, 1].
@@ -36,6 +48,10 @@ impl<'a> RunContext<'a> {
 
     /// A context for a sub-run that maps its progress into `[start, start + width]` of this one.
     pub fn with_progress<'b>(&'b self, progress: &'b (dyn Fn(f64) + Sync)) -> RunContext<'b> {
-        RunContext { threads: self.threads, progress: Some(progress), cancel: self.cancel }
+        RunContext {
+            threads: self.threads,
+            progress: Some(progress),
+            cancel: self.cancel,
+        }
     }
 }

@@ -19,6 +19,9 @@ pub enum LabError {
 
 impl LabError {
     pub fn invalid(field: impl Into<String>, message: impl Into<String>) -> Self {
-        LabError::Invalid { field: field.into(), message: message.into() }
+        LabError::Invalid {
+            field: field.into(),
+            message: message.into(),
+        }
     }
 }

@@ -19,8 +19,8 @@ pub mod film;
 pub mod generate;
 pub mod mixture;
 pub mod replicates;
-pub mod scaling;
 pub mod repose;
+pub mod scaling;
 pub mod scene;
 pub mod soil;
 pub mod spec;
@@ -28,4 +28,4 @@ pub mod tensile;
 
 pub use context::RunContext;
 pub use error::LabError;
-pub use spec::{ExperimentKind, run_experiment, plot_svg, validate_spec};
+pub use spec::{ExperimentKind, plot_svg, run_experiment, validate_spec};

@@ -16,8 +16,12 @@ pub enum ExperimentKind {
 }
 
 impl ExperimentKind {
-    pub const ALL: [ExperimentKind; 4] =
-        [ExperimentKind::Scene, ExperimentKind::Repose, ExperimentKind::Tensile, ExperimentKind::MixtureRepose];
+    pub const ALL: [ExperimentKind; 4] = [
+        ExperimentKind::Scene,
+        ExperimentKind::Repose,
+        ExperimentKind::Tensile,
+        ExperimentKind::MixtureRepose,
+    ];
 
     pub fn as_str(self) -> &'static str {
         match self {

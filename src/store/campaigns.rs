@@ -30,9 +30,14 @@ impl CampaignStatus {
         }
     }
     fn parse(s: &str) -> Option<Self> {
-        [CampaignStatus::Running, CampaignStatus::Succeeded, CampaignStatus::Failed, CampaignStatus::Cancelled]
-            .into_iter()
-            .find(|k| k.as_str() == s)
+        [
+            CampaignStatus::Running,
+            CampaignStatus::Succeeded,
+            CampaignStatus::Failed,
+            CampaignStatus::Cancelled,
+        ]
+        .into_iter()
+        .find(|k| k.as_str() == s)
     }
 }
 
@@ -56,9 +61,14 @@ impl CampaignStage {
         }
     }
     fn parse(s: &str) -> Option<Self> {
-        [CampaignStage::Steepest, CampaignStage::BoxBehnken, CampaignStage::Verification, CampaignStage::Done]
-            .into_iter()
-            .find(|k| k.as_str() == s)
+        [
+            CampaignStage::Steepest,
+            CampaignStage::BoxBehnken,
+            CampaignStage::Verification,
+            CampaignStage::Done,
+        ]
+        .into_iter()
+        .find(|k| k.as_str() == s)
     }
     /// The design stage whose runs this campaign stage waits for.
     pub fn doe_stage(self) -> Option<DoeStage> {
@@ -89,7 +99,13 @@ impl DoeStage {
         }
     }
     fn parse(s: &str) -> Option<Self> {
-        [DoeStage::Steepest, DoeStage::BoxBehnken, DoeStage::Verification].into_iter().find(|k| k.as_str() == s)
+        [
+            DoeStage::Steepest,
+            DoeStage::BoxBehnken,
+            DoeStage::Verification,
+        ]
+        .into_iter()
+        .find(|k| k.as_str() == s)
     }
 }
 
@@ -177,8 +193,14 @@ fn campaign_from_row(row: &SqliteRow) -> Result<CampaignRow, StoreError> {
         id: row.try_get("id")?,
         name: row.try_get("name")?,
         kind: row.try_get("kind")?,
-        status: CampaignStatus::parse(&status).ok_or(StoreError::BadEnum { column: "campaigns.status", value: status })?,
-        stage: CampaignStage::parse(&stage).ok_or(StoreError::BadEnum { column: "campaigns.stage", value: stage })?,
+        status: CampaignStatus::parse(&status).ok_or(StoreError::BadEnum {
+            column: "campaigns.status",
+            value: status,
+        })?,
+        stage: CampaignStage::parse(&stage).ok_or(StoreError::BadEnum {
+            column: "campaigns.stage",
+            value: stage,
+        })?,
         plan: parse_json("campaigns.plan", &plan)?,
         state: parse_json("campaigns.state", &state)?,
         error: row.try_get("error")?,
@@ -222,11 +244,17 @@ async fn insert_doe_runs_in(
 impl Store {
     /// Insert a campaign with its first design runs (and their jobs) in one transaction; a repeated
     /// idempotency key returns the first campaign (`created == false`).
-    pub async fn create_campaign(&self, c: &NewCampaign, runs: &[NewDoeRun]) -> Result<(CampaignRow, bool), StoreError> {
+    pub async fn create_campaign(
+        &self,
+        c: &NewCampaign,
+        runs: &[NewDoeRun],
+    ) -> Result<(CampaignRow, bool), StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         if let Some(key) = &c.idempotency_key {
-            if let Some(row) =
-                sqlx::query("SELECT * FROM campaigns WHERE idempotency_key = ?").bind(key).fetch_optional(&mut *tx).await?
+            if let Some(row) = sqlx::query("SELECT * FROM campaigns WHERE idempotency_key = ?")
+                .bind(key)
+                .fetch_optional(&mut *tx)
+                .await?
             {
                 let row = campaign_from_row(&row)?;
                 tx.rollback().await?;
@@ -254,31 +282,52 @@ impl Store {
         .execute(&mut *tx)
         .await?;
         insert_doe_runs_in(&mut tx, &c.id, runs, now).await?;
-        let row = sqlx::query("SELECT * FROM campaigns WHERE id = ?").bind(&c.id).fetch_one(&mut *tx).await?;
+        let row = sqlx::query("SELECT * FROM campaigns WHERE id = ?")
+            .bind(&c.id)
+            .fetch_one(&mut *tx)
+            .await?;
         let row = campaign_from_row(&row)?;
         tx.commit().await?;
         Ok((row, true))
     }
 
     pub async fn campaign(&self, id: &str) -> Result<Option<CampaignRow>, StoreError> {
-        let row = sqlx::query("SELECT * FROM campaigns WHERE id = ?").bind(id).fetch_optional(&self.pool).await?;
+        let row = sqlx::query("SELECT * FROM campaigns WHERE id = ?")
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?;
         row.as_ref().map(campaign_from_row).transpose()
     }
 
     /// Campaigns, newest first, with the total count.
-    pub async fn list_campaigns(&self, limit: i64, offset: i64) -> Result<(Vec<CampaignRow>, i64), StoreError> {
-        let total: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM campaigns").fetch_one(&self.pool).await?;
+    pub async fn list_campaigns(
+        &self,
+        limit: i64,
+        offset: i64,
+    ) -> Result<(Vec<CampaignRow>, i64), StoreError> {
+        let total: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM campaigns")
+            .fetch_one(&self.pool)
+            .await?;
         let rows = sqlx::query("SELECT * FROM campaigns ORDER BY seq DESC LIMIT ? OFFSET ?")
             .bind(limit)
             .bind(offset)
             .fetch_all(&self.pool)
             .await?;
-        Ok((rows.iter().map(campaign_from_row).collect::<Result<Vec<_>, _>>()?, total))
+        Ok((
+            rows.iter()
+                .map(campaign_from_row)
+                .collect::<Result<Vec<_>, _>>()?,
+            total,
+        ))
     }
 
     /// Ids of campaigns still `running`, oldest first.
     pub async fn running_campaign_ids(&self) -> Result<Vec<String>, StoreError> {
-        Ok(sqlx::query_scalar("SELECT id FROM campaigns WHERE status = 'running' ORDER BY seq").fetch_all(&self.pool).await?)
+        Ok(
+            sqlx::query_scalar("SELECT id FROM campaigns WHERE status = 'running' ORDER BY seq")
+                .fetch_all(&self.pool)
+                .await?,
+        )
     }
 
     /// The design points of a campaign in stage and run order, with their jobs' state and results.
@@ -301,16 +350,24 @@ impl Store {
                 let actual: String = row.try_get("actual")?;
                 Ok(DoeRunRow {
                     id: row.try_get("id")?,
-                    stage: DoeStage::parse(&stage).ok_or(StoreError::BadEnum { column: "doe_runs.stage", value: stage })?,
+                    stage: DoeStage::parse(&stage).ok_or(StoreError::BadEnum {
+                        column: "doe_runs.stage",
+                        value: stage,
+                    })?,
                     run_order: row.try_get("run_order")?,
                     label: row.try_get("label")?,
                     coded: floats("doe_runs.coded", &coded)?,
                     actual: floats("doe_runs.actual", &actual)?,
                     seed: row.try_get::<i64, _>("seed")? as u64,
                     job_id: row.try_get("job_id")?,
-                    job_status: JobStatus::parse(&status).ok_or(StoreError::BadEnum { column: "jobs.status", value: status })?,
+                    job_status: JobStatus::parse(&status).ok_or(StoreError::BadEnum {
+                        column: "jobs.status",
+                        value: status,
+                    })?,
                     job_error: row.try_get("job_error")?,
-                    responses: responses.map(|t| parse_json("doe_runs.responses", &t)).transpose()?,
+                    responses: responses
+                        .map(|t| parse_json("doe_runs.responses", &t))
+                        .transpose()?,
                     result: result.map(|t| parse_json("runs.result", &t)).transpose()?,
                 })
             })
@@ -333,7 +390,11 @@ impl Store {
 
     /// Apply one transition. `false` (nothing written) if the campaign is no longer running in
     /// `from_stage` — another driver got there first, or it was cancelled.
-    pub async fn advance_campaign(&self, id: &str, adv: &CampaignAdvance) -> Result<bool, StoreError> {
+    pub async fn advance_campaign(
+        &self,
+        id: &str,
+        adv: &CampaignAdvance,
+    ) -> Result<bool, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let now = now_ms();
         let finished = (adv.status != CampaignStatus::Running).then_some(now);
@@ -411,7 +472,11 @@ impl Store {
     }
 }
 
-async fn cancel_campaign_jobs_in(conn: &mut sqlx::SqliteConnection, id: &str, now: i64) -> Result<Vec<String>, StoreError> {
+async fn cancel_campaign_jobs_in(
+    conn: &mut sqlx::SqliteConnection,
+    id: &str,
+    now: i64,
+) -> Result<Vec<String>, StoreError> {
     sqlx::query(
         "UPDATE jobs SET status = 'cancelled', cancel_requested = 1, error = 'campaign ended', finished_at = ?, \
          updated_at = ? WHERE campaign_id = ? AND status = 'queued'",

@@ -19,8 +19,13 @@ pub enum JobStatus {
 }
 
 impl JobStatus {
-    pub const ALL: [JobStatus; 5] =
-        [JobStatus::Queued, JobStatus::Running, JobStatus::Succeeded, JobStatus::Failed, JobStatus::Cancelled];
+    pub const ALL: [JobStatus; 5] = [
+        JobStatus::Queued,
+        JobStatus::Running,
+        JobStatus::Succeeded,
+        JobStatus::Failed,
+        JobStatus::Cancelled,
+    ];
 
     pub fn as_str(self) -> &'static str {
         match self {
@@ -37,7 +42,10 @@ impl JobStatus {
     }
 
     pub fn is_terminal(self) -> bool {
-        matches!(self, JobStatus::Succeeded | JobStatus::Failed | JobStatus::Cancelled)
+        matches!(
+            self,
+            JobStatus::Succeeded | JobStatus::Failed | JobStatus::Cancelled
+        )
     }
 }
 
@@ -145,7 +153,10 @@ fn job_from_row(row: &SqliteRow) -> Result<JobRow, StoreError> {
         kind: row.try_get("kind")?,
         spec: parse_json("jobs.spec", &spec)?,
         input_hash: row.try_get("input_hash")?,
-        status: JobStatus::parse(&status).ok_or(StoreError::BadEnum { column: "jobs.status", value: status })?,
+        status: JobStatus::parse(&status).ok_or(StoreError::BadEnum {
+            column: "jobs.status",
+            value: status,
+        })?,
         priority: row.try_get("priority")?,
         progress: row.try_get("progress")?,
         attempt: row.try_get("attempt")?,
@@ -209,19 +220,30 @@ impl Store {
             }
         }
         insert_job_in(&mut tx, job, now_ms()).await?;
-        let row = sqlx::query("SELECT * FROM jobs WHERE id = ?").bind(&job.id).fetch_one(&mut *tx).await?;
+        let row = sqlx::query("SELECT * FROM jobs WHERE id = ?")
+            .bind(&job.id)
+            .fetch_one(&mut *tx)
+            .await?;
         let row = job_from_row(&row)?;
         tx.commit().await?;
         Ok((row, true))
     }
 
     pub async fn job(&self, id: &str) -> Result<Option<JobRow>, StoreError> {
-        let row = sqlx::query("SELECT * FROM jobs WHERE id = ?").bind(id).fetch_optional(&self.pool).await?;
+        let row = sqlx::query("SELECT * FROM jobs WHERE id = ?")
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?;
         row.as_ref().map(job_from_row).transpose()
     }
 
     /// Jobs matching `filter`, newest first, with the total count of matches.
-    pub async fn list_jobs(&self, filter: &JobFilter, limit: i64, offset: i64) -> Result<(Vec<JobRow>, i64), StoreError> {
+    pub async fn list_jobs(
+        &self,
+        filter: &JobFilter,
+        limit: i64,
+        offset: i64,
+    ) -> Result<(Vec<JobRow>, i64), StoreError> {
         fn push_where<'a>(qb: &mut QueryBuilder<'a, Sqlite>, filter: &'a JobFilter) {
             qb.push(" WHERE 1 = 1");
             if let Some(s) = filter.status {
@@ -239,20 +261,31 @@ impl Store {
         let total: i64 = count.build_query_scalar().fetch_one(&self.pool).await?;
         let mut qb = QueryBuilder::new("SELECT * FROM jobs");
         push_where(&mut qb, filter);
-        qb.push(" ORDER BY seq DESC LIMIT ").push_bind(limit).push(" OFFSET ").push_bind(offset);
+        qb.push(" ORDER BY seq DESC LIMIT ")
+            .push_bind(limit)
+            .push(" OFFSET ")
+            .push_bind(offset);
         let rows = qb.build().fetch_all(&self.pool).await?;
-        let jobs = rows.iter().map(job_from_row).collect::<Result<Vec<_>, _>>()?;
+        let jobs = rows
+            .iter()
+            .map(job_from_row)
+            .collect::<Result<Vec<_>, _>>()?;
         Ok((jobs, total))
     }
 
     /// Claim the oldest queued job of the highest priority for `owner`, with a lease of
     /// `lease_ms`. The attempt counter is incremented: it is the claim's fencing token.
-    pub async fn claim_next(&self, owner: &str, lease_ms: i64) -> Result<Option<JobRow>, StoreError> {
+    pub async fn claim_next(
+        &self,
+        owner: &str,
+        lease_ms: i64,
+    ) -> Result<Option<JobRow>, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let seq: Option<i64> =
-            sqlx::query_scalar("SELECT seq FROM jobs WHERE status = 'queued' ORDER BY priority DESC, seq LIMIT 1")
-                .fetch_optional(&mut *tx)
-                .await?;
+        let seq: Option<i64> = sqlx::query_scalar(
+            "SELECT seq FROM jobs WHERE status = 'queued' ORDER BY priority DESC, seq LIMIT 1",
+        )
+        .fetch_optional(&mut *tx)
+        .await?;
         let Some(seq) = seq else {
             tx.rollback().await?;
             return Ok(None);
@@ -276,7 +309,12 @@ impl Store {
     }
 
     /// Renew the lease and record progress (0–1).
-    pub async fn heartbeat(&self, lease: &Lease, progress: f64, lease_ms: i64) -> Result<HeartbeatOutcome, StoreError> {
+    pub async fn heartbeat(
+        &self,
+        lease: &Lease,
+        progress: f64,
+        lease_ms: i64,
+    ) -> Result<HeartbeatOutcome, StoreError> {
         let now = now_ms();
         let flag: Option<i64> = sqlx::query_scalar(
             "UPDATE jobs SET progress = ?, lease_expires_at = ?, updated_at = ? \
@@ -291,13 +329,20 @@ impl Store {
         .fetch_optional(&self.pool)
         .await?;
         Ok(match flag {
-            Some(f) => HeartbeatOutcome::Held { cancel_requested: f != 0 },
+            Some(f) => HeartbeatOutcome::Held {
+                cancel_requested: f != 0,
+            },
             None => HeartbeatOutcome::Lost,
         })
     }
 
     /// Mark the job succeeded and store its result, in one transaction. `false` if the lease was lost.
-    pub async fn complete_job(&self, lease: &Lease, result: &Value, wall_time_s: f64) -> Result<bool, StoreError> {
+    pub async fn complete_job(
+        &self,
+        lease: &Lease,
+        result: &Value,
+        wall_time_s: f64,
+    ) -> Result<bool, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let now = now_ms();
         let done = sqlx::query(
@@ -333,7 +378,12 @@ impl Store {
     }
 
     /// Finish the job as `failed` or `cancelled` with a reason. `false` if the lease was lost.
-    pub async fn finish_job(&self, lease: &Lease, status: JobStatus, error: Option<&str>) -> Result<bool, StoreError> {
+    pub async fn finish_job(
+        &self,
+        lease: &Lease,
+        status: JobStatus,
+        error: Option<&str>,
+    ) -> Result<bool, StoreError> {
         debug_assert!(matches!(status, JobStatus::Failed | JobStatus::Cancelled));
         let now = now_ms();
         let done = sqlx::query(
@@ -372,7 +422,11 @@ impl Store {
     pub async fn cancel_job(&self, id: &str) -> Result<Option<CancelOutcome>, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let now = now_ms();
-        let Some(row) = sqlx::query("SELECT * FROM jobs WHERE id = ?").bind(id).fetch_optional(&mut *tx).await? else {
+        let Some(row) = sqlx::query("SELECT * FROM jobs WHERE id = ?")
+            .bind(id)
+            .fetch_optional(&mut *tx)
+            .await?
+        else {
             tx.rollback().await?;
             return Ok(None);
         };
@@ -409,7 +463,11 @@ impl Store {
     /// Put back jobs whose worker died: every `running` job (at start-up, `expired_before = None`)
     /// or those whose lease expired before the given time. Each counts as a crash; a job at
     /// `max_crashes` fails with the reason, a job whose cancel was requested is cancelled.
-    pub async fn recover_orphans(&self, max_crashes: i64, expired_before: Option<i64>) -> Result<RecoveryReport, StoreError> {
+    pub async fn recover_orphans(
+        &self,
+        max_crashes: i64,
+        expired_before: Option<i64>,
+    ) -> Result<RecoveryReport, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let now = now_ms();
         let cutoff = expired_before.unwrap_or(i64::MAX);
@@ -447,11 +505,18 @@ impl Store {
         .await?
         .rows_affected();
         tx.commit().await?;
-        Ok(RecoveryReport { requeued, failed, cancelled })
+        Ok(RecoveryReport {
+            requeued,
+            failed,
+            cancelled,
+        })
     }
 
     pub async fn run(&self, job_id: &str) -> Result<Option<RunRow>, StoreError> {
-        let row = sqlx::query("SELECT * FROM runs WHERE job_id = ?").bind(job_id).fetch_optional(&self.pool).await?;
+        let row = sqlx::query("SELECT * FROM runs WHERE job_id = ?")
+            .bind(job_id)
+            .fetch_optional(&self.pool)
+            .await?;
         row.map(|row| {
             let result: String = row.try_get("result")?;
             Ok(RunRow {
@@ -475,7 +540,10 @@ impl Store {
         rows.iter()
             .map(|r| {
                 let status: String = r.try_get("status")?;
-                let s = JobStatus::parse(&status).ok_or(StoreError::BadEnum { column: "jobs.status", value: status })?;
+                let s = JobStatus::parse(&status).ok_or(StoreError::BadEnum {
+                    column: "jobs.status",
+                    value: status,
+                })?;
                 Ok((r.try_get("kind")?, s, r.try_get("n")?))
             })
             .collect()
@@ -483,6 +551,8 @@ impl Store {
 
     /// Total rows in `jobs` (tests check that rejected payloads wrote nothing).
     pub async fn job_total(&self) -> Result<i64, StoreError> {
-        Ok(sqlx::query_scalar("SELECT COUNT(*) FROM jobs").fetch_one(&self.pool).await?)
+        Ok(sqlx::query_scalar("SELECT COUNT(*) FROM jobs")
+            .fetch_one(&self.pool)
+            .await?)
     }
 }

@@ -22,8 +22,8 @@ mod tokens;
 use std::str::FromStr;
 use std::time::Duration;
 
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::SqlitePool;
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use thiserror::Error;
 
 pub use campaigns::{
@@ -45,7 +45,10 @@ pub enum StoreError {
     Migration(#[from] sqlx::migrate::MigrateError),
     /// A stored JSON column did not parse (the database was edited by hand or is corrupt).
     #[error("stored JSON in {column}: {source}")]
-    Json { column: &'static str, source: serde_json::Error },
+    Json {
+        column: &'static str,
+        source: serde_json::Error,
+    },
     /// The idempotency key was used before with a different request body.
     #[error("idempotency key reused with a different request")]
     IdempotencyConflict,
@@ -64,7 +67,11 @@ pub struct StoreOptions {
 
 impl StoreOptions {
     pub fn new(url: impl Into<String>) -> Self {
-        StoreOptions { url: url.into(), max_connections: 8, busy_timeout: Duration::from_secs(10) }
+        StoreOptions {
+            url: url.into(),
+            max_connections: 8,
+            busy_timeout: Duration::from_secs(10),
+        }
     }
 }
 

@@ -100,34 +100,53 @@ pub(super) async fn insert_parameter_set_in(
 impl Store {
     /// Store a new version of a parameter set. A `parent_id` that does not exist is refused by the
     /// foreign key (reported as a database error).
-    pub async fn insert_parameter_set(&self, p: &NewParameterSet) -> Result<ParameterSetRow, StoreError> {
+    pub async fn insert_parameter_set(
+        &self,
+        p: &NewParameterSet,
+    ) -> Result<ParameterSetRow, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let id = insert_parameter_set_in(&mut tx, p, now_ms()).await?;
-        let row = sqlx::query("SELECT * FROM parameter_sets WHERE id = ?").bind(id).fetch_one(&mut *tx).await?;
+        let row = sqlx::query("SELECT * FROM parameter_sets WHERE id = ?")
+            .bind(id)
+            .fetch_one(&mut *tx)
+            .await?;
         tx.commit().await?;
         set_from_row(&row)
     }
 
     pub async fn parameter_set(&self, id: i64) -> Result<Option<ParameterSetRow>, StoreError> {
-        let row = sqlx::query("SELECT * FROM parameter_sets WHERE id = ?").bind(id).fetch_optional(&self.pool).await?;
-        row.as_ref().map(set_from_row).transpose()
-    }
-
-    /// The newest version of the set called `name`.
-    pub async fn latest_parameter_set(&self, name: &str) -> Result<Option<ParameterSetRow>, StoreError> {
-        let row = sqlx::query("SELECT * FROM parameter_sets WHERE name = ? ORDER BY version DESC LIMIT 1")
-            .bind(name)
+        let row = sqlx::query("SELECT * FROM parameter_sets WHERE id = ?")
+            .bind(id)
             .fetch_optional(&self.pool)
             .await?;
         row.as_ref().map(set_from_row).transpose()
     }
 
-    pub async fn list_parameter_sets(&self, name: Option<&str>) -> Result<Vec<ParameterSetRow>, StoreError> {
-        let rows = sqlx::query("SELECT * FROM parameter_sets WHERE (? IS NULL OR name = ?) ORDER BY name, version")
-            .bind(name)
-            .bind(name)
-            .fetch_all(&self.pool)
-            .await?;
+    /// The newest version of the set called `name`.
+    pub async fn latest_parameter_set(
+        &self,
+        name: &str,
+    ) -> Result<Option<ParameterSetRow>, StoreError> {
+        let row = sqlx::query(
+            "SELECT * FROM parameter_sets WHERE name = ? ORDER BY version DESC LIMIT 1",
+        )
+        .bind(name)
+        .fetch_optional(&self.pool)
+        .await?;
+        row.as_ref().map(set_from_row).transpose()
+    }
+
+    pub async fn list_parameter_sets(
+        &self,
+        name: Option<&str>,
+    ) -> Result<Vec<ParameterSetRow>, StoreError> {
+        let rows = sqlx::query(
+            "SELECT * FROM parameter_sets WHERE (? IS NULL OR name = ?) ORDER BY name, version",
+        )
+        .bind(name)
+        .bind(name)
+        .fetch_all(&self.pool)
+        .await?;
         rows.iter().map(set_from_row).collect()
     }
 
@@ -171,7 +190,11 @@ impl Store {
         Ok(ids)
     }
 
-    pub async fn list_measurements(&self, experiment: Option<&str>, quantity: Option<&str>) -> Result<Vec<MeasurementRow>, StoreError> {
+    pub async fn list_measurements(
+        &self,
+        experiment: Option<&str>,
+        quantity: Option<&str>,
+    ) -> Result<Vec<MeasurementRow>, StoreError> {
         let rows = sqlx::query(
             "SELECT * FROM measurements WHERE (? IS NULL OR experiment = ?) AND (? IS NULL OR quantity = ?) ORDER BY id",
         )

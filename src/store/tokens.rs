@@ -25,7 +25,9 @@ impl Role {
         }
     }
     pub fn parse(s: &str) -> Option<Role> {
-        [Role::Read, Role::Submit, Role::Admin].into_iter().find(|r| r.as_str() == s)
+        [Role::Read, Role::Submit, Role::Admin]
+            .into_iter()
+            .find(|r| r.as_str() == s)
     }
 }
 
@@ -44,7 +46,11 @@ fn hash_token(token: &str) -> String {
 
 impl Store {
     /// Create a token; returns the plain token (prefix `dmc_`, 256 random bits) and its row.
-    pub async fn create_token(&self, name: &str, role: Role) -> Result<(String, TokenRow), StoreError> {
+    pub async fn create_token(
+        &self,
+        name: &str,
+        role: Role,
+    ) -> Result<(String, TokenRow), StoreError> {
         let mut bytes = [0u8; 32];
         rand::rngs::OsRng.fill_bytes(&mut bytes);
         let token = format!("dmc_{}", hex::encode(bytes));
@@ -58,34 +64,53 @@ impl Store {
         .bind(now)
         .fetch_one(&self.pool)
         .await?;
-        Ok((token, TokenRow { id, name: name.to_string(), role, created_at: now, revoked_at: None }))
+        Ok((
+            token,
+            TokenRow {
+                id,
+                name: name.to_string(),
+                role,
+                created_at: now,
+                revoked_at: None,
+            },
+        ))
     }
 
     /// The role of an unrevoked token, if it is one of ours.
     pub async fn token_role(&self, token: &str) -> Result<Option<Role>, StoreError> {
-        let role: Option<String> =
-            sqlx::query_scalar("SELECT role FROM api_tokens WHERE token_hash = ? AND revoked_at IS NULL")
-                .bind(hash_token(token))
-                .fetch_optional(&self.pool)
-                .await?;
+        let role: Option<String> = sqlx::query_scalar(
+            "SELECT role FROM api_tokens WHERE token_hash = ? AND revoked_at IS NULL",
+        )
+        .bind(hash_token(token))
+        .fetch_optional(&self.pool)
+        .await?;
         Ok(role.and_then(|r| Role::parse(&r)))
     }
 
     pub async fn active_token_count(&self) -> Result<i64, StoreError> {
-        Ok(sqlx::query_scalar("SELECT COUNT(*) FROM api_tokens WHERE revoked_at IS NULL").fetch_one(&self.pool).await?)
+        Ok(
+            sqlx::query_scalar("SELECT COUNT(*) FROM api_tokens WHERE revoked_at IS NULL")
+                .fetch_one(&self.pool)
+                .await?,
+        )
     }
 
     pub async fn list_tokens(&self) -> Result<Vec<TokenRow>, StoreError> {
-        let rows = sqlx::query("SELECT id, name, role, created_at, revoked_at FROM api_tokens ORDER BY id")
-            .fetch_all(&self.pool)
-            .await?;
+        let rows = sqlx::query(
+            "SELECT id, name, role, created_at, revoked_at FROM api_tokens ORDER BY id",
+        )
+        .fetch_all(&self.pool)
+        .await?;
         rows.iter()
             .map(|r| {
                 let role: String = r.try_get("role")?;
                 Ok(TokenRow {
                     id: r.try_get("id")?,
                     name: r.try_get("name")?,
-                    role: Role::parse(&role).ok_or(StoreError::BadEnum { column: "api_tokens.role", value: role })?,
+                    role: Role::parse(&role).ok_or(StoreError::BadEnum {
+                        column: "api_tokens.role",
+                        value: role,
+                    })?,
                     created_at: r.try_get("created_at")?,
                     revoked_at: r.try_get("revoked_at")?,
                 })
@@ -95,11 +120,12 @@ impl Store {
 
     /// Revoke a token by id; `false` if there was no such active token.
     pub async fn revoke_token(&self, id: i64) -> Result<bool, StoreError> {
-        let done = sqlx::query("UPDATE api_tokens SET revoked_at = ? WHERE id = ? AND revoked_at IS NULL")
-            .bind(now_ms())
-            .bind(id)
-            .execute(&self.pool)
-            .await?;
+        let done =
+            sqlx::query("UPDATE api_tokens SET revoked_at = ? WHERE id = ? AND revoked_at IS NULL")
+                .bind(now_ms())
+                .bind(id)
+                .execute(&self.pool)
+                .await?;
         Ok(done.rows_affected() == 1)
     }
 }

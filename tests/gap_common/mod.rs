@@ -42,7 +42,13 @@ impl Simulator for Toy {
                 let curve: Vec<[f64; 2]> = (0..=80)
                     .map(|j| {
                         let u = 1.2 * u_end * j as f64 / 80.0;
-                        let f = if u <= u_b { k * u } else if u <= u_end { sigma } else { 0.0 };
+                        let f = if u <= u_b {
+                            k * u
+                        } else if u <= u_end {
+                            sigma
+                        } else {
+                            0.0
+                        };
                         [u, f]
                     })
                     .collect();
@@ -53,13 +59,20 @@ impl Simulator for Toy {
             "repose" | "mixture_repose" => {
                 let gamma = p("surface_energy", 1.0);
                 let film = c("film_pieces").unwrap_or(0.0);
-                let mut angle = 25.0 + 10.0 * gamma + 40.0 * p("rolling_friction", 0.1) + 0.3 * gauss(seed, 2);
+                let mut angle =
+                    25.0 + 10.0 * gamma + 40.0 * p("rolling_friction", 0.1) + 0.3 * gauss(seed, 2);
                 if case.experiment == "mixture_repose" {
-                    angle += 0.05 * film + 0.2 * th("soil_film_adhesion") * film * (1.0 - film / 200.0);
+                    angle +=
+                        0.05 * film + 0.2 * th("soil_film_adhesion") * film * (1.0 - film / 200.0);
                 }
                 out.responses.insert("angle_deg".into(), angle);
             }
-            other => return Err(GapError::invalid("experiment", format!("toy has no {other}"))),
+            other => {
+                return Err(GapError::invalid(
+                    "experiment",
+                    format!("toy has no {other}"),
+                ));
+            }
         }
         Ok(out)
     }

@@ -37,10 +37,17 @@ pub fn sleep_kind() -> JobKind {
     JobKind::new(
         "sleep",
         |spec: &Value| {
-            let steps = spec.get("steps").ok_or_else(|| LabError::invalid("steps", "required: an integer in [1, 100000]"))?;
+            let steps = spec
+                .get("steps")
+                .ok_or_else(|| LabError::invalid("steps", "required: an integer in [1, 100000]"))?;
             match steps.as_u64() {
                 Some(1..=100_000) => {}
-                _ => return Err(LabError::invalid("steps", "must be an integer in [1, 100000]")),
+                _ => {
+                    return Err(LabError::invalid(
+                        "steps",
+                        "must be an integer in [1, 100000]",
+                    ));
+                }
             }
             if let Some(v) = spec.get("value") {
                 if !v.is_number() {
@@ -51,7 +58,8 @@ pub fn sleep_kind() -> JobKind {
         },
         |spec: &Value, ctx: &RunContext| {
             let steps = spec["steps"].as_u64().unwrap_or(1);
-            let step = Duration::from_millis(spec.get("step_ms").and_then(Value::as_u64).unwrap_or(1));
+            let step =
+                Duration::from_millis(spec.get("step_ms").and_then(Value::as_u64).unwrap_or(1));
             for i in 0..steps {
                 if ctx.cancelled() {
                     return Err(LabError::Cancelled);
@@ -63,10 +71,17 @@ pub fn sleep_kind() -> JobKind {
                 ctx.progress((i + 1) as f64 / steps as f64);
             }
             let value = spec.get("value").and_then(Value::as_f64).unwrap_or(0.0);
-            Ok(json!({"value": 2.0 * value, "steps": steps, "seed": spec.get("seed").cloned().unwrap_or(json!(0)),
-                      "input_hash": demcal::provenance::input_hash(spec), "engine_version": demcal::provenance::ENGINE_VERSION}))
+            Ok(
+                json!({"value": 2.0 * value, "steps": steps, "seed": spec.get("seed").cloned().unwrap_or(json!(0)),
+                      "input_hash": demcal::provenance::input_hash(spec), "engine_version": demcal::provenance::ENGINE_VERSION}),
+            )
         },
-        |result: &Value| Some(format!("<svg xmlns=\"http://www.w3.org/2000/svg\"><text>{}</text></svg>", result["value"])),
+        |result: &Value| {
+            Some(format!(
+                "<svg xmlns=\"http://www.w3.org/2000/svg\"><text>{}</text></svg>",
+                result["value"]
+            ))
+        },
     )
 }
 
@@ -87,15 +102,27 @@ pub fn surface_kind() -> JobKind {
     let mut k = JobKind::new(
         "surface",
         |spec: &Value| match spec.get("x").and_then(Value::as_array) {
-            Some(a) if a.len() == 3 && a.iter().all(|v| v.as_f64().is_some_and(f64::is_finite)) => Ok(()),
-            _ => Err(LabError::invalid("x", "must be an array of 3 finite numbers")),
+            Some(a) if a.len() == 3 && a.iter().all(|v| v.as_f64().is_some_and(f64::is_finite)) => {
+                Ok(())
+            }
+            _ => Err(LabError::invalid(
+                "x",
+                "must be an array of 3 finite numbers",
+            )),
         },
         |spec: &Value, ctx: &RunContext| {
-            let x: Vec<f64> = spec["x"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+            let x: Vec<f64> = spec["x"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
             let seed = spec.get("seed").and_then(Value::as_u64).unwrap_or(0);
             ctx.progress(1.0);
-            Ok(json!({"y": surface_truth(&x) + surface_noise(seed), "seed": seed,
-                      "input_hash": demcal::provenance::input_hash(spec), "engine_version": demcal::provenance::ENGINE_VERSION}))
+            Ok(
+                json!({"y": surface_truth(&x) + surface_noise(seed), "seed": seed,
+                      "input_hash": demcal::provenance::input_hash(spec), "engine_version": demcal::provenance::ENGINE_VERSION}),
+            )
         },
         |_| None,
     );
@@ -128,7 +155,11 @@ pub async fn wait_campaign(s: &TestServer, id: &str, timeout: Duration) -> Value
         if c["status"] != "running" {
             return c;
         }
-        assert!(start.elapsed() < timeout, "campaign {id} still at stage {} after {timeout:?}", c["stage"]);
+        assert!(
+            start.elapsed() < timeout,
+            "campaign {id} still at stage {} after {timeout:?}",
+            c["stage"]
+        );
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
 }
@@ -143,7 +174,9 @@ impl TestServer {
     }
 
     pub async fn start_with(config: ServerConfig, registry: Registry) -> TestServer {
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+            .await
+            .expect("bind");
         let addr = listener.local_addr().expect("addr");
         let db_path = std::path::PathBuf::from(&config.server.database_url);
         let (tx, rx) = tokio::sync::oneshot::channel::<()>();
@@ -176,7 +209,13 @@ impl TestServer {
     }
 
     pub async fn post(&self, path: &str, body: &Value) -> (u16, Value) {
-        let r = self.client.post(self.url(path)).json(body).send().await.expect("post");
+        let r = self
+            .client
+            .post(self.url(path))
+            .json(body)
+            .send()
+            .await
+            .expect("post");
         let status = r.status().as_u16();
         (status, r.json().await.unwrap_or(Value::Null))
     }
@@ -188,7 +227,12 @@ impl TestServer {
     }
 
     pub async fn delete(&self, path: &str) -> (u16, Value) {
-        let r = self.client.delete(self.url(path)).send().await.expect("delete");
+        let r = self
+            .client
+            .delete(self.url(path))
+            .send()
+            .await
+            .expect("delete");
         let status = r.status().as_u16();
         (status, r.json().await.unwrap_or(Value::Null))
     }
@@ -199,10 +243,17 @@ impl TestServer {
         loop {
             let (code, job) = self.get(&format!("/api/v1/jobs/{id}")).await;
             assert_eq!(code, 200, "{job}");
-            if matches!(job["status"].as_str(), Some("succeeded" | "failed" | "cancelled")) {
+            if matches!(
+                job["status"].as_str(),
+                Some("succeeded" | "failed" | "cancelled")
+            ) {
                 return job;
             }
-            assert!(start.elapsed() < timeout, "job {id} still {} after {timeout:?}", job["status"]);
+            assert!(
+                start.elapsed() < timeout,
+                "job {id} still {} after {timeout:?}",
+                job["status"]
+            );
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
     }
@@ -221,9 +272,11 @@ impl TestServer {
 
     /// Rows in the jobs table, read straight from the SQLite file.
     pub async fn job_rows(&self) -> i64 {
-        let store = demcal::store::Store::open(&demcal::store::StoreOptions::new(self.db_path.display().to_string()))
-            .await
-            .expect("open store");
+        let store = demcal::store::Store::open(&demcal::store::StoreOptions::new(
+            self.db_path.display().to_string(),
+        ))
+        .await
+        .expect("open store");
         let n = store.job_total().await.expect("count");
         store.close().await;
         n

@@ -21,8 +21,8 @@ use crate::doe::{self, Dataset, Factor, Fit, Response, ResponseReport};
 use crate::jobs::queue::Queue;
 use crate::jobs::submission::Limits;
 use crate::store::{
-    CampaignAdvance, CampaignRow, CampaignStage, CampaignStatus, DoeRunRow, DoeStage, JobStatus, NewCampaign, NewDoeRun,
-    NewJob, NewParameterSet, StoreError,
+    CampaignAdvance, CampaignRow, CampaignStage, CampaignStatus, DoeRunRow, DoeStage, JobStatus,
+    NewCampaign, NewDoeRun, NewJob, NewParameterSet, StoreError,
 };
 
 #[derive(Debug, thiserror::Error)]
@@ -43,7 +43,12 @@ fn stage_index(stage: DoeStage) -> u64 {
 }
 
 /// The design runs (with their jobs) of one stage.
-fn make_runs(plan: &CampaignPlan, campaign_id: &str, stage: DoeStage, points: &[(String, Vec<f64>, Vec<f64>)]) -> Vec<NewDoeRun> {
+fn make_runs(
+    plan: &CampaignPlan,
+    campaign_id: &str,
+    stage: DoeStage,
+    points: &[(String, Vec<f64>, Vec<f64>)],
+) -> Vec<NewDoeRun> {
     points
         .iter()
         .enumerate()
@@ -74,7 +79,11 @@ fn make_runs(plan: &CampaignPlan, campaign_id: &str, stage: DoeStage, points: &[
 }
 
 /// Box–Behnken runs around `centre` with `half` ranges, labelled `edge` / `centre`.
-fn box_behnken_points(plan: &CampaignPlan, centre: &[f64], half: &[f64]) -> Result<(Vec<Factor>, Vec<(String, Vec<f64>, Vec<f64>)>), String> {
+fn box_behnken_points(
+    plan: &CampaignPlan,
+    centre: &[f64],
+    half: &[f64],
+) -> Result<(Vec<Factor>, Vec<(String, Vec<f64>, Vec<f64>)>), String> {
     let factors = plan
         .factors
         .iter()
@@ -90,7 +99,11 @@ fn box_behnken_points(plan: &CampaignPlan, centre: &[f64], half: &[f64]) -> Resu
         .iter()
         .zip(design.actual())
         .map(|(c, a)| {
-            let label = if c.iter().all(|x| *x == 0.0) { "centre" } else { "edge" };
+            let label = if c.iter().all(|x| *x == 0.0) {
+                "centre"
+            } else {
+                "edge"
+            };
             (label.to_string(), c.clone(), a)
         })
         .collect();
@@ -99,25 +112,44 @@ fn box_behnken_points(plan: &CampaignPlan, centre: &[f64], half: &[f64]) -> Resu
 
 /// The coded design factors of the Box–Behnken stage, from the plan and the chosen path point.
 fn design_factors(plan: &CampaignPlan, state: &Value) -> Result<Vec<Factor>, String> {
-    let centre: Vec<f64> = serde_json::from_value(state["box_behnken"]["centre"].clone()).map_err(|e| e.to_string())?;
-    let half: Vec<f64> = serde_json::from_value(state["box_behnken"]["half_range"].clone()).map_err(|e| e.to_string())?;
+    let centre: Vec<f64> = serde_json::from_value(state["box_behnken"]["centre"].clone())
+        .map_err(|e| e.to_string())?;
+    let half: Vec<f64> = serde_json::from_value(state["box_behnken"]["half_range"].clone())
+        .map_err(|e| e.to_string())?;
     box_behnken_points(plan, &centre, &half).map(|(f, _)| f)
 }
 
 /// A new campaign row and its first runs (steepest path, or the Box–Behnken design if no path).
-pub fn new_campaign(plan: &CampaignPlan, idempotency_key: Option<String>, request_hash: String) -> Result<(NewCampaign, Vec<NewDoeRun>), String> {
+pub fn new_campaign(
+    plan: &CampaignPlan,
+    idempotency_key: Option<String>,
+    request_hash: String,
+) -> Result<(NewCampaign, Vec<NewDoeRun>), String> {
     let id = uuid::Uuid::new_v4().to_string();
     let (stage, state, runs) = match plan.path() {
         Some(path) => {
-            let points: Vec<_> = path.into_iter().enumerate().map(|(i, p)| (format!("step {}", i + 1), vec![i as f64], p)).collect();
-            (CampaignStage::Steepest, json!({}), make_runs(plan, &id, DoeStage::Steepest, &points))
+            let points: Vec<_> = path
+                .into_iter()
+                .enumerate()
+                .map(|(i, p)| (format!("step {}", i + 1), vec![i as f64], p))
+                .collect();
+            (
+                CampaignStage::Steepest,
+                json!({}),
+                make_runs(plan, &id, DoeStage::Steepest, &points),
+            )
         }
         None => {
             let centre = plan.box_behnken.centre.clone().unwrap_or_default();
             let half = plan.box_behnken.half_range.clone().unwrap_or_default();
             let (_, points) = box_behnken_points(plan, &centre, &half)?;
-            let state = json!({"box_behnken": {"centre": centre, "half_range": half, "from": "plan"}});
-            (CampaignStage::BoxBehnken, state, make_runs(plan, &id, DoeStage::BoxBehnken, &points))
+            let state =
+                json!({"box_behnken": {"centre": centre, "half_range": half, "from": "plan"}});
+            (
+                CampaignStage::BoxBehnken,
+                state,
+                make_runs(plan, &id, DoeStage::BoxBehnken, &points),
+            )
         }
     };
     let c = NewCampaign {
@@ -135,23 +167,44 @@ pub fn new_campaign(plan: &CampaignPlan, idempotency_key: Option<String>, reques
 
 /// Read a response from a result: a top-level number, a `{ "mean": … }` object, or a JSON pointer.
 pub fn response_value(result: &Value, name: &str) -> Option<f64> {
-    let v = if name.starts_with('/') { result.pointer(name) } else { result.get(name) }?;
-    v.as_f64().or_else(|| v.get("mean").and_then(Value::as_f64)).filter(|x| x.is_finite())
+    let v = if name.starts_with('/') {
+        result.pointer(name)
+    } else {
+        result.get(name)
+    }?;
+    v.as_f64()
+        .or_else(|| v.get("mean").and_then(Value::as_f64))
+        .filter(|x| x.is_finite())
 }
 
 /// Fit the quadratic model of every response to the Box–Behnken runs.
-fn fit_all(plan: &CampaignPlan, factors: &[Factor], runs: &[&DoeRunRow]) -> Result<Vec<Fit>, String> {
+fn fit_all(
+    plan: &CampaignPlan,
+    factors: &[Factor],
+    runs: &[&DoeRunRow],
+) -> Result<Vec<Fit>, String> {
     let actual: Vec<Vec<f64>> = runs.iter().map(|r| r.actual.clone()).collect();
     let responses = plan
         .responses
         .iter()
         .map(|r| Response {
             name: r.name.clone(),
-            values: runs.iter().map(|run| run.responses.as_ref().and_then(|v| v[&r.name].as_f64()).unwrap_or(f64::NAN)).collect(),
+            values: runs
+                .iter()
+                .map(|run| {
+                    run.responses
+                        .as_ref()
+                        .and_then(|v| v[&r.name].as_f64())
+                        .unwrap_or(f64::NAN)
+                })
+                .collect(),
         })
         .collect();
     let data = Dataset::new(factors.to_vec(), actual, responses).map_err(|e| e.to_string())?;
-    plan.responses.iter().map(|r| doe::fit_quadratic(&data, &r.name).map_err(|e| e.to_string())).collect()
+    plan.responses
+        .iter()
+        .map(|r| doe::fit_quadratic(&data, &r.name).map_err(|e| e.to_string()))
+        .collect()
 }
 
 fn optimise(plan: &CampaignPlan, fits: &[Fit]) -> Result<doe::optimize::Optimum, String> {
@@ -159,9 +212,16 @@ fn optimise(plan: &CampaignPlan, fits: &[Fit]) -> Result<doe::optimize::Optimum,
         .responses
         .iter()
         .zip(fits)
-        .map(|(r, fit)| doe::optimize::Objective::target(fit, r.target).weight(r.weight).importance(r.importance))
+        .map(|(r, fit)| {
+            doe::optimize::Objective::target(fit, r.target)
+                .weight(r.weight)
+                .importance(r.importance)
+        })
         .collect();
-    let opts = doe::optimize::Options { seed: plan.seed, ..Default::default() };
+    let opts = doe::optimize::Options {
+        seed: plan.seed,
+        ..Default::default()
+    };
     doe::optimize::desirability(&objectives, &opts).map_err(|e| e.to_string())
 }
 
@@ -170,9 +230,15 @@ fn target_spread(plan: &CampaignPlan, fits: &[Fit]) -> Option<Value> {
         .responses
         .iter()
         .zip(fits)
-        .map(|(r, fit)| doe::optimize::TargetTolerance { fit, target: r.target, tolerance: r.tolerance.unwrap_or(0.01 * r.target.abs().max(1e-12)) })
+        .map(|(r, fit)| doe::optimize::TargetTolerance {
+            fit,
+            target: r.target,
+            tolerance: r.tolerance.unwrap_or(0.01 * r.target.abs().max(1e-12)),
+        })
         .collect();
-    doe::optimize::target_set(&targets, &None).ok().and_then(|t| serde_json::to_value(t).ok())
+    doe::optimize::target_set(&targets, &None)
+        .ok()
+        .and_then(|t| serde_json::to_value(t).ok())
 }
 
 /// What the stage's finished runs lead to (pure: depends only on the plan, state and runs).
@@ -197,7 +263,10 @@ fn next_step(
         new_runs: Vec::new(),
         parameter_set: None,
     };
-    if let Some(bad) = mine.iter().find(|r| matches!(r.job_status, JobStatus::Failed | JobStatus::Cancelled)) {
+    if let Some(bad) = mine
+        .iter()
+        .find(|r| matches!(r.job_status, JobStatus::Failed | JobStatus::Cancelled))
+    {
         return Some(fail(format!(
             "{} run {} ({}, job {}) {}: {}",
             stage.as_str(),
@@ -261,7 +330,11 @@ fn next_step(
                     plan.responses
                         .iter()
                         .map(|rp| {
-                            let y = r.responses.as_ref().and_then(|v| v[&rp.name].as_f64()).unwrap_or(f64::NAN);
+                            let y = r
+                                .responses
+                                .as_ref()
+                                .and_then(|v| v[&rp.name].as_f64())
+                                .unwrap_or(f64::NAN);
                             (y - rp.target).abs() / rp.target.abs().max(1e-12)
                         })
                         .sum()
@@ -271,11 +344,17 @@ fn next_step(
                 return Some(fail(format!("steepest path: {e}")));
             }
             let steepest = plan.steepest.as_ref()?;
-            let half = plan.box_behnken.half_range.clone().unwrap_or_else(|| steepest.step.iter().map(|d| d.abs()).collect());
+            let half = plan
+                .box_behnken
+                .half_range
+                .clone()
+                .unwrap_or_else(|| steepest.step.iter().map(|d| d.abs()).collect());
             // The closest path point whose whole design is runnable: at the end of a path the
             // design reaches past it (e.g. a negative surface energy below the paper's first
             // point), and such a point is passed over for the next closest, with the reason kept.
-            let mut order: Vec<usize> = (0..table.len()).filter(|&i| distance[i].is_finite()).collect();
+            let mut order: Vec<usize> = (0..table.len())
+                .filter(|&i| distance[i].is_finite())
+                .collect();
             order.sort_by(|&a, &b| distance[a].total_cmp(&distance[b]));
             let mut skipped = Vec::new();
             let mut chosen = None;
@@ -297,7 +376,10 @@ fn next_step(
                 }
             }
             let Some((best, centre, points)) = chosen else {
-                return Some(fail(format!("box_behnken: no path point has a runnable design around it: {}", json!(skipped))));
+                return Some(fail(format!(
+                    "box_behnken: no path point has a runnable design around it: {}",
+                    json!(skipped)
+                )));
             };
             state["steepest"] = json!({
                 "best_point": best + 1,
@@ -309,7 +391,14 @@ fn next_step(
             });
             state["box_behnken"] = json!({"centre": centre, "half_range": half, "from": format!("steepest point {}", best + 1)});
             let new_runs = make_runs(plan, &c.id, DoeStage::BoxBehnken, &points);
-            Some(advance(CampaignStage::BoxBehnken, CampaignStatus::Running, state, Vec::new(), new_runs, None))
+            Some(advance(
+                CampaignStage::BoxBehnken,
+                CampaignStatus::Running,
+                state,
+                Vec::new(),
+                new_runs,
+                None,
+            ))
         }
         DoeStage::BoxBehnken => {
             let factors = match design_factors(plan, &state) {
@@ -337,32 +426,56 @@ fn next_step(
             state["optimum"] = serde_json::to_value(&optimum).unwrap_or(Value::Null);
             state["target_set"] = target_spread(plan, &fits).unwrap_or(Value::Null);
             let n = plan.verification.replicates;
-            let points: Vec<_> = (0..n).map(|i| (format!("replicate {}", i + 1), optimum.coded.clone(), optimum.actual.clone())).collect();
+            let points: Vec<_> = (0..n)
+                .map(|i| {
+                    (
+                        format!("replicate {}", i + 1),
+                        optimum.coded.clone(),
+                        optimum.actual.clone(),
+                    )
+                })
+                .collect();
             let new_runs = make_runs(plan, &c.id, DoeStage::Verification, &points);
             info!(campaign = %c.id, optimum = %fmt_point(&optimum.actual), "fitted; verifying the optimum");
-            Some(advance(CampaignStage::Verification, CampaignStatus::Running, state, fit_rows, new_runs, None))
+            Some(advance(
+                CampaignStage::Verification,
+                CampaignStatus::Running,
+                state,
+                fit_rows,
+                new_runs,
+                None,
+            ))
         }
         DoeStage::Verification => {
             let factors = match design_factors(plan, &state) {
                 Ok(f) => f,
                 Err(e) => return Some(fail(format!("verification: {e}"))),
             };
-            let bbd: Vec<&DoeRunRow> = runs.iter().filter(|r| r.stage == DoeStage::BoxBehnken).collect();
+            let bbd: Vec<&DoeRunRow> = runs
+                .iter()
+                .filter(|r| r.stage == DoeStage::BoxBehnken)
+                .collect();
             let fits = match fit_all(plan, &factors, &bbd) {
                 Ok(f) => f,
                 Err(e) => return Some(fail(format!("refit for verification: {e}"))),
             };
-            let coded: Vec<f64> = serde_json::from_value(state["optimum"]["coded"].clone()).unwrap_or_default();
-            let actual: Vec<f64> = serde_json::from_value(state["optimum"]["actual"].clone()).unwrap_or_default();
+            let coded: Vec<f64> =
+                serde_json::from_value(state["optimum"]["coded"].clone()).unwrap_or_default();
+            let actual: Vec<f64> =
+                serde_json::from_value(state["optimum"]["actual"].clone()).unwrap_or_default();
             let mut checks = Vec::new();
             for (rp, fit) in plan.responses.iter().zip(&fits) {
-                let ys: Vec<f64> = table.iter().filter_map(|r| r.responses.as_ref().and_then(|v| v[&rp.name].as_f64())).collect();
+                let ys: Vec<f64> = table
+                    .iter()
+                    .filter_map(|r| r.responses.as_ref().and_then(|v| v[&rp.name].as_f64()))
+                    .collect();
                 match doe::confirm(fit, &coded, &ys, plan.verification.confidence) {
                     Ok(conf) => {
                         let mut v = serde_json::to_value(&conf).unwrap_or(Value::Null);
                         v["runs"] = json!(ys);
                         v["target"] = json!(rp.target);
-                        v["error_vs_target_percent"] = json!(100.0 * (conf.mean - rp.target) / rp.target);
+                        v["error_vs_target_percent"] =
+                            json!(100.0 * (conf.mean - rp.target) / rp.target);
                         checks.push(v);
                     }
                     Err(e) => return Some(fail(format!("confirmation of {}: {e}", rp.name))),
@@ -381,36 +494,62 @@ fn next_step(
                 source: "campaign".into(),
                 campaign_id: Some(c.id.clone()),
                 params,
-                note: Some(format!("optimum of campaign {}; verification error vs {} target {}", c.id, first.name, first.target)),
+                note: Some(format!(
+                    "optimum of campaign {}; verification error vs {} target {}",
+                    c.id, first.name, first.target
+                )),
             };
-            Some(advance(CampaignStage::Done, CampaignStatus::Succeeded, state, Vec::new(), Vec::new(), Some(set)))
+            Some(advance(
+                CampaignStage::Done,
+                CampaignStatus::Succeeded,
+                state,
+                Vec::new(),
+                Vec::new(),
+                Some(set),
+            ))
         }
     }
 }
 
 /// Look at one running campaign and apply its next transition if its stage is complete.
 pub async fn advance(queue: &Queue, id: &str, limits: &Limits) -> Result<bool, CampaignError> {
-    let Some(c) = queue.store.campaign(id).await? else { return Ok(false) };
+    let Some(c) = queue.store.campaign(id).await? else {
+        return Ok(false);
+    };
     if c.status != CampaignStatus::Running {
         return Ok(false);
     }
-    let plan: CampaignPlan = serde_json::from_value(c.plan.clone()).map_err(|e| CampaignError::Plan(c.id.clone(), e.to_string()))?;
+    let plan: CampaignPlan = serde_json::from_value(c.plan.clone())
+        .map_err(|e| CampaignError::Plan(c.id.clone(), e.to_string()))?;
     let runs = queue.store.doe_runs(id).await?;
     let kind = queue.registry.get(plan.kind()).cloned();
     let check = |spec: &Value| -> Result<(), String> {
-        let Some(kind) = &kind else { return Err(format!("kind {:?} is not registered", plan.kind())) };
+        let Some(kind) = &kind else {
+            return Err(format!("kind {:?} is not registered", plan.kind()));
+        };
         (kind.validate)(spec).map_err(|e| e.to_string())?;
-        crate::jobs::submission::check_implied_particles(&kind.name, spec, limits, "template").map_err(|e| format!("{}: {}", e.field, e.message))
+        crate::jobs::submission::check_implied_particles(&kind.name, spec, limits, "template")
+            .map_err(|e| format!("{}: {}", e.field, e.message))
     };
-    let Some(mut step) = next_step(&c, &plan, &runs, &check) else { return Ok(false) };
+    let Some(mut step) = next_step(&c, &plan, &runs, &check) else {
+        return Ok(false);
+    };
     if let Some(set) = step.parameter_set.as_mut() {
-        set.parent_id = queue.store.latest_parameter_set(&set.name).await?.map(|p| p.id);
+        set.parent_id = queue
+            .store
+            .latest_parameter_set(&set.name)
+            .await?
+            .map(|p| p.id);
     }
     let applied = queue.store.advance_campaign(id, &step).await?;
     if applied {
         match step.status {
-            CampaignStatus::Failed => warn!(campaign = %id, error = step.error.as_deref().unwrap_or(""), "campaign failed"),
-            _ => info!(campaign = %id, stage = step.to_stage.as_str(), new_runs = step.new_runs.len(), "campaign advanced"),
+            CampaignStatus::Failed => {
+                warn!(campaign = %id, error = step.error.as_deref().unwrap_or(""), "campaign failed")
+            }
+            _ => {
+                info!(campaign = %id, stage = step.to_stage.as_str(), new_runs = step.new_runs.len(), "campaign advanced")
+            }
         }
         if !step.new_runs.is_empty() {
             queue.wake_workers();
@@ -420,7 +559,12 @@ pub async fn advance(queue: &Queue, id: &str, limits: &Limits) -> Result<bool, C
 }
 
 /// The driver task: on every campaign job completion (and every `poll_ms`) advance running campaigns.
-pub fn spawn_driver(queue: Arc<Queue>, limits: Limits, poll_ms: u64, mut shutdown: watch::Receiver<bool>) -> JoinHandle<()> {
+pub fn spawn_driver(
+    queue: Arc<Queue>,
+    limits: Limits,
+    poll_ms: u64,
+    mut shutdown: watch::Receiver<bool>,
+) -> JoinHandle<()> {
     tokio::spawn(async move {
         let poll = Duration::from_millis(poll_ms.max(10));
         while !*shutdown.borrow() {
@@ -456,7 +600,10 @@ pub fn spawn_driver(queue: Arc<Queue>, limits: Limits, poll_ms: u64, mut shutdow
 pub fn campaign_fits(c: &CampaignRow, runs: &[DoeRunRow]) -> Option<Vec<Fit>> {
     let plan: CampaignPlan = serde_json::from_value(c.plan.clone()).ok()?;
     let factors = design_factors(&plan, &c.state).ok()?;
-    let bbd: Vec<&DoeRunRow> = runs.iter().filter(|r| r.stage == DoeStage::BoxBehnken).collect();
+    let bbd: Vec<&DoeRunRow> = runs
+        .iter()
+        .filter(|r| r.stage == DoeStage::BoxBehnken)
+        .collect();
     if bbd.is_empty() || bbd.iter().any(|r| r.responses.is_none()) {
         return None;
     }

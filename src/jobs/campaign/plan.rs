@@ -11,7 +11,9 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use crate::jobs::registry::Registry;
-use crate::jobs::submission::{FieldError, Limits, check_implied_particles, check_limits, lab_field_error};
+use crate::jobs::submission::{
+    FieldError, Limits, check_implied_particles, check_limits, lab_field_error,
+};
 
 /// Offsets added to the campaign seed per stage, so every run of a campaign has a distinct seed.
 pub const SEED_STRIDE: u64 = 1_000;
@@ -84,7 +86,11 @@ fn five() -> usize {
 
 impl Default for BoxBehnkenPlan {
     fn default() -> Self {
-        BoxBehnkenPlan { centre_points: 5, centre: None, half_range: None }
+        BoxBehnkenPlan {
+            centre_points: 5,
+            centre: None,
+            half_range: None,
+        }
     }
 }
 
@@ -104,7 +110,10 @@ fn confidence() -> f64 {
 
 impl Default for VerificationPlan {
     fn default() -> Self {
-        VerificationPlan { replicates: 3, confidence: 0.95 }
+        VerificationPlan {
+            replicates: 3,
+            confidence: 0.95,
+        }
     }
 }
 
@@ -137,7 +146,10 @@ fn default_seed() -> u64 {
 impl CampaignPlan {
     /// The experiment kind of the template (`experiment`, default `scene`).
     pub fn kind(&self) -> &str {
-        self.template.get("experiment").and_then(Value::as_str).unwrap_or("scene")
+        self.template
+            .get("experiment")
+            .and_then(Value::as_str)
+            .unwrap_or("scene")
     }
 
     pub fn factor_names(&self) -> Vec<&str> {
@@ -173,75 +185,145 @@ impl CampaignPlan {
 }
 
 /// Parse and check a plan. Field names in errors are dotted paths from the plan's root.
-pub fn check_plan(body: &Value, registry: &Registry, limits: &Limits) -> Result<CampaignPlan, Vec<FieldError>> {
-    let plan: CampaignPlan = serde_json::from_value(body.clone()).map_err(|e| vec![serde_field_error(&e)])?;
+pub fn check_plan(
+    body: &Value,
+    registry: &Registry,
+    limits: &Limits,
+) -> Result<CampaignPlan, Vec<FieldError>> {
+    let plan: CampaignPlan =
+        serde_json::from_value(body.clone()).map_err(|e| vec![serde_field_error(&e)])?;
     let mut errors = Vec::new();
-    let err = |errors: &mut Vec<FieldError>, f: String, m: String| errors.push(FieldError::new(f, m));
+    let err =
+        |errors: &mut Vec<FieldError>, f: String, m: String| errors.push(FieldError::new(f, m));
     if plan.name.trim().is_empty() || plan.name.len() > 200 {
-        err(&mut errors, "name".into(), "must be a non-empty string of at most 200 characters".into());
+        err(
+            &mut errors,
+            "name".into(),
+            "must be a non-empty string of at most 200 characters".into(),
+        );
     }
     let Some(template) = plan.template.as_object() else {
-        return Err(vec![FieldError::new("template", "must be an experiment object (as `demcal run` reads)")]);
+        return Err(vec![FieldError::new(
+            "template",
+            "must be an experiment object (as `demcal run` reads)",
+        )]);
     };
     let kind = plan.kind().to_string();
     match registry.get(&kind) {
         Some(k) if k.experiment_field => {}
-        _ => err(&mut errors, "template.experiment".into(), format!("{kind:?} is not an experiment this server runs")),
+        _ => err(
+            &mut errors,
+            "template.experiment".into(),
+            format!("{kind:?} is not an experiment this server runs"),
+        ),
     }
     check_limits(template, limits, "template", &mut errors);
     let k = plan.factors.len();
     if !(3..=7).contains(&k) {
-        err(&mut errors, "factors".into(), format!("has {k} factors; a Box–Behnken design needs 3 to 7"));
+        err(
+            &mut errors,
+            "factors".into(),
+            format!("has {k} factors; a Box–Behnken design needs 3 to 7"),
+        );
     }
     for (i, f) in plan.factors.iter().enumerate() {
         if f.name.trim().is_empty() {
-            err(&mut errors, format!("factors[{i}].name"), "must not be empty".into());
+            err(
+                &mut errors,
+                format!("factors[{i}].name"),
+                "must not be empty".into(),
+            );
         }
         if plan.factors[..i].iter().any(|g| g.name == f.name) {
-            err(&mut errors, format!("factors[{i}].name"), format!("{:?} is used twice", f.name));
+            err(
+                &mut errors,
+                format!("factors[{i}].name"),
+                format!("{:?} is used twice", f.name),
+            );
         }
         match plan.template.pointer(&f.path) {
             Some(v) if v.is_number() => {}
-            Some(_) => err(&mut errors, format!("factors[{i}].path"), format!("{} in the template is not a number", f.path)),
+            Some(_) => err(
+                &mut errors,
+                format!("factors[{i}].path"),
+                format!("{} in the template is not a number", f.path),
+            ),
             None => err(
                 &mut errors,
                 format!("factors[{i}].path"),
-                format!("{:?} does not exist in the template (a JSON pointer such as /interactions/0/restitution; put a placeholder number there)", f.path),
+                format!(
+                    "{:?} does not exist in the template (a JSON pointer such as /interactions/0/restitution; put a placeholder number there)",
+                    f.path
+                ),
             ),
         }
     }
     if plan.responses.is_empty() {
-        err(&mut errors, "responses".into(), "at least one response with a target is needed".into());
+        err(
+            &mut errors,
+            "responses".into(),
+            "at least one response with a target is needed".into(),
+        );
     }
     for (i, r) in plan.responses.iter().enumerate() {
         if r.name.trim().is_empty() {
-            err(&mut errors, format!("responses[{i}].name"), "must not be empty".into());
+            err(
+                &mut errors,
+                format!("responses[{i}].name"),
+                "must not be empty".into(),
+            );
         }
         if !r.target.is_finite() {
-            err(&mut errors, format!("responses[{i}].target"), "must be a finite number".into());
+            err(
+                &mut errors,
+                format!("responses[{i}].target"),
+                "must be a finite number".into(),
+            );
         }
         if !(r.weight > 0.0 && r.weight <= 10.0) {
-            err(&mut errors, format!("responses[{i}].weight"), "must be in (0, 10]".into());
+            err(
+                &mut errors,
+                format!("responses[{i}].weight"),
+                "must be in (0, 10]".into(),
+            );
         }
         if !(1..=5).contains(&r.importance) {
-            err(&mut errors, format!("responses[{i}].importance"), "must be an integer in [1, 5]".into());
+            err(
+                &mut errors,
+                format!("responses[{i}].importance"),
+                "must be an integer in [1, 5]".into(),
+            );
         }
         if r.tolerance.is_some_and(|t| !(t > 0.0 && t.is_finite())) {
-            err(&mut errors, format!("responses[{i}].tolerance"), "must be a positive number".into());
+            err(
+                &mut errors,
+                format!("responses[{i}].tolerance"),
+                "must be a positive number".into(),
+            );
         }
     }
     let len_check = |errors: &mut Vec<FieldError>, field: &str, v: &[f64]| {
         if v.len() != k {
-            errors.push(FieldError::new(field, format!("has {} values; needs one per factor ({k})", v.len())));
+            errors.push(FieldError::new(
+                field,
+                format!("has {} values; needs one per factor ({k})", v.len()),
+            ));
         } else if let Some(j) = v.iter().position(|x| !x.is_finite()) {
-            errors.push(FieldError::new(format!("{field}[{j}]"), "must be a finite number"));
+            errors.push(FieldError::new(
+                format!("{field}[{j}]"),
+                "must be a finite number",
+            ));
         }
     };
     if let Some(s) = &plan.steepest {
         len_check(&mut errors, "steepest.start", &s.start);
         len_check(&mut errors, "steepest.step", &s.step);
         if !(2..=30).contains(&s.points) {
-            err(&mut errors, "steepest.points".into(), "must be in [2, 30]".into());
+            err(
+                &mut errors,
+                "steepest.points".into(),
+                "must be in [2, 30]".into(),
+            );
         }
         if plan.box_behnken.half_range.is_none() {
             if let Some(j) = s.step.iter().position(|d| *d == 0.0) {
@@ -254,10 +336,18 @@ pub fn check_plan(body: &Value, registry: &Registry, limits: &Limits) -> Result<
         }
     } else {
         if plan.box_behnken.centre.is_none() {
-            err(&mut errors, "box_behnken.centre".into(), "required when there is no steepest path".into());
+            err(
+                &mut errors,
+                "box_behnken.centre".into(),
+                "required when there is no steepest path".into(),
+            );
         }
         if plan.box_behnken.half_range.is_none() {
-            err(&mut errors, "box_behnken.half_range".into(), "required when there is no steepest path".into());
+            err(
+                &mut errors,
+                "box_behnken.half_range".into(),
+                "required when there is no steepest path".into(),
+            );
         }
     }
     if let Some(c) = &plan.box_behnken.centre {
@@ -266,20 +356,40 @@ pub fn check_plan(body: &Value, registry: &Registry, limits: &Limits) -> Result<
     if let Some(h) = &plan.box_behnken.half_range {
         len_check(&mut errors, "box_behnken.half_range", h);
         if let Some(j) = h.iter().position(|x| *x <= 0.0) {
-            err(&mut errors, format!("box_behnken.half_range[{j}]"), "must be positive".into());
+            err(
+                &mut errors,
+                format!("box_behnken.half_range[{j}]"),
+                "must be positive".into(),
+            );
         }
     }
     if !(1..=20).contains(&plan.box_behnken.centre_points) {
-        err(&mut errors, "box_behnken.centre_points".into(), "must be in [1, 20]".into());
+        err(
+            &mut errors,
+            "box_behnken.centre_points".into(),
+            "must be in [1, 20]".into(),
+        );
     }
     if !(1..=50).contains(&plan.verification.replicates) {
-        err(&mut errors, "verification.replicates".into(), "must be in [1, 50]".into());
+        err(
+            &mut errors,
+            "verification.replicates".into(),
+            "must be in [1, 50]".into(),
+        );
     }
     if !(plan.verification.confidence > 0.5 && plan.verification.confidence < 1.0) {
-        err(&mut errors, "verification.confidence".into(), "must be in (0.5, 1)".into());
+        err(
+            &mut errors,
+            "verification.confidence".into(),
+            "must be in (0.5, 1)".into(),
+        );
     }
     if plan.seed > u64::MAX / 2 {
-        err(&mut errors, "seed".into(), format!("must be at most {}", u64::MAX / 2));
+        err(
+            &mut errors,
+            "seed".into(),
+            format!("must be at most {}", u64::MAX / 2),
+        );
     }
     if !errors.is_empty() {
         return Err(errors);
@@ -287,20 +397,34 @@ pub fn check_plan(body: &Value, registry: &Registry, limits: &Limits) -> Result<
     if plan.run_count() > limits.max_campaign_runs {
         return Err(vec![FieldError::new(
             "verification.replicates",
-            format!("the plan makes {} runs; this server allows at most {} per campaign", plan.run_count(), limits.max_campaign_runs),
+            format!(
+                "the plan makes {} runs; this server allows at most {} per campaign",
+                plan.run_count(),
+                limits.max_campaign_runs
+            ),
         )]);
     }
     let validate = &registry.get(&kind).expect("checked above").validate;
     let mut points: Vec<(String, Vec<f64>)> = Vec::new();
     match plan.path() {
-        Some(path) => points.extend(path.into_iter().enumerate().map(|(i, p)| (format!("steepest point {}", i + 1), p))),
+        Some(path) => points.extend(
+            path.into_iter()
+                .enumerate()
+                .map(|(i, p)| (format!("steepest point {}", i + 1), p)),
+        ),
         None => {
-            let (c, h) = (plan.box_behnken.centre.clone().unwrap_or_default(), plan.box_behnken.half_range.clone().unwrap_or_default());
+            let (c, h) = (
+                plan.box_behnken.centre.clone().unwrap_or_default(),
+                plan.box_behnken.half_range.clone().unwrap_or_default(),
+            );
             for j in 0..k {
                 for sign in [-1.0, 1.0] {
                     let mut p = c.clone();
                     p[j] += sign * h[j];
-                    points.push((format!("box_behnken level {sign:+} of {}", plan.factors[j].name), p));
+                    points.push((
+                        format!("box_behnken level {sign:+} of {}", plan.factors[j].name),
+                        p,
+                    ));
                 }
             }
             points.push(("box_behnken centre".into(), c));
@@ -310,7 +434,10 @@ pub fn check_plan(body: &Value, registry: &Registry, limits: &Limits) -> Result<
         let spec = plan.spec_at(&p, plan.seed);
         if let Err(e) = validate(&spec) {
             let fe = lab_field_error("template", e);
-            return Err(vec![FieldError::new(fe.field, format!("at {label} ({}): {}", fmt_point(&p), fe.message))]);
+            return Err(vec![FieldError::new(
+                fe.field,
+                format!("at {label} ({}): {}", fmt_point(&p), fe.message),
+            )]);
         }
         if let Err(fe) = check_implied_particles(&kind, &spec, limits, "template") {
             return Err(vec![fe]);
@@ -320,7 +447,10 @@ pub fn check_plan(body: &Value, registry: &Registry, limits: &Limits) -> Result<
 }
 
 pub fn fmt_point(p: &[f64]) -> String {
-    p.iter().map(|x| format!("{x:.6}")).collect::<Vec<_>>().join(", ")
+    p.iter()
+        .map(|x| format!("{x:.6}"))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// A serde error as a field error (serde names the field in its message; the path is the root).

@@ -228,9 +228,8 @@ fn profile_plot_shows_every_fitted_sector() {
     .expect("angle");
     let svg = profile_chart(&fit).to_svg();
     assert!(svg.starts_with("<?xml") && svg.contains("</svg>"));
-    assert_eq!(
+    assert!(
         svg.matches("sector ").count() >= 8,
-        true,
         "one legend entry per fitted sector"
     );
     if let Ok(dir) = std::env::var("DEMCAL_PLOT_DIR") {

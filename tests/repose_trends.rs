@@ -76,6 +76,9 @@ fn angle_rises_with_surface_energy() {
     assert_rising("surface energy", &levels, &results);
 }
 
+/// Mean angle (°), its replicate sd (°) and the replicate angles at one level.
+type LevelResult = (f64, f64, Vec<f64>);
+
 /// The rolling-friction levels and their replicate angles, computed once and shared by the
 /// rolling-friction trend and the cohesionless literature check (each level is 3 seeds).
 ///
@@ -87,8 +90,8 @@ fn angle_rises_with_surface_energy() {
 /// rolling is locked (measured on the tiny pile: 19.8°, 23.0°, 23.1°, 25.2°, 25.4° at μ_r = 0, 0.05,
 /// 0.1, 0.2, 0.4), so 0.15 → 0.4 is a small step by physics, not by noise. The levels 0, 0.1, 0.3
 /// span the rising part of the curve.
-fn rolling_levels() -> &'static [(f64, (f64, f64, Vec<f64>))] {
-    static CELL: OnceLock<Vec<(f64, (f64, f64, Vec<f64>))>> = OnceLock::new();
+fn rolling_levels() -> &'static [(f64, LevelResult)] {
+    static CELL: OnceLock<Vec<(f64, LevelResult)>> = OnceLock::new();
     CELL.get_or_init(|| {
         ROLLING_LEVELS
             .iter()

@@ -56,7 +56,9 @@ async fn tokens_and_roles_gate_the_api() {
 
     use reqwest::Method as M;
     let wrong = format!("dmc_{}", "0".repeat(64));
-    let cases: Vec<(M, &str, Option<&str>, Option<Value>, u16)> = vec![
+    // (method, path, bearer token, body, expected status)
+    type Case<'a> = (M, &'a str, Option<&'a str>, Option<Value>, u16);
+    let cases: Vec<Case> = vec![
         (M::GET, "/api/v1/jobs", None, None, 401),
         (M::GET, "/api/v1/jobs", Some(&wrong), None, 401),
         (M::GET, "/api/v1/jobs", Some("not-a-token"), None, 401),

@@ -36,6 +36,9 @@ use crate::store::{
     CancelOutcome, JobRow, JobStatus, Lease, NewJob, RecoveryReport, Store, StoreError,
 };
 
+/// A simulation's outcome (a panic becomes the outer `Err`) and its wall time in s.
+type RunOutcome = (Result<Result<Value, LabError>, String>, f64);
+
 /// Worker-pool settings (`[queue]` in `configs/default.toml`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -358,7 +361,7 @@ impl Queue {
         spec: Value,
         cancel: Arc<AtomicBool>,
         progress: Arc<AtomicU64>,
-    ) -> oneshot::Receiver<(Result<Result<Value, LabError>, String>, f64)> {
+    ) -> oneshot::Receiver<RunOutcome> {
         let (tx, rx) = oneshot::channel();
         let run = Arc::clone(&kind.run);
         let threads = self.config.threads_per_job;

@@ -63,6 +63,9 @@ use crate::dem::{
 use crate::plot::Plot;
 use crate::provenance;
 
+/// One film sphere: the index of its piece and its position (m).
+type PiecePlacement = (usize, [f64; 3]);
+
 /// Film material and the model resolution of the pieces.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -789,11 +792,11 @@ fn place_pieces(
     height_m: f64,
     rng: &mut ChaCha8Rng,
     field: &str,
-) -> Result<(Vec<PieceClass>, Vec<(usize, [f64; 3])>), LabError> {
+) -> Result<(Vec<PieceClass>, Vec<PiecePlacement>), LabError> {
     let rf = cfg.film_radius_m();
     let min_dist = cfg.film.bond.contact_radius_factor.max(1.0) * 2.0 * rf * 1.05;
     let mut classes = Vec::new();
-    let mut spheres: Vec<(usize, [f64; 3])> = Vec::new();
+    let mut spheres: Vec<PiecePlacement> = Vec::new();
     for class in [PieceClass::Large, PieceClass::Medium, PieceClass::Small] {
         let template = piece(class, rf, cfg.film.thickness_mm * 1e-3)?;
         for _ in 0..counts.of(class) {

@@ -250,19 +250,18 @@ impl Store {
         runs: &[NewDoeRun],
     ) -> Result<(CampaignRow, bool), StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        if let Some(key) = &c.idempotency_key {
-            if let Some(row) = sqlx::query("SELECT * FROM campaigns WHERE idempotency_key = ?")
+        if let Some(key) = &c.idempotency_key
+            && let Some(row) = sqlx::query("SELECT * FROM campaigns WHERE idempotency_key = ?")
                 .bind(key)
                 .fetch_optional(&mut *tx)
                 .await?
-            {
-                let row = campaign_from_row(&row)?;
-                tx.rollback().await?;
-                if row.request_hash != c.request_hash {
-                    return Err(StoreError::IdempotencyConflict);
-                }
-                return Ok((row, false));
+        {
+            let row = campaign_from_row(&row)?;
+            tx.rollback().await?;
+            if row.request_hash != c.request_hash {
+                return Err(StoreError::IdempotencyConflict);
             }
+            return Ok((row, false));
         }
         let now = now_ms();
         sqlx::query(

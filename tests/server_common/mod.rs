@@ -49,10 +49,10 @@ pub fn sleep_kind() -> JobKind {
                     ));
                 }
             }
-            if let Some(v) = spec.get("value") {
-                if !v.is_number() {
-                    return Err(LabError::invalid("value", "must be a number"));
-                }
+            if let Some(v) = spec.get("value")
+                && !v.is_number()
+            {
+                return Err(LabError::invalid("value", "must be a number"));
             }
             Ok(())
         },

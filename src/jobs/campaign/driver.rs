@@ -78,12 +78,15 @@ fn make_runs(
         .collect()
 }
 
+/// One design point: its label, coded settings and actual settings.
+type DesignFactorRow = (String, Vec<f64>, Vec<f64>);
+
 /// Box–Behnken runs around `centre` with `half` ranges, labelled `edge` / `centre`.
 fn box_behnken_points(
     plan: &CampaignPlan,
     centre: &[f64],
     half: &[f64],
-) -> Result<(Vec<Factor>, Vec<(String, Vec<f64>, Vec<f64>)>), String> {
+) -> Result<(Vec<Factor>, Vec<DesignFactorRow>), String> {
     let factors = plan
         .factors
         .iter()

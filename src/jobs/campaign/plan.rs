@@ -325,14 +325,14 @@ pub fn check_plan(
                 "must be in [2, 30]".into(),
             );
         }
-        if plan.box_behnken.half_range.is_none() {
-            if let Some(j) = s.step.iter().position(|d| *d == 0.0) {
-                err(
+        if plan.box_behnken.half_range.is_none()
+            && let Some(j) = s.step.iter().position(|d| *d == 0.0)
+        {
+            err(
                     &mut errors,
                     format!("steepest.step[{j}]"),
                     "is 0, so the Box–Behnken half range of this factor is undefined: give box_behnken.half_range".into(),
                 );
-            }
         }
     } else {
         if plan.box_behnken.centre.is_none() {

@@ -9,8 +9,14 @@
 //! | [`contact`] | one contact evaluation composed of parts (normal, damping, tangential, rolling) |
 //! | [`jkr`] | JKR V1 force law, root solve, cut-off (§3.1) |
 //! | [`bond`] | bonded-particle hook (§4) |
-//! | [`wall`] | analytic walls |
-//! | [`world`] | particle state, neighbour list, step loop, accessors |
+//! | [`wall`] | analytic walls (§1.5) |
+//! | [`world`] | the [`World`]: composes the parts below, step order, public accessors |
+//! | `state` | particles as structure of arrays (slot order = cell order, ids stable) |
+//! | `grid`, `neighbour` | cell grid; Verlet pair list with skin, reorder on rebuild, contact histories |
+//! | `forces` | pair and wall kernels, thread-parallel schedule, wall reactions (§1–§4) |
+//! | `integrator` | velocity Verlet, Rayleigh and bond time step (§5) |
+//! | `guards` | settings refused before a run, divergence test after each step |
+//! | [`benchmark`] | the reference performance scenario (`demcal bench`) |
 //!
 //! ```
 //! use demcal::dem::{Interaction, InteractionTable, Material, ParticleInit, Vec3, Wall, WallShape, World, WorldConfig, Control};
@@ -37,9 +43,14 @@ pub mod benchmark;
 pub mod bond;
 pub mod contact;
 pub mod error;
+mod forces;
 mod grid;
+mod guards;
+mod integrator;
 pub mod jkr;
 pub mod material;
+mod neighbour;
+mod state;
 pub mod wall;
 pub mod world;
 

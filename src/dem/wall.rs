@@ -56,6 +56,21 @@ pub struct Wall {
     pub velocity_m_s: Vec3,
 }
 
+/// A wall inside the engine: the user's [`Wall`], its checked geometry, and the reaction the
+/// particles exerted on it at the last force evaluation (jaw force, base load; §1.5).
+#[derive(Debug, Clone)]
+pub(crate) struct WallSlot {
+    pub wall: Wall,
+    pub geom: WallGeom,
+    /// `false` once removed (e.g. a funnel outlet opened); the id stays valid.
+    pub active: bool,
+    pub force: Vec3,
+    /// About [`WallGeom::reference`].
+    pub torque: Vec3,
+    /// Distance travelled since the last neighbour-list rebuild (Verlet-skin test).
+    pub moved_m: f64,
+}
+
 /// Checked, normalised geometry (unit vectors), moved by the wall's velocity.
 #[derive(Debug, Clone)]
 pub(crate) enum WallGeom {

@@ -1,0 +1,473 @@
+//! Force evaluation over the pair list: the pair kernel (geometry → [`contact::evaluate`] →
+//! bond, physics.md §1–§4), the wall kernel (§1.5), their thread-parallel schedule, and the wall
+//! reactions.
+//!
+//! Determinism (issue 2 item 6): the sum of the contributions to one particle is formed in a
+//! fixed order — its pairs in pair order, then its walls in wall-pair order — whatever the thread
+//! count, so the results are bit-identical for every thread count, not just for a given one.
+//! [`Schedule::plan`] splits the particles into slot ranges, one per thread (z-slabs after the cell
+//! sort); a thread evaluates the pairs whose lower slot it owns and sums the ends it owns
+//! directly. Particles touched by a pair of another thread ("boundary" particles) have all their
+//! contributions buffered and summed afterwards, in the same order.
+
+use rayon::prelude::*;
+
+use super::Vec3;
+use super::bond::{self, PairKinematics};
+use super::contact::{self, ContactHistory, Geometry, PairLaw};
+use super::neighbour::{BONDED, DIRECT_I, DIRECT_J, LIVE, PairIdx, PairList, WallPair};
+use super::state::Particles;
+use super::wall::WallSlot;
+
+/// One pair's contribution: force on i (j gets −force) and the torques on i and j.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct PairOut {
+    force: Vec3,
+    torque_i: Vec3,
+    torque_j: Vec3,
+}
+
+/// One wall pair's contribution: force and torque on the particle, the pure couple (for the
+/// wall's torque) and the contact point.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct WallOut {
+    force: Vec3,
+    torque: Vec3,
+    couple: Vec3,
+    point: Vec3,
+}
+
+/// The thread partition, fixed at each rebuild and physics-neutral: it depends only on the
+/// pair list and the thread count.
+#[derive(Debug)]
+pub(crate) struct Schedule {
+    /// Thread t owns slots `bounds[t]..bounds[t+1]` and evaluates pairs `pbounds[t]..pbounds[t+1]`.
+    bounds: Vec<usize>,
+    pbounds: Vec<usize>,
+    /// Slots whose contributions are summed by the boundary reduction (`bnd`), with their
+    /// incident pairs (pair index << 1 | side, in pair order) in `binc[binc_start[b]..]`.
+    boundary: Vec<bool>,
+    bnd: Vec<u32>,
+    binc_start: Vec<u32>,
+    binc: Vec<u32>,
+    /// Buffered contributions (only the entries of pairs with a boundary end are read).
+    out: Vec<PairOut>,
+    wout: Vec<WallOut>,
+}
+
+impl Default for Schedule {
+    fn default() -> Self {
+        Schedule {
+            bounds: vec![0, 0],
+            pbounds: vec![0, 0],
+            boundary: vec![],
+            bnd: vec![],
+            binc_start: vec![0],
+            binc: vec![],
+            out: vec![],
+            wout: vec![],
+        }
+    }
+}
+
+/// One thread's share of a force evaluation: a slot range of the particles (`lo..lo+len`) and
+/// the pair and wall-pair ranges it evaluates.
+struct Task<'a> {
+    lo: usize,
+    force: &'a mut [Vec3],
+    torque: &'a mut [Vec3],
+    pairs: &'a [PairIdx],
+    hist: &'a mut [ContactHistory],
+    flags: &'a mut [u8],
+    out: &'a mut [PairOut],
+    wpairs: &'a [WallPair],
+    whist: &'a mut [ContactHistory],
+    wout: &'a mut [WallOut],
+}
+
+impl Schedule {
+    /// Split the work among `threads` threads after a rebuild of `list` over `n` particles.
+    /// Thread t owns the slots `bounds[t]..bounds[t+1]` (chosen to balance pairs + wall pairs +
+    /// particles) and evaluates the pairs whose lower slot it owns (the carried bonded pairs after
+    /// `ngen` go to the last thread). A particle touched by a pair evaluated by another thread is a
+    /// boundary particle: all its contributions are buffered and summed afterwards in pair order,
+    /// then its walls, which is exactly the order in which a serial pass sums every other
+    /// particle. So the result is the same for every thread count.
+    pub fn plan(&mut self, list: &mut PairList, n: usize, threads: usize) {
+        let ngen = list.ngen;
+        let nt = threads.max(1).min(n.max(1));
+        let mut work = vec![1u64; n];
+        for pr in &list.pairs[..ngen] {
+            work[pr.i.min(pr.j) as usize] += 2;
+        }
+        for (s, w) in work.iter_mut().enumerate() {
+            *w += 2 * (list.wstart[s + 1] - list.wstart[s]) as u64;
+        }
+        let total: u64 = work.iter().sum();
+        self.bounds.clear();
+        self.bounds.push(0);
+        let mut acc = 0u64;
+        let mut t = 1;
+        for (s, &w) in work.iter().enumerate() {
+            while t < nt && acc * nt as u64 >= t as u64 * total {
+                self.bounds.push(s);
+                t += 1;
+            }
+            acc += w;
+        }
+        while self.bounds.len() < nt {
+            self.bounds.push(n);
+        }
+        self.bounds.push(n);
+        let bounds = &self.bounds;
+        let owner = |s: u32| -> usize { bounds.partition_point(|&b| b <= s as usize) - 1 };
+        self.pbounds.clear();
+        for t in 0..nt {
+            let b = self.bounds[t];
+            self.pbounds
+                .push(list.pairs[..ngen].partition_point(|pr| (pr.i.min(pr.j) as usize) < b));
+        }
+        self.pbounds.push(list.pairs.len());
+        // Which thread evaluates pair k; mark the ends it does not own.
+        self.boundary.clear();
+        self.boundary.resize(n, false);
+        for t in 0..nt {
+            for pr in &list.pairs[self.pbounds[t]..self.pbounds[t + 1]] {
+                for s in [pr.i, pr.j] {
+                    if owner(s) != t {
+                        self.boundary[s as usize] = true;
+                    }
+                }
+            }
+        }
+        for (k, pr) in list.pairs.iter().enumerate() {
+            let mut f = list.flags[k] & !(DIRECT_I | DIRECT_J);
+            if !self.boundary[pr.i as usize] {
+                f |= DIRECT_I;
+            }
+            if !self.boundary[pr.j as usize] {
+                f |= DIRECT_J;
+            }
+            list.flags[k] = f;
+        }
+        // Incidence lists of the boundary particles, in pair order.
+        self.bnd.clear();
+        let mut index = vec![u32::MAX; n];
+        for (s, &b) in self.boundary.iter().enumerate() {
+            if b {
+                index[s] = self.bnd.len() as u32;
+                self.bnd.push(s as u32);
+            }
+        }
+        self.binc_start.clear();
+        self.binc_start.resize(self.bnd.len() + 1, 0);
+        for pr in &list.pairs {
+            for s in [pr.i, pr.j] {
+                if self.boundary[s as usize] {
+                    self.binc_start[index[s as usize] as usize + 1] += 1;
+                }
+            }
+        }
+        for b in 0..self.bnd.len() {
+            self.binc_start[b + 1] += self.binc_start[b];
+        }
+        self.binc.clear();
+        self.binc
+            .resize(self.binc_start[self.bnd.len()] as usize, 0);
+        let mut next: Vec<u32> = self.binc_start[..self.bnd.len()].to_vec();
+        for (k, pr) in list.pairs.iter().enumerate() {
+            for (s, side) in [(pr.i, 0u32), (pr.j, 1u32)] {
+                if self.boundary[s as usize] {
+                    let slot = &mut next[index[s as usize] as usize];
+                    self.binc[*slot as usize] = ((k as u32) << 1) | side;
+                    *slot += 1;
+                }
+            }
+        }
+        self.out.clear();
+        self.out.resize(list.pairs.len(), PairOut::default());
+        self.wout.clear();
+        self.wout.resize(list.wpairs.len(), WallOut::default());
+    }
+}
+
+/// What one force evaluation needs besides the state it writes.
+pub(crate) struct ForceContext<'a> {
+    pub laws: &'a [PairLaw],
+    pub dt: f64,
+    /// Extra range beyond touching of the cohesive laws (JKR, §3.1).
+    pub range_extra: f64,
+    pub pool: Option<&'a rayon::ThreadPool>,
+}
+
+/// Evaluate every listed pair and wall pair: writes `particles.force`/`torque`, the walls'
+/// reactions, and advances the contact histories by `dt`. A bond that broke leaves
+/// `bond_broken` set in its history for the caller to collect.
+pub(crate) fn compute(
+    ctx: &ForceContext<'_>,
+    particles: &mut Particles,
+    list: &mut PairList,
+    walls: &mut [WallSlot],
+    sched: &mut Schedule,
+) {
+    let dt = ctx.dt;
+    let laws = ctx.laws;
+    // Re-sliced to one length so that the optimiser can drop the bounds checks.
+    let np = particles.len();
+    let (pos, vel, omega, radius, mass, inertia, roll) = (
+        &particles.pos[..np],
+        &particles.vel[..np],
+        &particles.omega[..np],
+        &particles.radius[..np],
+        &particles.mass[..np],
+        &particles.inertia[..np],
+        &particles.roll[..np],
+    );
+    let id_of = &particles.id_of;
+    let reach = ctx.range_extra;
+    // One pair: its force and torques, or `None` when it contributes nothing this step.
+    let pair_kernel = |pr: &PairIdx, h: &mut ContactHistory, flag: &mut u8| -> Option<PairOut> {
+        let (i, j) = (pr.i as usize, pr.j as usize);
+        if i >= np || j >= np {
+            return None;
+        }
+        let d = pos[i] - pos[j];
+        let dist2 = d.norm_squared();
+        let (ri, rj) = (radius[i], radius[j]);
+        let rsum = ri + rj;
+        let cut = rsum + reach;
+        if dist2 >= cut * cut && *flag & BONDED == 0 {
+            if *flag & LIVE != 0 {
+                // Out of range from now on: end the history once.
+                h.end();
+                *flag &= !LIVE;
+            }
+            return None;
+        }
+        let law = &laws[pr.law as usize];
+        let dist = dist2.sqrt();
+        let n = d * (1.0 / dist);
+        let delta = rsum - dist;
+        let (mi, mj) = (mass[i], mass[j]);
+        let g = Geometry {
+            n,
+            delta,
+            r_star: ri * rj / rsum,
+            m_star: mi * mj / (mi + mj),
+            l_i: ri - 0.5 * delta,
+            l_j: rj - 0.5 * delta,
+            v_rel: vel[i] - vel[j],
+            omega_i: omega[i],
+            omega_j: omega[j],
+            inertia_i: inertia[i],
+            inertia_j: inertia[j],
+            roll_i: roll[i],
+            roll_j: roll[j],
+        };
+        let cf = contact::evaluate(law, &g, h, dt);
+        let mut live = cf.is_some();
+        let cf = cf.unwrap_or_default();
+        let mut o = PairOut {
+            force: cf.force,
+            torque_i: cf.torque_i,
+            torque_j: cf.torque_j,
+        };
+        if let (Some(state), Some(params)) = (h.bond.as_mut(), law.bond.as_ref()) {
+            let kin = PairKinematics {
+                normal: n,
+                distance_m: dist,
+                radius_i_m: ri,
+                radius_j_m: rj,
+                velocity_i_m_s: vel[i],
+                velocity_j_m_s: vel[j],
+                angular_velocity_i_rad_s: omega[i],
+                angular_velocity_j_rad_s: omega[j],
+                mass_i_kg: mi,
+                mass_j_kg: mj,
+                id_i: id_of[i] as usize,
+                id_j: id_of[j] as usize,
+            };
+            let b = bond::apply(params, state, &kin, dt);
+            o.force += b.force_i;
+            o.torque_i += b.torque_i;
+            o.torque_j += b.torque_j;
+            live = true;
+            if b.broken {
+                h.bond = None;
+                h.bond_broken = true;
+            }
+        }
+        *flag = (*flag & (DIRECT_I | DIRECT_J))
+            | if live { LIVE } else { 0 }
+            | if h.bond.is_some() { BONDED } else { 0 };
+        live.then_some(o)
+    };
+    let walls_ro: &[WallSlot] = walls;
+    let wall_kernel = |wp: &WallPair, h: &mut ContactHistory| -> WallOut {
+        let s = wp.p as usize;
+        let slot = &walls_ro[wp.w as usize];
+        let law = &laws[wp.law as usize];
+        let (n, dist) = slot.geom.nearest(pos[s]);
+        let r = radius[s];
+        let delta = r - dist;
+        let l_i = r - 0.5 * delta;
+        let g = Geometry {
+            n,
+            delta,
+            r_star: r,
+            m_star: mass[s],
+            l_i,
+            l_j: 0.0,
+            v_rel: vel[s] - slot.wall.velocity_m_s,
+            omega_i: omega[s],
+            omega_j: Vec3::zeros(),
+            inertia_i: inertia[s],
+            inertia_j: f64::INFINITY,
+            roll_i: roll[s],
+            roll_j: f64::INFINITY,
+        };
+        match contact::evaluate(law, &g, h, dt) {
+            Some(cf) => WallOut {
+                force: cf.force,
+                torque: cf.torque_i,
+                couple: cf.couple_i,
+                point: pos[s] - l_i * n,
+            },
+            None => WallOut::default(),
+        }
+    };
+    let boundary = &sched.boundary;
+    // One thread's share: the pairs whose lower slot it owns, then the wall pairs of its
+    // particles. Ends it owns that are not boundary particles are summed directly, in pair
+    // order then wall order, exactly the order a serial pass uses; everything else goes
+    // through the buffers and the boundary reduction below.
+    let run_task = |t: Task<'_>| {
+        let lo = t.lo;
+        for (f, q) in t.force.iter_mut().zip(t.torque.iter_mut()) {
+            *f = Vec3::zeros();
+            *q = Vec3::zeros();
+        }
+        for (((pr, h), fl), o) in t
+            .pairs
+            .iter()
+            .zip(t.hist.iter_mut())
+            .zip(t.flags.iter_mut())
+            .zip(t.out.iter_mut())
+        {
+            let Some(po) = pair_kernel(pr, h, fl) else {
+                continue;
+            };
+            let direct = *fl & (DIRECT_I | DIRECT_J);
+            if direct & DIRECT_I != 0 {
+                let k = pr.i as usize - lo;
+                t.force[k] += po.force;
+                t.torque[k] += po.torque_i;
+            }
+            if direct & DIRECT_J != 0 {
+                let k = pr.j as usize - lo;
+                t.force[k] -= po.force;
+                t.torque[k] += po.torque_j;
+            }
+            if direct != DIRECT_I | DIRECT_J {
+                *o = po;
+            }
+        }
+        for ((wp, h), o) in t
+            .wpairs
+            .iter()
+            .zip(t.whist.iter_mut())
+            .zip(t.wout.iter_mut())
+        {
+            *o = wall_kernel(wp, h);
+            let s = wp.p as usize;
+            if h.active && !boundary[s] {
+                t.force[s - lo] += o.force;
+                t.torque[s - lo] += o.torque;
+            }
+        }
+    };
+    {
+        let nt = sched.bounds.len() - 1;
+        let mut tasks: Vec<Task<'_>> = Vec::with_capacity(nt);
+        let (mut force, mut torque) = (&mut particles.force[..], &mut particles.torque[..]);
+        let (mut pairs, mut hist, mut flags, mut out) = (
+            &list.pairs[..],
+            &mut list.hist[..],
+            &mut list.flags[..],
+            &mut sched.out[..],
+        );
+        let (mut wpairs, mut whist, mut wout) =
+            (&list.wpairs[..], &mut list.whist[..], &mut sched.wout[..]);
+        for t in 0..nt {
+            let ns = sched.bounds[t + 1] - sched.bounds[t];
+            let npr = sched.pbounds[t + 1] - sched.pbounds[t];
+            let nw = (list.wstart[sched.bounds[t + 1]] - list.wstart[sched.bounds[t]]) as usize;
+            let (f, fr) = std::mem::take(&mut force).split_at_mut(ns);
+            let (q, qr) = std::mem::take(&mut torque).split_at_mut(ns);
+            let (p, pr) = pairs.split_at(npr);
+            let (h, hr) = std::mem::take(&mut hist).split_at_mut(npr);
+            let (fl, flr) = std::mem::take(&mut flags).split_at_mut(npr);
+            let (o, or) = std::mem::take(&mut out).split_at_mut(npr);
+            let (wp, wpr) = wpairs.split_at(nw);
+            let (wh, whr) = std::mem::take(&mut whist).split_at_mut(nw);
+            let (wo, wor) = std::mem::take(&mut wout).split_at_mut(nw);
+            (force, torque, pairs, hist, flags, out, wpairs, whist, wout) =
+                (fr, qr, pr, hr, flr, or, wpr, whr, wor);
+            tasks.push(Task {
+                lo: sched.bounds[t],
+                force: f,
+                torque: q,
+                pairs: p,
+                hist: h,
+                flags: fl,
+                out: o,
+                wpairs: wp,
+                whist: wh,
+                wout: wo,
+            });
+        }
+        match ctx.pool {
+            Some(pool) if nt > 1 => pool.install(|| tasks.into_par_iter().for_each(run_task)),
+            _ => tasks.into_iter().for_each(run_task),
+        }
+    }
+    // Boundary particles: their pairs in pair order, then their walls (the serial order).
+    for (b, &s) in sched.bnd.iter().enumerate() {
+        let s = s as usize;
+        let mut fs = Vec3::zeros();
+        let mut ts = Vec3::zeros();
+        for &e in &sched.binc[sched.binc_start[b] as usize..sched.binc_start[b + 1] as usize] {
+            let k = (e >> 1) as usize;
+            if list.flags[k] & LIVE == 0 {
+                continue;
+            }
+            let o = &sched.out[k];
+            if e & 1 == 0 {
+                fs += o.force;
+                ts += o.torque_i;
+            } else {
+                fs -= o.force;
+                ts += o.torque_j;
+            }
+        }
+        for m in list.wstart[s] as usize..list.wstart[s + 1] as usize {
+            if list.whist[m].active {
+                fs += sched.wout[m].force;
+                ts += sched.wout[m].torque;
+            }
+        }
+        particles.force[s] = fs;
+        particles.torque[s] = ts;
+    }
+    // Wall reactions (§1.5): minus the force on the particles, torque about the wall's reference.
+    for w in walls.iter_mut() {
+        w.force = Vec3::zeros();
+        w.torque = Vec3::zeros();
+    }
+    for (wp, o) in list.wpairs.iter().zip(&sched.wout) {
+        let w = &mut walls[wp.w as usize];
+        let r = o.point - w.geom.reference();
+        w.force -= o.force;
+        w.torque += r.cross(&(-o.force)) - o.couple;
+    }
+}

@@ -4,6 +4,7 @@
 //! ```text
 //! cargo test --release --test server_bench -- --ignored --nocapture
 //! DEMCAL_BENCH_SUBMISSIONS=5000 DEMCAL_BENCH_CLIENTS=16 cargo test --release --test server_bench -- --ignored --nocapture
+//! DEMCAL_BENCH_SIM_NICE=0 cargo test --release --test server_bench -- --ignored --nocapture   # simulations at server priority
 //! ```
 //!
 //! Setup: a server on an ephemeral port with a temporary SQLite file and 2 workers, both running
@@ -17,7 +18,7 @@ mod server_common;
 use std::time::{Duration, Instant};
 
 use serde_json::json;
-use server_common::{TestServer, tiny_scene};
+use server_common::{TestServer, test_config, test_registry, tiny_scene};
 
 fn env_usize(key: &str, default: usize) -> usize {
     std::env::var(key)
@@ -36,7 +37,11 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 async fn submission_throughput_and_latency_with_busy_workers() {
     let total = env_usize("DEMCAL_BENCH_SUBMISSIONS", 3000);
     let clients = env_usize("DEMCAL_BENCH_CLIENTS", 8);
-    let s = TestServer::start().await;
+    let dir = tempfile::tempdir().unwrap();
+    let mut config = test_config(&dir.path().join("demcal.db"));
+    config.queue.sim_nice = env_usize("DEMCAL_BENCH_SIM_NICE", 10) as i32;
+    let nice = config.queue.sim_nice;
+    let s = TestServer::start_with(config, test_registry()).await;
 
     // Occupy both workers with real simulations for longer than the measurement.
     let text = std::fs::read_to_string(concat!(
@@ -117,7 +122,10 @@ async fn submission_throughput_and_latency_with_busy_workers() {
     assert_eq!(queued["total"].as_u64().unwrap() as usize, n + 50);
     println!(
         "server_bench: {n} submissions from {clients} clients in {wall:.3} s = {rate:.0} submissions/s; \
-         latency ms p50 {p50:.2} p90 {p90:.2} p99 {p99:.2} max {max:.2}; workers busy: 2 of 2 (repose)"
+         latency ms p50 {p50:.2} p90 {p90:.2} p99 {p99:.2} max {max:.2}; workers busy: 2 of 2 (repose, nice {nice}); load average {}",
+        std::fs::read_to_string("/proc/loadavg")
+            .unwrap_or_default()
+            .trim()
     );
     for id in &busy_ids {
         let _ = s.delete(&format!("/api/v1/jobs/{id}")).await;

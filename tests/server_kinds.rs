@@ -1,7 +1,8 @@
-//! Every experiment kind of this build through the server: submit → poll → result over HTTP, the
-//! stored result equal to running the same spec directly in-process (the engine is deterministic
-//! for a thread count, so the numbers must match exactly), the plot served; and cancellation of
-//! real simulations — a queued one never starts, a running one stops within 1 s.
+//! Every experiment kind of this build (scene, repose, tensile, mixture_repose) through the server:
+//! submit → poll → result over HTTP, the stored result equal to running the same spec directly
+//! in-process (the engine is deterministic for a thread count, so the numbers must match exactly),
+//! the plot served; and cancellation of real simulations — a queued one never starts, a running one
+//! stops within 1 s.
 
 mod server_common;
 
@@ -218,5 +219,48 @@ async fn cancelling_real_simulations_queued_and_running() {
     assert!(q["started_at"].is_null());
     let (_, running) = s.get("/api/v1/jobs?status=running").await;
     assert_eq!(running["total"], 0);
+    s.stop().await;
+}
+
+/// `configs/mixture_tiny.toml` cut to its first layer block (25 g of 5 mm grains with two small
+/// and one medium film piece, ~210 particles, ~4 s of wall time per run on one core).
+fn mixture_one_layer() -> Value {
+    let mut spec = config("mixture_tiny.toml");
+    let first = spec["layers"][0].clone();
+    spec["layers"] = json!([first]);
+    spec
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn mixture_repose_submit_poll_result() {
+    let s = TestServer::start().await;
+    let spec = mixture_one_layer();
+    assert_eq!(spec["layers"].as_array().map(Vec::len), Some(1));
+    let r = submit_and_compare(
+        &s,
+        "mixture_repose",
+        spec,
+        &[
+            "angle_deg",
+            "heap_height_mm",
+            "soil_particles",
+            "film_particles",
+        ],
+        true,
+    )
+    .await;
+    let angle = r["angle_deg"].as_f64().unwrap();
+    assert!((0.0..90.0).contains(&angle), "angle {angle}");
+    // Both materials were simulated together: the particle count is the sum of the two.
+    let (soil, film) = (
+        r["soil_particles"].as_u64().unwrap(),
+        r["film_particles"].as_u64().unwrap(),
+    );
+    assert!(soil > 0 && film > 0, "soil {soil}, film {film}");
+    assert_eq!(r["particles"].as_u64(), Some(soil + film));
+    let (_, list) = s
+        .get("/api/v1/jobs?kind=mixture_repose&status=succeeded")
+        .await;
+    assert_eq!(list["total"], 1);
     s.stop().await;
 }

@@ -116,6 +116,12 @@ impl ServerConfig {
         if q.max_crashes < 1 {
             return bad("queue.max_crashes", "must be at least 1".into());
         }
+        if !(0..=19).contains(&q.sim_nice) {
+            return bad(
+                "queue.sim_nice",
+                format!("{} is outside [0, 19]", q.sim_nice),
+            );
+        }
         if q.threads_per_job == 0 {
             return bad("queue.threads_per_job", "must be at least 1".into());
         }

@@ -55,6 +55,13 @@ pub struct QueueConfig {
     pub poll_ms: u64,
     /// Crashes of the process while running a job before the job is failed.
     pub max_crashes: i64,
+    /// OS nice value (0–19) of the simulation threads. The simulations are pure CPU and would
+    /// otherwise share every core equally with the tokio threads that answer HTTP and write to
+    /// SQLite; on a machine with as many busy simulations as cores the request threads then wait
+    /// a full scheduler slice (several ms) for a core. At nice 10 the Linux CFS weight of a
+    /// simulation thread is 110 against 1024 for a request thread, so a request gets a core
+    /// almost at once and the simulations still use every idle cycle. 0 turns this off.
+    pub sim_nice: i32,
 }
 
 impl Default for QueueConfig {
@@ -66,6 +73,7 @@ impl Default for QueueConfig {
             heartbeat_ms: 500,
             poll_ms: 500,
             max_crashes: 3,
+            sim_nice: 10,
         }
     }
 }
@@ -86,6 +94,26 @@ pub enum QueueError {
     Store(#[from] StoreError),
     #[error("could not start the simulation thread pool: {0}")]
     Pool(String),
+}
+
+/// Give the calling thread the nice value `nice` (threads it starts inherit it). Linux keeps the
+/// nice value per thread, so this leaves the tokio threads alone. Best effort: raising one's own
+/// nice value needs no privilege, and a failure only costs latency, so it is logged, not fatal.
+fn lower_thread_priority(nice: i32) {
+    if nice <= 0 {
+        return;
+    }
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: gettid and setpriority take plain integers and touch no memory of ours.
+        let rc = unsafe {
+            let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+            libc::setpriority(libc::PRIO_PROCESS, tid, nice)
+        };
+        if rc != 0 {
+            warn!(nice, error = %std::io::Error::last_os_error(), "could not lower the simulation thread's priority");
+        }
+    }
 }
 
 /// The queue shared by the API, the worker slots and the campaign driver.
@@ -111,9 +139,11 @@ impl Queue {
         registry: Registry,
         config: QueueConfig,
     ) -> Result<Arc<Queue>, QueueError> {
+        let nice = config.sim_nice.clamp(0, 19);
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(config.worker_count())
             .thread_name(|i| format!("demcal-sim-{i}"))
+            .start_handler(move |_| lower_thread_priority(nice))
             .build()
             .map_err(|e| QueueError::Pool(e.to_string()))?;
         Ok(Arc::new(Queue {

@@ -293,7 +293,7 @@ impl Store {
     pub async fn campaign(&self, id: &str) -> Result<Option<CampaignRow>, StoreError> {
         let row = sqlx::query("SELECT * FROM campaigns WHERE id = ?")
             .bind(id)
-            .fetch_optional(&self.pool)
+            .fetch_optional(&self.read)
             .await?;
         row.as_ref().map(campaign_from_row).transpose()
     }
@@ -305,12 +305,12 @@ impl Store {
         offset: i64,
     ) -> Result<(Vec<CampaignRow>, i64), StoreError> {
         let total: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM campaigns")
-            .fetch_one(&self.pool)
+            .fetch_one(&self.read)
             .await?;
         let rows = sqlx::query("SELECT * FROM campaigns ORDER BY seq DESC LIMIT ? OFFSET ?")
             .bind(limit)
             .bind(offset)
-            .fetch_all(&self.pool)
+            .fetch_all(&self.read)
             .await?;
         Ok((
             rows.iter()
@@ -324,7 +324,7 @@ impl Store {
     pub async fn running_campaign_ids(&self) -> Result<Vec<String>, StoreError> {
         Ok(
             sqlx::query_scalar("SELECT id FROM campaigns WHERE status = 'running' ORDER BY seq")
-                .fetch_all(&self.pool)
+                .fetch_all(&self.read)
                 .await?,
         )
     }
@@ -337,7 +337,7 @@ impl Store {
              WHERE d.campaign_id = ? ORDER BY d.id",
         )
         .bind(campaign_id)
-        .fetch_all(&self.pool)
+        .fetch_all(&self.read)
         .await?;
         rows.iter()
             .map(|row| {
@@ -377,7 +377,7 @@ impl Store {
     pub async fn fits(&self, campaign_id: &str) -> Result<Vec<(String, Value)>, StoreError> {
         let rows = sqlx::query("SELECT response, fit FROM fits WHERE campaign_id = ? ORDER BY id")
             .bind(campaign_id)
-            .fetch_all(&self.pool)
+            .fetch_all(&self.read)
             .await?;
         rows.iter()
             .map(|r| {

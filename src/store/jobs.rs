@@ -204,35 +204,51 @@ impl Store {
     /// Insert a job. With an idempotency key that was seen before, return the first job instead
     /// (`created == false`), or [`StoreError::IdempotencyConflict`] if the body differed.
     pub async fn submit_job(&self, job: &NewJob) -> Result<(JobRow, bool), StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        if let Some(key) = &job.idempotency_key {
-            let existing = sqlx::query("SELECT * FROM jobs WHERE idempotency_key = ?")
-                .bind(key)
-                .fetch_optional(&mut *tx)
-                .await?;
-            if let Some(row) = existing {
-                let row = job_from_row(&row)?;
-                tx.rollback().await?;
-                if row.request_hash != job.request_hash {
-                    return Err(StoreError::IdempotencyConflict);
-                }
-                return Ok((row, false));
-            }
+        // One statement in autocommit mode (one round trip to the writer connection, no explicit
+        // transaction): the UNIQUE index on idempotency_key makes a repeated key insert nothing
+        // (`ON CONFLICT DO NOTHING`), atomically, so two racing requests with the same key still
+        // create exactly one job; the loser reads the winner's row.
+        let now = now_ms();
+        let inserted = sqlx::query(
+            "INSERT INTO jobs (id, kind, spec, input_hash, status, priority, idempotency_key, request_hash, \
+             campaign_id, created_at, updated_at) VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?) \
+             ON CONFLICT (idempotency_key) DO NOTHING RETURNING *",
+        )
+        .bind(&job.id)
+        .bind(&job.kind)
+        .bind(job.spec.to_string())
+        .bind(&job.input_hash)
+        .bind(job.priority)
+        .bind(&job.idempotency_key)
+        .bind(&job.request_hash)
+        .bind(&job.campaign_id)
+        .bind(now)
+        .bind(now)
+        .fetch_optional(&self.pool)
+        .await?;
+        if let Some(row) = inserted {
+            return Ok((job_from_row(&row)?, true));
         }
-        insert_job_in(&mut tx, job, now_ms()).await?;
-        let row = sqlx::query("SELECT * FROM jobs WHERE id = ?")
-            .bind(&job.id)
-            .fetch_one(&mut *tx)
+        let Some(key) = &job.idempotency_key else {
+            // Without a key there is no conflict target, so an insert that returned no row would
+            // be an SQLite bug; report it rather than invent a row.
+            return Err(StoreError::Database(sqlx::Error::RowNotFound));
+        };
+        let row = sqlx::query("SELECT * FROM jobs WHERE idempotency_key = ?")
+            .bind(key)
+            .fetch_one(&self.pool)
             .await?;
         let row = job_from_row(&row)?;
-        tx.commit().await?;
-        Ok((row, true))
+        if row.request_hash != job.request_hash {
+            return Err(StoreError::IdempotencyConflict);
+        }
+        Ok((row, false))
     }
 
     pub async fn job(&self, id: &str) -> Result<Option<JobRow>, StoreError> {
         let row = sqlx::query("SELECT * FROM jobs WHERE id = ?")
             .bind(id)
-            .fetch_optional(&self.pool)
+            .fetch_optional(&self.read)
             .await?;
         row.as_ref().map(job_from_row).transpose()
     }
@@ -258,14 +274,14 @@ impl Store {
         }
         let mut count = QueryBuilder::new("SELECT COUNT(*) FROM jobs");
         push_where(&mut count, filter);
-        let total: i64 = count.build_query_scalar().fetch_one(&self.pool).await?;
+        let total: i64 = count.build_query_scalar().fetch_one(&self.read).await?;
         let mut qb = QueryBuilder::new("SELECT * FROM jobs");
         push_where(&mut qb, filter);
         qb.push(" ORDER BY seq DESC LIMIT ")
             .push_bind(limit)
             .push(" OFFSET ")
             .push_bind(offset);
-        let rows = qb.build().fetch_all(&self.pool).await?;
+        let rows = qb.build().fetch_all(&self.read).await?;
         let jobs = rows
             .iter()
             .map(job_from_row)
@@ -515,7 +531,7 @@ impl Store {
     pub async fn run(&self, job_id: &str) -> Result<Option<RunRow>, StoreError> {
         let row = sqlx::query("SELECT * FROM runs WHERE job_id = ?")
             .bind(job_id)
-            .fetch_optional(&self.pool)
+            .fetch_optional(&self.read)
             .await?;
         row.map(|row| {
             let result: String = row.try_get("result")?;
@@ -535,7 +551,7 @@ impl Store {
     /// Number of jobs in each state and kind (for `/metrics`).
     pub async fn job_counts(&self) -> Result<Vec<(String, JobStatus, i64)>, StoreError> {
         let rows = sqlx::query("SELECT kind, status, COUNT(*) AS n FROM jobs GROUP BY kind, status ORDER BY kind, status")
-            .fetch_all(&self.pool)
+            .fetch_all(&self.read)
             .await?;
         rows.iter()
             .map(|r| {
@@ -552,7 +568,7 @@ impl Store {
     /// Total rows in `jobs` (tests check that rejected payloads wrote nothing).
     pub async fn job_total(&self) -> Result<i64, StoreError> {
         Ok(sqlx::query_scalar("SELECT COUNT(*) FROM jobs")
-            .fetch_one(&self.pool)
+            .fetch_one(&self.read)
             .await?)
     }
 }

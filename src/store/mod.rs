@@ -12,7 +12,22 @@
 //!   `succeeded` job is never claimed again: a stored result is never recomputed;
 //! - SQLite runs in WAL mode with a busy timeout; `synchronous = NORMAL` keeps every committed
 //!   transaction across a process crash (SIGKILL) — only an OS crash or power loss can drop the
-//!   last commits.
+//!   last commits;
+//! - one writer connection: SQLite admits one writer at a time anyway, and several writer
+//!   connections contend through SQLite's busy handler, which *sleeps* (1, 2, 5, 10 … 100 ms
+//!   steps) instead of queueing. With a single writer connection, writes wait in sqlx's fair
+//!   async queue and are served in order the moment the previous commit ends; reads (plain
+//!   `SELECT`s) use a separate pool of connections and never wait for writes (WAL readers see the
+//!   last committed snapshot);
+//! - checkpoints off the write path: SQLite's automatic checkpoint runs inside the commit that
+//!   crosses 1000 WAL pages and fsyncs the WAL and the database there — measured on this disk
+//!   at 4 ms typical and > 100 ms at worst, which every queued writer waits out. The writer
+//!   connection therefore has `wal_autocheckpoint = 0` and a background task runs
+//!   `PRAGMA wal_checkpoint(PASSIVE)` on a read connection every [`CHECKPOINT_EVERY`]; a passive
+//!   checkpoint never blocks the writer. Durability is unchanged: a commit is in the WAL whether
+//!   or not it has been checkpointed.
+//!
+//! Measured effect on the submission benchmark: README, "Submission throughput".
 
 mod campaigns;
 mod jobs;
@@ -61,6 +76,7 @@ pub enum StoreError {
 pub struct StoreOptions {
     /// A plain file path (`./demcal.db`) or a sqlx URL (`sqlite://path?mode=rwc`, `sqlite::memory:`).
     pub url: String,
+    /// Connections of the read pool (the write side always has exactly one).
     pub max_connections: u32,
     pub busy_timeout: Duration,
 }
@@ -78,8 +94,15 @@ impl StoreOptions {
 /// The database handle shared by the API, the worker pool and the campaign driver (cheap to clone).
 #[derive(Clone)]
 pub struct Store {
+    /// The single writer connection: every `INSERT`/`UPDATE` and every `BEGIN IMMEDIATE`.
     pool: SqlitePool,
+    /// Read-only queries (the same pool as `pool` for an in-memory database, which a second pool
+    /// would not share).
+    read: SqlitePool,
 }
+
+/// Period of the background WAL checkpoint (see the module header).
+pub const CHECKPOINT_EVERY: Duration = Duration::from_secs(2);
 
 static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations");
 
@@ -98,21 +121,53 @@ impl Store {
             .busy_timeout(opts.busy_timeout)
             .foreign_keys(true);
         let pool = SqlitePoolOptions::new()
-            .max_connections(opts.max_connections.max(1))
-            .connect_with(connect)
+            .max_connections(1)
+            .connect_with(connect.clone().pragma("wal_autocheckpoint", "0"))
             .await?;
         MIGRATOR.run(&pool).await?;
-        Ok(Store { pool })
+        let in_memory = opts.url.contains(":memory:") || opts.url.contains("mode=memory");
+        let read = if in_memory {
+            pool.clone()
+        } else {
+            SqlitePoolOptions::new()
+                .max_connections(opts.max_connections.max(1))
+                .connect_with(connect)
+                .await?
+        };
+        if !in_memory {
+            tokio::spawn(checkpoint_loop(read.clone()));
+        }
+        Ok(Store { pool, read })
     }
 
     pub async fn close(&self) {
+        self.read.close().await;
         self.pool.close().await;
     }
 
     /// A trivial query, for `/health`.
     pub async fn ping(&self) -> Result<(), StoreError> {
-        sqlx::query("SELECT 1").execute(&self.pool).await?;
+        sqlx::query("SELECT 1").execute(&self.read).await?;
         Ok(())
+    }
+}
+
+/// Passive WAL checkpoints until the store is closed (see the module header).
+async fn checkpoint_loop(read: SqlitePool) {
+    loop {
+        tokio::time::sleep(CHECKPOINT_EVERY).await;
+        if read.is_closed() {
+            return;
+        }
+        if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(PASSIVE)")
+            .execute(&read)
+            .await
+        {
+            if read.is_closed() {
+                return;
+            }
+            tracing::warn!(error = %e, "WAL checkpoint failed; retrying later");
+        }
     }
 }
 

@@ -117,7 +117,7 @@ impl Store {
     pub async fn parameter_set(&self, id: i64) -> Result<Option<ParameterSetRow>, StoreError> {
         let row = sqlx::query("SELECT * FROM parameter_sets WHERE id = ?")
             .bind(id)
-            .fetch_optional(&self.pool)
+            .fetch_optional(&self.read)
             .await?;
         row.as_ref().map(set_from_row).transpose()
     }
@@ -131,7 +131,7 @@ impl Store {
             "SELECT * FROM parameter_sets WHERE name = ? ORDER BY version DESC LIMIT 1",
         )
         .bind(name)
-        .fetch_optional(&self.pool)
+        .fetch_optional(&self.read)
         .await?;
         row.as_ref().map(set_from_row).transpose()
     }
@@ -145,7 +145,7 @@ impl Store {
         )
         .bind(name)
         .bind(name)
-        .fetch_all(&self.pool)
+        .fetch_all(&self.read)
         .await?;
         rows.iter().map(set_from_row).collect()
     }
@@ -159,7 +159,7 @@ impl Store {
              SELECT s.* FROM chain JOIN parameter_sets s ON s.id = chain.id ORDER BY chain.depth",
         )
         .bind(id)
-        .fetch_all(&self.pool)
+        .fetch_all(&self.read)
         .await?;
         rows.iter().map(set_from_row).collect()
     }
@@ -202,7 +202,7 @@ impl Store {
         .bind(experiment)
         .bind(quantity)
         .bind(quantity)
-        .fetch_all(&self.pool)
+        .fetch_all(&self.read)
         .await?;
         rows.iter()
             .map(|row| {

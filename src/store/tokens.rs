@@ -82,7 +82,7 @@ impl Store {
             "SELECT role FROM api_tokens WHERE token_hash = ? AND revoked_at IS NULL",
         )
         .bind(hash_token(token))
-        .fetch_optional(&self.pool)
+        .fetch_optional(&self.read)
         .await?;
         Ok(role.and_then(|r| Role::parse(&r)))
     }
@@ -90,7 +90,7 @@ impl Store {
     pub async fn active_token_count(&self) -> Result<i64, StoreError> {
         Ok(
             sqlx::query_scalar("SELECT COUNT(*) FROM api_tokens WHERE revoked_at IS NULL")
-                .fetch_one(&self.pool)
+                .fetch_one(&self.read)
                 .await?,
         )
     }
@@ -99,7 +99,7 @@ impl Store {
         let rows = sqlx::query(
             "SELECT id, name, role, created_at, revoked_at FROM api_tokens ORDER BY id",
         )
-        .fetch_all(&self.pool)
+        .fetch_all(&self.read)
         .await?;
         rows.iter()
             .map(|r| {

@@ -196,6 +196,22 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/Conflict" }
+  /api/v1/jobs/{id}/report:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    get:
+      tags: [jobs]
+      operationId: getJobReport
+      summary: HTML report of a succeeded gap job (discrepancy, ranked candidates, cause, gain, stored parameter sets, SVG).
+      responses:
+        "200":
+          description: HTML.
+          content:
+            text/html:
+              schema: { type: string }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
   /api/v1/campaigns:
     post:
       tags: [campaigns]
@@ -651,6 +667,7 @@ components:
             self: { type: string }
             result: { type: string }
             plot: { type: string }
+            report: { type: string, description: "HTML report page (gap jobs only)" }
     JobPage:
       type: object
       required: [items, total, limit, offset]

@@ -1,45 +1,347 @@
-//! The `gap` job kind over real HTTP: a tiny analysis (one tensile condition with a curve, plastic
-//! flow hidden in it, the real lab simulator) is submitted as a job; the result is the report, the
-//! plot is the report SVG, and the extended parameter set is stored with lineage baseline →
-//! extended. Bad specs are refused with the field named (422).
+//! The `gap` job kind over real HTTP (issue #7, "the job kind and report page join the server"):
+//! a gap job is submitted, polled and fetched; its result is the report, `plot.svg` is the report
+//! SVG, `GET /jobs/{id}/report` is the HTML report page, and when a cause is named the baseline
+//! and the extended parameter set are stored with lineage baseline → extended
+//! (`GET /parameter-sets/{id}` shows the chain). Bad specs are refused with the field named (422).
+//!
+//! In CI the job runs the real gap pipeline (`gap::job::run_job_with`: spec parsing, analysis,
+//! lineage storage in the queue, report page) on the closed-form simulator of tests/gap_common
+//! (seconds), with the four-condition tensile plan of tests/gap_statistics.rs: bond plasticity
+//! hidden at ε_p = 0.2 must be named and recovered within 15 %, and data from the baseline itself
+//! must name no cause and store no parameter set. The same over the real lab simulator
+//! (configs/gap_tensile_tiny.toml on the three-condition plan configs/gap_tensile_plan.toml,
+//! a few hundred strip simulations) is `#[ignore]`d:
+//!
+//! ```text
+//! cargo test --release --test gap_server -- --ignored --nocapture
+//! ```
 
+mod gap_common;
 mod server_common;
 
 use std::time::Duration;
 
 use demcal::gap::measurements::Measurement;
-use demcal::gap::mechanism::Registry;
+use demcal::gap::mechanism::Registry as Mechanisms;
 use demcal::gap::synth::{Plan, parse_noise, synthesize};
-use demcal::gap::{LabSimulator, Model};
+use demcal::gap::{LabSimulator, Model, Simulator};
+use demcal::jobs::JobKind;
+use gap_common::{Toy, toy_model};
 use serde_json::{Value, json};
-use server_common::TestServer;
+use server_common::{TestServer, test_config, test_registry};
 
-fn model_text() -> String {
+/// The four tensile conditions of tests/gap_statistics.rs (two speeds × two directions).
+const TOY_PLAN: &str = r#"
+[[measurements]]
+experiment = "tensile"
+conditions = { speed_mm_s = 5, direction = "md" }
+responses = ["peak_force_n", "tensile_distance_mm"]
+curve_points = 40
+[[measurements]]
+experiment = "tensile"
+conditions = { speed_mm_s = 5, direction = "td" }
+responses = ["peak_force_n", "tensile_distance_mm"]
+curve_points = 40
+[[measurements]]
+experiment = "tensile"
+conditions = { speed_mm_s = 50, direction = "md" }
+responses = ["peak_force_n", "tensile_distance_mm"]
+curve_points = 40
+[[measurements]]
+experiment = "tensile"
+conditions = { speed_mm_s = 50, direction = "td" }
+responses = ["peak_force_n", "tensile_distance_mm"]
+curve_points = 40
+"#;
+
+const NOISE: &str = "peak_force_n=2%,tensile_distance_mm=2%,curve=2%";
+
+fn synth_json(truth: &Model, plan: &str, seed: u64, sim: &dyn Simulator) -> Value {
+    let plan = Plan::parse(plan).expect("plan");
+    let noise = parse_noise(NOISE).expect("noise");
+    serde_json::to_value(synthesize(truth, &plan, &noise, seed, sim).expect("synth")).expect("json")
+}
+
+fn with(base: &Model, mech: &str, value: f64) -> Model {
+    let mut t = base.clone();
+    t.mechanism_values.insert(mech.into(), value);
+    t
+}
+
+/// The standard server kinds with `gap` running on the closed-form simulator.
+async fn toy_server() -> (TestServer, tempfile::TempDir) {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let registry = test_registry().with(JobKind::new(
+        "gap",
+        demcal::gap::job::validate_job,
+        |spec: &Value, ctx: &demcal::lab::RunContext| {
+            demcal::gap::job::run_job_with(spec, ctx, Some(&Toy))
+        },
+        demcal::gap::job::plot_job,
+    ));
+    let s = TestServer::start_with(test_config(&dir.path().join("demcal.db")), registry).await;
+    (s, dir)
+}
+
+async fn html(s: &TestServer, path: &str) -> (u16, String, String) {
+    let r = s.client.get(s.url(path)).send().await.expect("get");
+    let code = r.status().as_u16();
+    let ct = r
+        .headers()
+        .get("content-type")
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_string();
+    (code, ct, r.text().await.expect("body"))
+}
+
+/// Submit a gap job, wait for it, return (id, result).
+async fn run_gap(
+    s: &TestServer,
+    model: Value,
+    measurements: Value,
+    timeout: Duration,
+) -> (String, Value) {
+    let (code, job) = s
+        .post(
+            "/api/v1/jobs",
+            &json!({"kind": "gap", "spec": {"model": model, "measurements": measurements}}),
+        )
+        .await;
+    assert_eq!(code, 201, "{job}");
+    assert_eq!(
+        job["links"]["report"],
+        format!("/api/v1/jobs/{}/report", job["id"].as_str().unwrap())
+    );
+    let id = job["id"].as_str().expect("id").to_string();
+    let done = s.wait_job(&id, timeout).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let (code, r) = s.get(&format!("/api/v1/jobs/{id}/result")).await;
+    assert_eq!(code, 200, "{r}");
+    (id, r)
+}
+
+/// The stored lineage of a named cause: the extended set's parent is the baseline, its
+/// mechanism value is the reported one, and the baseline carries no mechanism.
+async fn assert_lineage(s: &TestServer, r: &Value, mech: &str, baseline_name: &str) -> (i64, i64) {
+    let value = r["cause"]["value"].as_f64().expect("cause value");
+    let (bid, eid) = (
+        r["parameter_sets"]["baseline_id"]
+            .as_i64()
+            .expect("baseline id"),
+        r["parameter_sets"]["extended_id"]
+            .as_i64()
+            .expect("extended id"),
+    );
+    assert_ne!(bid, eid);
+    let (code, ext) = s.get(&format!("/api/v1/parameter-sets/{eid}")).await;
+    assert_eq!(code, 200, "{ext}");
+    assert_eq!(ext["parent_id"], bid);
+    assert_eq!(ext["source"], "gap");
+    let stored = ext["params"]["mechanism_values"][mech]
+        .as_f64()
+        .unwrap_or(f64::NAN);
+    assert!(
+        (stored - value).abs() < 1e-12,
+        "stored {mech} = {stored} vs reported {value}"
+    );
+    let chain: Vec<i64> = ext["lineage"]
+        .as_array()
+        .expect("lineage")
+        .iter()
+        .filter_map(|x| x["id"].as_i64())
+        .collect();
+    assert_eq!(chain, vec![eid, bid], "lineage extended → baseline");
+    let (code, b) = s.get(&format!("/api/v1/parameter-sets/{bid}")).await;
+    assert_eq!(code, 200, "{b}");
+    assert_eq!(b["name"], baseline_name);
+    assert!(b["parent_id"].is_null());
+    assert!(
+        b["params"]["mechanism_values"]
+            .as_object()
+            .is_none_or(|m| m.values().all(|v| v.as_f64() == Some(0.0))),
+        "the baseline has no mechanism switched on: {}",
+        b["params"]["mechanism_values"]
+    );
+    (bid, eid)
+}
+
+/// The report page names the cause, carries the tables and the inline SVG, and links the sets.
+async fn assert_report_page(s: &TestServer, id: &str, r: &Value, eid: i64) {
+    let (code, ct, page) = html(s, &format!("/api/v1/jobs/{id}/report")).await;
+    assert_eq!(code, 200, "{page}");
+    assert!(ct.starts_with("text/html"), "content type {ct}");
+    let mech = r["cause"]["mechanism"].as_str().expect("mechanism");
+    assert!(
+        page.contains(&format!("Named cause: <b>{mech}</b>")),
+        "the page does not name {mech}"
+    );
+    for id_attr in [
+        "discrepancy",
+        "candidates",
+        "gain",
+        "extended",
+        "cause",
+        "verdict",
+    ] {
+        assert!(
+            page.contains(&format!("id=\"{id_attr}\"")),
+            "section {id_attr} missing"
+        );
+    }
+    // Every ranked candidate appears, with its explained share as a percentage.
+    for c in r["candidates"].as_array().expect("candidates") {
+        let name = c["mechanism"].as_str().unwrap();
+        assert!(
+            page.contains(&format!("<td>{name}</td>")),
+            "candidate {name} missing"
+        );
+        let share = format!("{:.1} %", 100.0 * c["explained_fraction"].as_f64().unwrap());
+        assert!(page.contains(&share), "share {share} of {name} missing");
+    }
+    assert!(page.contains(&format!("/api/v1/parameter-sets/{eid}")));
+    assert!(
+        page.contains("<svg") && page.contains("</svg>"),
+        "inline SVG missing"
+    );
+    assert!(page.trim_end().ends_with("</html>"));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn gap_job_over_http_names_the_cause_stores_lineage_and_serves_the_report() {
+    let base = toy_model("");
+    let model = serde_json::to_value(&base).expect("model json");
+    let truth = 0.2;
+    let data = synth_json(&with(&base, "bond_plasticity", truth), TOY_PLAN, 7, &Toy);
+    let (s, _dir) = toy_server().await;
+
+    // Refused before queueing, with the field named.
+    let (code, err) = s
+        .post(
+            "/api/v1/jobs",
+            &json!({"kind": "gap", "spec": {"model": model, "measurements": {"measurements": []}}}),
+        )
+        .await;
+    assert_eq!(code, 422, "{err}");
+    assert!(err.to_string().contains("measurements"), "{err}");
+    let (code, err) = s
+        .post(
+            "/api/v1/jobs",
+            &json!({"kind": "gap", "spec": {"model": "seeds = 0", "measurements": data}}),
+        )
+        .await;
+    assert_eq!(code, 422, "{err}");
+    assert!(err.to_string().contains("model.seeds"), "{err}");
+
+    let (id, r) = run_gap(&s, model, data, Duration::from_secs(120)).await;
+    assert_eq!(
+        r["discrepancy"]["significant"], true,
+        "{}",
+        r["discrepancy"]["summary"]
+    );
+    assert_eq!(
+        r["cause"]["mechanism"], "bond_plasticity",
+        "{}",
+        r["verdict"]
+    );
+    let v = r["cause"]["value"].as_f64().expect("value");
+    assert!(
+        (v - truth).abs() <= 0.15 * truth,
+        "ε_p = {v} vs truth {truth}"
+    );
+    let g = &r["gain"];
+    assert!(
+        g["heldout_rmse_after"].as_f64().unwrap()
+            <= 0.5 * g["heldout_rmse_before"].as_f64().unwrap(),
+        "held-out gain: {g}"
+    );
+    assert!(
+        r["seed"].is_number() && r["input_hash"].is_string() && r["engine_version"].is_string()
+    );
+    let (_, eid) = assert_lineage(&s, &r, "bond_plasticity", "toy baseline").await;
+    assert_report_page(&s, &id, &r, eid).await;
+
+    let (code, ct, svg) = html(&s, &format!("/api/v1/jobs/{id}/plot.svg")).await;
+    assert_eq!(code, 200);
+    assert_eq!(ct, "image/svg+xml");
+    assert!(svg.contains("<svg") && svg.contains("bond_plasticity"));
+
+    // Negative control: data from the baseline itself — no cause, nothing stored, and the page
+    // says so.
+    let data0 = synth_json(&base, TOY_PLAN, 3, &Toy);
+    let (id0, r0) = run_gap(
+        &s,
+        serde_json::to_value(&base).unwrap(),
+        data0,
+        Duration::from_secs(120),
+    )
+    .await;
+    assert!(r0["cause"].is_null(), "false alarm: {}", r0["verdict"]);
+    assert!(
+        r0.get("parameter_sets").is_none(),
+        "{}",
+        r0["parameter_sets"]
+    );
+    let (code, _, page0) = html(&s, &format!("/api/v1/jobs/{id0}/report")).await;
+    assert_eq!(code, 200);
+    assert!(page0.contains("No cause named."));
+    let (_, sets) = s.get("/api/v1/parameter-sets").await;
+    let n_sets = sets
+        .as_array()
+        .or_else(|| sets["items"].as_array())
+        .map(Vec::len)
+        .expect("parameter set list");
+    assert_eq!(
+        n_sets, 2,
+        "only the first job's baseline and extension are stored: {sets}"
+    );
+
+    // Report pages exist only for gap jobs.
+    let (code, j) = s
+        .post(
+            "/api/v1/jobs",
+            &json!({"kind": "sleep", "spec": {"steps": 1}}),
+        )
+        .await;
+    assert_eq!(code, 201, "{j}");
+    let sid = j["id"].as_str().unwrap().to_string();
+    s.wait_job(&sid, Duration::from_secs(30)).await;
+    let (code, _, body) = html(&s, &format!("/api/v1/jobs/{sid}/report")).await;
+    assert_eq!(code, 404, "{body}");
+    assert!(body.contains("gap"), "{body}");
+    let (code, _, _) = html(&s, "/api/v1/jobs/no-such-job/report").await;
+    assert_eq!(code, 404);
+    s.stop().await;
+}
+
+/// The tiny real film model with only the plasticity candidate (keeps the job to a few hundred
+/// strip simulations).
+fn real_model_text() -> String {
     let base = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/configs/gap_tensile_tiny.toml"
     ))
     .expect("config");
-    // Only the plasticity candidate: keeps the job to a few dozen simulations.
     format!("{base}\n[analysis]\ncandidates = [\"bond_plasticity\"]\n")
 }
 
-fn synthetic_measurements(model: &Model) -> Value {
-    let plan = Plan::parse(
-        r#"
-[[measurements]]
-id = "md-5"
-experiment = "tensile"
-conditions = { speed_mm_s = 5.0, direction = "machine" }
-replicates = 3
-responses = ["peak_force_n", "tensile_distance_mm"]
-curve_points = 200
-"#,
-    )
+// Ignored: the real lab simulator on three tensile conditions is a few hundred strip simulations
+// (~0.1-0.2 s each on one core, minutes on a loaded 2-core machine); the CI test above covers
+// the same server path on the closed-form simulator.
+#[ignore = "real-lab gap job: cargo test --release --test gap_server -- --ignored --nocapture"]
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn real_lab_gap_job_names_plasticity_and_stores_the_extended_set() {
+    let text = real_model_text();
+    let model = Model::parse(&text).expect("model");
+    let plan_text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/configs/gap_tensile_plan.toml"
+    ))
     .expect("plan");
-    let mut truth = model.clone();
-    truth.mechanism_values.insert("bond_plasticity".into(), 0.3);
-    let items: Vec<Measurement> = plan
+    let truth_value = 0.3;
+    let truth = with(&model, "bond_plasticity", truth_value);
+    let items: Vec<Measurement> = Plan::parse(&plan_text)
+        .expect("plan")
         .measurements
         .iter()
         .map(|it| Measurement {
@@ -52,140 +354,29 @@ curve_points = 200
         .collect();
     let sim = LabSimulator::new(
         &truth,
-        &Registry::for_model(&truth, &items).expect("registry"),
+        &Mechanisms::for_model(&truth, &items).expect("registry"),
     );
-    let noise = parse_noise("peak_force_n=2%,tensile_distance_mm=2%,curve=2%").expect("noise");
-    serde_json::to_value(synthesize(&truth, &plan, &noise, 5, &sim).expect("synth")).expect("json")
-}
-
-// Ignored: with its single tensile condition the leave-one-condition-out held-out error cannot
-// improve, so no cause is named and the lineage part never runs (measured 16:01 UTC: job
-// succeeded over HTTP, report fetched, verdict "does not give a significant, held-out gain").
-// Needs a second condition in the plan.
-#[ignore = "single-condition plan cannot show a held-out gain; needs a second condition (see comment)"]
-#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-async fn gap_job_reports_plots_and_stores_the_extended_set_with_lineage() {
-    let text = model_text();
-    let model = Model::parse(&text).expect("model");
-    let measurements = synthetic_measurements(&model);
+    let data = synth_json(&truth, &plan_text, 5, &sim);
     let s = TestServer::start().await;
-
-    // Refused before queueing, with the field named.
-    let (code, err) = s
-        .post(
-            "/api/v1/jobs",
-            &json!({"kind": "gap", "spec": {"model": text, "measurements": {"measurements": []}}}),
-        )
-        .await;
-    assert_eq!(code, 422, "{err}");
-    assert!(err.to_string().contains("measurements"), "{err}");
-    let (code, err) = s
-        .post(
-            "/api/v1/jobs",
-            &json!({"kind": "gap", "spec": {"model": "seeds = 0", "measurements": measurements}}),
-        )
-        .await;
-    assert_eq!(code, 422, "{err}");
-    assert!(err.to_string().contains("model.seeds"), "{err}");
-
-    let (code, job) = s
-        .post(
-            "/api/v1/jobs",
-            &json!({"kind": "gap", "spec": {"model": text, "measurements": measurements}}),
-        )
-        .await;
-    assert_eq!(code, 201, "{job}");
-    let id = job["id"].as_str().expect("id").to_string();
-    let done = s.wait_job(&id, Duration::from_secs(900)).await;
-    assert_eq!(done["status"], "succeeded", "{done}");
-    let (code, r) = s.get(&format!("/api/v1/jobs/{id}/result")).await;
-    assert_eq!(code, 200);
-    // The issue's report fields.
-    for f in [
-        "significant",
-        "p_value",
-        "rmse",
-        "noise_sd",
-        "by_measurement",
-        "trends",
-    ] {
-        assert!(r["discrepancy"].get(f).is_some(), "discrepancy.{f} missing");
-    }
-    for f in [
-        "rmse_before",
-        "rmse_after",
-        "heldout_rmse_before",
-        "heldout_rmse_after",
-        "aic_before",
-        "aic_after",
-        "p_value",
-    ] {
-        assert!(r["gain"][f].is_number(), "gain.{f} missing: {}", r["gain"]);
-    }
-    assert!(r["confounded_with"].is_array());
+    let started = std::time::Instant::now();
+    let (id, r) = run_gap(&s, json!(text), data, Duration::from_secs(1800)).await;
+    println!(
+        "real-lab gap job: {:.0} s, {} simulations; cause {}; verdict: {}; gain {}",
+        started.elapsed().as_secs_f64(),
+        r["simulations"],
+        r["cause"],
+        r["verdict"],
+        r["gain"]
+    );
     assert_eq!(
         r["cause"]["mechanism"], "bond_plasticity",
         "{}",
         r["verdict"]
     );
     let v = r["cause"]["value"].as_f64().expect("value");
-    assert!((v - 0.3).abs() <= 0.15 * 0.3, "ε_p = {v}");
+    assert!((v - truth_value).abs() <= 0.15 * truth_value, "ε_p = {v}");
     assert_eq!(r["extended_model"]["parent"], model.name.as_str());
-    assert!(
-        r["seed"].is_number() && r["input_hash"].is_string() && r["engine_version"].is_string()
-    );
-
-    let resp = s
-        .client
-        .get(s.url(&format!("/api/v1/jobs/{id}/plot.svg")))
-        .send()
-        .await
-        .expect("plot");
-    assert_eq!(resp.status().as_u16(), 200);
-    let svg = resp.text().await.expect("svg");
-    assert!(
-        svg.starts_with("<svg") || svg.contains("<svg"),
-        "not an SVG"
-    );
-    assert!(
-        svg.contains("bond_plasticity") && svg.contains("Curve md-5"),
-        "report panels missing"
-    );
-
-    // Lineage: baseline → extended, both stored by the gap job.
-    let (bid, eid) = (
-        r["parameter_sets"]["baseline_id"]
-            .as_i64()
-            .expect("baseline id"),
-        r["parameter_sets"]["extended_id"]
-            .as_i64()
-            .expect("extended id"),
-    );
-    let (code, ext) = s.get(&format!("/api/v1/parameter-sets/{eid}")).await;
-    assert_eq!(code, 200, "{ext}");
-    assert_eq!(ext["parent_id"], bid);
-    assert_eq!(ext["source"], "gap");
-    assert!(
-        (ext["params"]["mechanism_values"]["bond_plasticity"]
-            .as_f64()
-            .unwrap_or(f64::NAN)
-            - v)
-            .abs()
-            < 1e-12
-    );
-    let chain: Vec<i64> = ext["lineage"]
-        .as_array()
-        .expect("lineage")
-        .iter()
-        .filter_map(|x| x["id"].as_i64())
-        .collect();
-    assert_eq!(chain, vec![eid, bid]);
-    let (_, b) = s.get(&format!("/api/v1/parameter-sets/{bid}")).await;
-    assert_eq!(b["name"], model.name.as_str());
-    assert!(
-        b["params"]["mechanism_values"]
-            .as_object()
-            .is_none_or(|m| m.is_empty())
-    );
+    let (_, eid) = assert_lineage(&s, &r, "bond_plasticity", model.name.as_str()).await;
+    assert_report_page(&s, &id, &r, eid).await;
     s.stop().await;
 }

@@ -5,7 +5,7 @@ use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, StatusCode, header};
-use axum::response::{IntoResponse, Response};
+use axum::response::{Html, IntoResponse, Response};
 use serde::Deserialize;
 use serde_json::{Value, json};
 
@@ -34,7 +34,7 @@ pub fn job_view(job: &JobRow, with_spec: bool) -> Value {
         "started_at": opt_timestamp(job.started_at),
         "finished_at": opt_timestamp(job.finished_at),
         "updated_at": timestamp(job.updated_at),
-        "links": { "self": base, "result": format!("{base}/result"), "plot": format!("{base}/plot.svg") },
+        "links": { "self": base, "result": format!("{base}/result"), "plot": format!("{base}/plot.svg"), "report": format!("{base}/report") },
     });
     if with_spec {
         v["spec"] = job.spec.clone();
@@ -197,4 +197,31 @@ pub async fn plot(
     let svg = (kind.plot)(&run.result)
         .ok_or_else(|| ApiError::NotFound(format!("plot for job {id} (its kind draws none)")))?;
     Ok(([(header::CONTENT_TYPE, "image/svg+xml")], svg).into_response())
+}
+
+/// The HTML report page of a succeeded `gap` job ([`super::gap_report`]); other kinds have none
+/// (404), a gap job that has not succeeded has none yet (409).
+pub async fn report(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Html<String>, ApiError> {
+    let job = find(&state, &id).await?;
+    if job.kind != "gap" {
+        return Err(ApiError::NotFound(format!(
+            "report for job {id} (a {} job; report pages exist for gap jobs)",
+            job.kind
+        )));
+    }
+    if job.status != JobStatus::Succeeded {
+        return Err(ApiError::Conflict(format!(
+            "job {id} is {}; no report yet",
+            job.status.as_str()
+        )));
+    }
+    let run = state
+        .store()
+        .run(&id)
+        .await?
+        .ok_or_else(|| ApiError::Internal(format!("succeeded job {id} has no run row")))?;
+    Ok(Html(super::gap_report::render(&id, &run.result)))
 }

@@ -12,6 +12,7 @@ pub mod campaigns;
 pub mod config;
 pub mod error;
 pub mod extract;
+pub mod gap_report;
 pub mod jobs;
 pub mod ops;
 pub mod records;
@@ -38,6 +39,7 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("DELETE", "/api/v1/jobs/{id}"),
     ("GET", "/api/v1/jobs/{id}/result"),
     ("GET", "/api/v1/jobs/{id}/plot.svg"),
+    ("GET", "/api/v1/jobs/{id}/report"),
     ("POST", "/api/v1/campaigns"),
     ("GET", "/api/v1/campaigns"),
     ("GET", "/api/v1/campaigns/{id}"),
@@ -63,6 +65,7 @@ fn handler(method: &str, path: &str) -> MethodRouter<AppState> {
         ("DELETE", "/api/v1/jobs/{id}") => delete(jobs::cancel),
         ("GET", "/api/v1/jobs/{id}/result") => get(jobs::result),
         ("GET", "/api/v1/jobs/{id}/plot.svg") => get(jobs::plot),
+        ("GET", "/api/v1/jobs/{id}/report") => get(jobs::report),
         ("POST", "/api/v1/campaigns") => post(campaigns::submit),
         ("GET", "/api/v1/campaigns") => get(campaigns::list),
         ("GET", "/api/v1/campaigns/{id}") => get(campaigns::get),

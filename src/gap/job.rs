@@ -19,7 +19,7 @@ use std::time::Duration;
 use serde_json::{Value, json};
 
 use super::mechanism::Registry;
-use super::{GapError, LabSimulator, MeasurementsFile, Model, analyze, svg};
+use super::{GapError, LabSimulator, MeasurementsFile, Model, Simulator, analyze, svg};
 use crate::lab::{LabError, RunContext};
 use crate::store::{NewParameterSet, Store};
 
@@ -93,10 +93,27 @@ pub fn validate_job(spec: &Value) -> Result<(), LabError> {
 /// Run the analysis with the job's progress and cancellation. The report's `plot` field carries
 /// what [`plot_job`] needs to draw the SVG from the stored result alone.
 pub fn run_job(spec: &Value, ctx: &RunContext) -> Result<Value, LabError> {
+    run_job_with(spec, ctx, None)
+}
+
+/// [`run_job`] on a given simulator instead of the lab (`None`): the server's tests use a
+/// closed-form stand-in to exercise the job, its stored lineage and its report page in seconds.
+pub fn run_job_with(
+    spec: &Value,
+    ctx: &RunContext,
+    simulator: Option<&dyn Simulator>,
+) -> Result<Value, LabError> {
     let (model, data) = parse_spec(spec)?;
     let registry =
         Registry::for_model(&model, &data.measurements).map_err(|e| to_lab(e, "model."))?;
-    let sim = LabSimulator::new(&model, &registry);
+    let lab;
+    let sim: &dyn Simulator = match simulator {
+        Some(s) => s,
+        None => {
+            lab = LabSimulator::new(&model, &registry);
+            &lab
+        }
+    };
     // The analysis polls an AtomicBool; mirror the job's cancellation into it while it runs.
     let cancel = AtomicBool::new(false);
     let done = AtomicBool::new(false);
@@ -111,7 +128,7 @@ pub fn run_job(spec: &Value, ctx: &RunContext) -> Result<Value, LabError> {
                 std::thread::sleep(Duration::from_millis(50));
             }
         });
-        let r = analyze(&model, &data, &sim, Some(&progress), Some(&cancel));
+        let r = analyze(&model, &data, sim, Some(&progress), Some(&cancel));
         done.store(true, Ordering::Relaxed);
         r
     })

@@ -233,25 +233,36 @@ pub fn analyze(
         } else {
             mech.step
         };
-        let start = recal.point.with_mechanism(&c.mechanism, theta0);
         let vars = FitVars {
             slots: nuisance.clone(),
             mechanism: Some(c.mechanism.clone()),
         };
-        let fit = refit(&p, &start, &vars, &all, iters)?;
-        // The start at the linear estimate may be worse than the recalibrated baseline for a very
-        // nonlinear mechanism; never report an extension that fits worse than θ = 0.
-        let fit = if fit.sse > recal.sse {
-            refit(
+        // Three starts, best kept: the recalibrated baseline has already absorbed part of the
+        // mechanism's effect into the calibrated parameters (a softer bond stretches further, like
+        // a yielding one), and from there Levenberg–Marquardt can stall in that compensation; the
+        // calibrated baseline itself is the other natural start. The third, at one step of θ from
+        // the recalibration, guards a very nonlinear mechanism whose linear estimate overshoots:
+        // never report an extension that fits worse than θ = 0.
+        let starts = [
+            recal.point.with_mechanism(&c.mechanism, theta0),
+            base.with_mechanism(&c.mechanism, theta0),
+        ];
+        let mut fit = refit(&p, &starts[0], &vars, &all, iters)?;
+        for s in &starts[1..] {
+            let other = refit(&p, s, &vars, &all, iters)?;
+            if other.sse < fit.sse {
+                fit = other;
+            }
+        }
+        if fit.sse > recal.sse {
+            fit = refit(
                 &p,
                 &recal.point.with_mechanism(&c.mechanism, mech.step),
                 &vars,
                 &all,
                 iters,
-            )?
-        } else {
-            fit
-        };
+            )?;
+        }
         let k = fit.values.len() - 1;
         let (v, s) = (fit.values[k], fit.sd[k]);
         candidates[ci].refit = Some(CandidateFit {

@@ -148,18 +148,22 @@ pub struct ContactForce {
     pub couple_i: Vec3,
 }
 
-/// Evaluate one contact and advance its history by `dt`. Returns `None` (history ended) when the
-/// pair is out of range: δ ≤ 0 without cohesion, δ < δ_c with JKR.
+/// Evaluate one contact and advance its history by `dt` (`inv_dt` = `1/dt`, hoisted out of the
+/// pair loop by the caller). Returns `None` (history ended) when the pair is out of range: δ ≤ 0
+/// without cohesion, δ < δ_c with JKR.
 #[inline(always)]
 pub fn evaluate(
     law: &PairLaw,
     g: &Geometry,
     h: &mut ContactHistory,
     dt: f64,
+    inv_dt: f64,
 ) -> Option<ContactForce> {
     let delta = g.delta;
-    // Normal elastic part (§1.2 Hertz or §3.1 JKR V1) and the JKR contact radius.
-    let (f_e, jkr_a, hertz_srd) = if law.gamma > 0.0 {
+    // Normal elastic part (§1.2 Hertz or §3.1 JKR V1), the Hertzian part `4E*a³/(3R*)` of JKR
+    // (for the Coulomb cap, computed once) and √(R*δ) (for the stiffnesses S_n, S_t). The root
+    // is taken in each branch: a shared `if` after them was compiled into two roots and a select.
+    let (f_e, jkr_hertz, sqrt_rd) = if law.gamma > 0.0 {
         if delta < 0.0 && delta < jkr::cutoff_overlap(law.gamma, law.e_star, g.r_star) {
             h.end();
             return None;
@@ -168,11 +172,10 @@ pub fn evaluate(
         h.jkr_x = x;
         let a = x * x;
         // F_JKR = 4E*a³/(3R*) − 4√(πγE*) a^{3/2}, with a^{3/2} = x³.
-        (
-            4.0 * law.e_star * a * a * a / (3.0 * g.r_star) - law.jkr_attract * a * x,
-            a,
-            0.0,
-        )
+        let f_hertz = 4.0 * law.e_star * a * a * a / (3.0 * g.r_star);
+        // NaN in the attractive gap (δ < 0), where it is not used.
+        let srd = (g.r_star * delta).sqrt();
+        (f_hertz - law.jkr_attract * a * x, f_hertz, srd)
     } else {
         if delta <= 0.0 {
             h.end();
@@ -196,11 +199,6 @@ pub fn evaluate(
     let v_c = g.v_rel - (g.l_i * g.omega_i + g.l_j * g.omega_j).cross(&n);
     let v_n = v_c.dot(&n);
     let v_t = v_c - v_n * n;
-    let sqrt_rd = if law.gamma > 0.0 {
-        (g.r_star * delta).sqrt()
-    } else {
-        hertz_srd
-    };
 
     let s_n = 2.0 * law.e_star * sqrt_rd;
     let gamma_n = law.damping * (s_n * g.m_star).sqrt();
@@ -222,7 +220,7 @@ pub fn evaluate(
     xi += v_t * dt;
     let f_te = -s_t * xi;
     let cap_normal = if law.gamma > 0.0 {
-        4.0 * law.e_star * jkr_a * jkr_a * jkr_a / (3.0 * g.r_star)
+        jkr_hertz
     } else {
         match law.friction_cap {
             FrictionCap::PositiveNormal => f_n.max(0.0),
@@ -249,13 +247,15 @@ pub fn evaluate(
         couple_i: Vec3::zeros(),
     };
     if law.rolling != RollingModel::None && f_e > 0.0 {
-        rolling(law, g, h, f_e, delta, dt, &mut out);
+        rolling(law, g, h, f_e, delta, dt, inv_dt, &mut out);
     }
     Some(out)
 }
 
-/// Rolling resistance (§2.1 CDT, §2.2 EPSD); adds couples to `out`.
-#[inline]
+/// Rolling resistance (§2.1 CDT, §2.2 EPSD); adds couples to `out`. Inlined: a call here made
+/// the contact's output round-trip through memory (a profile showed ~7 % of the step there).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn rolling(
     law: &PairLaw,
     g: &Geometry,
@@ -263,10 +263,10 @@ fn rolling(
     f_e: f64,
     delta: f64,
     dt: f64,
+    inv_dt: f64,
     out: &mut ContactForce,
 ) {
     let n = g.n;
-    let inv_dt = 1.0 / dt;
     match law.rolling {
         RollingModel::None => {}
         RollingModel::Cdt => match law.cdt_form {
@@ -321,7 +321,7 @@ fn rolling(
 ///
 /// Written without a root in the limited case: `|M| ≥ I|ω|/dt ⇔ M² ≥ (I/dt)²|ω|²`, and then the
 /// couple is `−(I/dt) ω`.
-#[inline]
+#[inline(always)]
 fn cdt_couple(magnitude: f64, omega: Vec3, inertia: f64, inv_dt: f64) -> Vec3 {
     let w2 = omega.norm_squared();
     if w2 == 0.0 {

@@ -86,6 +86,11 @@ struct Task<'a> {
 }
 
 impl Schedule {
+    /// Thread t owns slots `bounds()[t]..bounds()[t+1]`.
+    pub fn bounds(&self) -> &[usize] {
+        &self.bounds
+    }
+
     /// Split the work among `threads` threads after a rebuild of `list` over `n` particles.
     /// Thread t owns the slots `bounds[t]..bounds[t+1]` (chosen to balance pairs + wall pairs +
     /// particles) and evaluates the pairs whose lower slot it owns (the carried bonded pairs after
@@ -200,17 +205,30 @@ pub(crate) struct ForceContext<'a> {
     pub pool: Option<&'a rayon::ThreadPool>,
 }
 
-/// Evaluate every listed pair and wall pair: writes `particles.force`/`torque`, the walls'
-/// reactions, and advances the contact histories by `dt`. A bond that broke leaves
-/// `bond_broken` set in its history for the caller to collect.
+/// Whether [`compute`] sums the boundary particles itself (`Now`), or leaves that to the caller
+/// (`Later`: [`reduce_boundary`] per thread range, fused with the integrator's final kick so that
+/// the 2-thread path has no serial reduction).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Reduce {
+    Now,
+    Later,
+}
+
+/// Evaluate every listed pair and wall pair: writes `particles.force`/`torque` (of the boundary
+/// particles only with [`Reduce::Now`]), the walls' reactions, and advances the contact
+/// histories by `dt`. A bond that broke leaves `bond_broken` set in its history for the caller
+/// to collect.
 pub(crate) fn compute(
     ctx: &ForceContext<'_>,
     particles: &mut Particles,
     list: &mut PairList,
     walls: &mut [WallSlot],
     sched: &mut Schedule,
+    reduce: Reduce,
 ) {
     let dt = ctx.dt;
+    // The same quotient every contact would compute (so no bit changes), taken once.
+    let inv_dt = 1.0 / dt;
     let laws = ctx.laws;
     // Re-sliced to one length so that the optimiser can drop the bounds checks.
     let np = particles.len();
@@ -264,7 +282,7 @@ pub(crate) fn compute(
             roll_i: roll[i],
             roll_j: roll[j],
         };
-        let cf = contact::evaluate(law, &g, h, dt);
+        let cf = contact::evaluate(law, &g, h, dt, inv_dt);
         let mut live = cf.is_some();
         let cf = cf.unwrap_or_default();
         let mut o = PairOut {
@@ -326,7 +344,7 @@ pub(crate) fn compute(
             roll_i: roll[s],
             roll_j: f64::INFINITY,
         };
-        match contact::evaluate(law, &g, h, dt) {
+        match contact::evaluate(law, &g, h, dt, inv_dt) {
             Some(cf) => WallOut {
                 force: cf.force,
                 torque: cf.torque_i,
@@ -431,9 +449,44 @@ pub(crate) fn compute(
             _ => tasks.into_iter().for_each(run_task),
         }
     }
-    // Boundary particles: their pairs in pair order, then their walls (the serial order).
-    for (b, &s) in sched.bnd.iter().enumerate() {
-        let s = s as usize;
+    if reduce == Reduce::Now {
+        let n = particles.len();
+        reduce_boundary(
+            sched,
+            list,
+            0,
+            &mut particles.force[..n],
+            &mut particles.torque[..n],
+        );
+    }
+    // Wall reactions (§1.5): minus the force on the particles, torque about the wall's reference.
+    for w in walls.iter_mut() {
+        w.force = Vec3::zeros();
+        w.torque = Vec3::zeros();
+    }
+    for (wp, o) in list.wpairs.iter().zip(&sched.wout) {
+        let w = &mut walls[wp.w as usize];
+        let r = o.point - w.geom.reference();
+        w.force -= o.force;
+        w.torque += r.cross(&(-o.force)) - o.couple;
+    }
+}
+
+/// Sum the buffered contributions of the boundary particles among slots `lo..lo + force.len()`
+/// (`force`, `torque` are that range): their pairs in pair order, then their walls — the order a
+/// serial pass sums every other particle in, so the result does not depend on the threads.
+pub(crate) fn reduce_boundary(
+    sched: &Schedule,
+    list: &PairList,
+    lo: usize,
+    force: &mut [Vec3],
+    torque: &mut [Vec3],
+) {
+    let hi = lo + force.len();
+    let first = sched.bnd.partition_point(|&s| (s as usize) < lo);
+    let last = sched.bnd.partition_point(|&s| (s as usize) < hi);
+    for b in first..last {
+        let s = sched.bnd[b] as usize;
         let mut fs = Vec3::zeros();
         let mut ts = Vec3::zeros();
         for &e in &sched.binc[sched.binc_start[b] as usize..sched.binc_start[b + 1] as usize] {
@@ -456,18 +509,7 @@ pub(crate) fn compute(
                 ts += sched.wout[m].torque;
             }
         }
-        particles.force[s] = fs;
-        particles.torque[s] = ts;
-    }
-    // Wall reactions (§1.5): minus the force on the particles, torque about the wall's reference.
-    for w in walls.iter_mut() {
-        w.force = Vec3::zeros();
-        w.torque = Vec3::zeros();
-    }
-    for (wp, o) in list.wpairs.iter().zip(&sched.wout) {
-        let w = &mut walls[wp.w as usize];
-        let r = o.point - w.geom.reference();
-        w.force -= o.force;
-        w.torque += r.cross(&(-o.force)) - o.couple;
+        force[s - lo] = fs;
+        torque[s - lo] = ts;
     }
 }

@@ -167,39 +167,89 @@ pub(crate) fn kick(
     max_speed_m_s: f64,
     pool: Option<&rayon::ThreadPool>,
 ) -> Fault {
-    let half = 0.5 * dt;
-    let bound2 = max_speed_m_s * max_speed_m_s;
+    let k = Kick::new(dt, g, max_speed_m_s);
     let n = p.len();
     let (pos, force, torque) = (&p.pos[..n], &p.force[..n], &p.torque[..n]);
-    let (inv_m, inv_i, kin, id_of) = (
-        &p.inv_mass[..n],
-        &p.inv_inertia[..n],
-        &p.kinematic[..n],
-        &p.id_of[..n],
-    );
-    let kick = |lo: usize, vel: &mut [Vec3], omega: &mut [Vec3]| -> Fault {
-        let mut bad: Fault = None;
-        for (k, (v, w)) in vel.iter_mut().zip(omega.iter_mut()).enumerate() {
-            let s = lo + k;
-            if !kin[s] {
-                *v += half * (force[s] * inv_m[s] + g);
-                *w += (half * inv_i[s]) * torque[s];
-            }
-            if let Some(why) = guards::check(v, &pos[s], w, bound2) {
-                guards::note(&mut bad, id_of[s], why);
-            }
-        }
-        bad
+    let fixed = KickInputs {
+        pos,
+        inv_mass: &p.inv_mass[..n],
+        inv_inertia: &p.inv_inertia[..n],
+        kinematic: &p.kinematic[..n],
+        id_of: &p.id_of[..n],
     };
     let (vel, omega) = (&mut p.vel[..n], &mut p.omega[..n]);
     match pool {
-        None => kick(0, vel, omega),
+        None => k.apply(&fixed, 0, force, torque, vel, omega),
         Some(pool) => pool.install(|| {
             vel.par_chunks_mut(CHUNK)
                 .zip(omega.par_chunks_mut(CHUNK))
                 .enumerate()
-                .map(|(c, (v, w))| kick(c * CHUNK, v, w))
+                .map(|(c, (v, w))| {
+                    let lo = c * CHUNK;
+                    let hi = lo + v.len();
+                    k.apply(&fixed, lo, &force[lo..hi], &torque[lo..hi], v, w)
+                })
                 .reduce(|| None, guards::first)
         }),
+    }
+}
+
+/// The constants of the final half kick.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Kick {
+    half: f64,
+    g: Vec3,
+    bound2: f64,
+}
+
+/// What the final kick reads of every particle (whole arrays, indexed by slot).
+pub(crate) struct KickInputs<'a> {
+    pub pos: &'a [Vec3],
+    pub inv_mass: &'a [f64],
+    pub inv_inertia: &'a [f64],
+    pub kinematic: &'a [bool],
+    pub id_of: &'a [u32],
+}
+
+impl Kick {
+    pub fn new(dt: f64, g: Vec3, max_speed_m_s: f64) -> Kick {
+        Kick {
+            half: 0.5 * dt,
+            g,
+            bound2: max_speed_m_s * max_speed_m_s,
+        }
+    }
+
+    /// `v += ½Δt (F/m + g)`, `ω += ½Δt T/I` for the slots `lo..lo + vel.len()` (`force`,
+    /// `torque`, `vel`, `omega` are that range), then the divergence guard.
+    #[inline]
+    pub fn apply(
+        &self,
+        fixed: &KickInputs<'_>,
+        lo: usize,
+        force: &[Vec3],
+        torque: &[Vec3],
+        vel: &mut [Vec3],
+        omega: &mut [Vec3],
+    ) -> Fault {
+        let (half, g) = (self.half, self.g);
+        let mut bad: Fault = None;
+        for (k, (((v, w), f), q)) in vel
+            .iter_mut()
+            .zip(omega.iter_mut())
+            .zip(force)
+            .zip(torque)
+            .enumerate()
+        {
+            let s = lo + k;
+            if !fixed.kinematic[s] {
+                *v += half * (*f * fixed.inv_mass[s] + g);
+                *w += (half * fixed.inv_inertia[s]) * *q;
+            }
+            if let Some(why) = guards::check(v, &fixed.pos[s], w, self.bound2) {
+                guards::note(&mut bad, fixed.id_of[s], why);
+            }
+        }
+        bad
     }
 }

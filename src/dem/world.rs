@@ -23,9 +23,11 @@ use std::collections::BTreeSet;
 
 use super::bond::{self, PairKinematics};
 use super::contact::PairLaw;
-use super::forces::{self, ForceContext, Schedule};
+use rayon::prelude::*;
+
+use super::forces::{self, ForceContext, Reduce, Schedule};
 use super::guards;
-use super::integrator;
+use super::integrator::{self, Kick, KickInputs};
 pub use super::integrator::{MAX_TIME_STEP_FRACTION, TimeStepRule};
 use super::material::{InteractionTable, Material};
 use super::neighbour::{self, BONDED, PairList};
@@ -401,14 +403,7 @@ impl World {
         if self.needs_rebuild {
             self.rebuild();
         }
-        self.compute_forces();
-        let bad = integrator::kick(
-            &mut self.p,
-            dt,
-            g,
-            self.config.max_speed_m_s,
-            self.pool.as_ref(),
-        );
+        let bad = self.forces_and_kick(dt, g);
         self.steps += 1;
         self.time_s = self.steps as f64 * dt;
         if let Some((id, why)) = bad {
@@ -476,6 +471,10 @@ impl World {
 
     /// Forces of the current state ([`forces::compute`]), then collect the bonds that broke.
     fn compute_forces(&mut self) {
+        self.evaluate_forces(Reduce::Now);
+    }
+
+    fn evaluate_forces(&mut self, reduce: Reduce) {
         let ctx = ForceContext {
             laws: &self.laws,
             dt: self.dt.unwrap_or(0.0),
@@ -488,7 +487,72 @@ impl World {
             &mut self.list,
             &mut self.walls,
             &mut self.sched,
+            reduce,
         );
+        self.collect_broken_bonds();
+        self.forces_valid = true;
+    }
+
+    /// The second half of a step: forces, then the final half kick and the divergence guard.
+    /// With several threads the boundary reduction of the forces runs inside the kick's parallel
+    /// region, each thread summing the boundary particles of its own slot range before kicking
+    /// that range — no serial reduction, one fork–join fewer, and the same bits (each particle's
+    /// sum and kick are the same arithmetic whichever thread does them).
+    fn forces_and_kick(&mut self, dt: f64, g: Vec3) -> guards::Fault {
+        let max_speed = self.config.max_speed_m_s;
+        let nt = self.sched.bounds().len() - 1;
+        if self.pool.is_none() || nt < 2 {
+            self.compute_forces();
+            return integrator::kick(&mut self.p, dt, g, max_speed, self.pool.as_ref());
+        }
+        self.evaluate_forces(Reduce::Later);
+        let Some(pool) = self.pool.as_ref() else {
+            return None;
+        };
+        let kick = Kick::new(dt, g, max_speed);
+        let n = self.p.len();
+        let p = &mut self.p;
+        let fixed = KickInputs {
+            pos: &p.pos[..n],
+            inv_mass: &p.inv_mass[..n],
+            inv_inertia: &p.inv_inertia[..n],
+            kinematic: &p.kinematic[..n],
+            id_of: &p.id_of[..n],
+        };
+        let (sched, list) = (&self.sched, &self.list);
+        let bounds = sched.bounds();
+        // One task per thread range: (lo, force, torque, vel, omega) of that range.
+        type Range<'a> = (
+            usize,
+            &'a mut [Vec3],
+            &'a mut [Vec3],
+            &'a mut [Vec3],
+            &'a mut [Vec3],
+        );
+        let mut tasks: Vec<Range<'_>> = Vec::with_capacity(nt);
+        let (mut f, mut q) = (&mut p.force[..n], &mut p.torque[..n]);
+        let (mut v, mut w) = (&mut p.vel[..n], &mut p.omega[..n]);
+        for t in 0..nt {
+            let len = bounds[t + 1] - bounds[t];
+            let (f0, f1) = std::mem::take(&mut f).split_at_mut(len);
+            let (q0, q1) = std::mem::take(&mut q).split_at_mut(len);
+            let (v0, v1) = std::mem::take(&mut v).split_at_mut(len);
+            let (w0, w1) = std::mem::take(&mut w).split_at_mut(len);
+            (f, q, v, w) = (f1, q1, v1, w1);
+            tasks.push((bounds[t], f0, q0, v0, w0));
+        }
+        pool.install(|| {
+            tasks
+                .into_par_iter()
+                .map(|(lo, f, q, v, w)| {
+                    forces::reduce_boundary(sched, list, lo, f, q);
+                    kick.apply(&fixed, lo, f, q, v, w)
+                })
+                .reduce(|| None, guards::first)
+        })
+    }
+
+    fn collect_broken_bonds(&mut self) {
         if self.bonds > 0 {
             for (pr, h) in self.list.pairs.iter().zip(self.list.hist.iter_mut()) {
                 if h.bond_broken {
@@ -499,7 +563,6 @@ impl World {
                 }
             }
         }
-        self.forces_valid = true;
     }
 
     /// Form bonds (physics.md §4.1) between every pair of bondable materials that

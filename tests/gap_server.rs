@@ -170,6 +170,9 @@ async fn assert_lineage(s: &TestServer, r: &Value, mech: &str, baseline_name: &s
 async fn assert_report_page(s: &TestServer, id: &str, r: &Value, eid: i64) {
     let (code, ct, page) = html(s, &format!("/api/v1/jobs/{id}/report")).await;
     assert_eq!(code, 200, "{page}");
+    if let Ok(path) = std::env::var("DEMCAL_GAP_REPORT_OUT") {
+        std::fs::write(&path, &page).expect("write the report page");
+    }
     assert!(ct.starts_with("text/html"), "content type {ct}");
     let mech = r["cause"]["mechanism"].as_str().expect("mechanism");
     assert!(
@@ -325,9 +328,13 @@ fn real_model_text() -> String {
     format!("{base}\n[analysis]\ncandidates = [\"bond_plasticity\"]\n")
 }
 
-// Ignored: the real lab simulator on three tensile conditions is a few hundred strip simulations
-// (~0.1-0.2 s each on one core, minutes on a loaded 2-core machine); the CI test above covers
-// the same server path on the closed-form simulator.
+// Ignored: the real lab simulator on three tensile conditions is a few hundred strip simulations;
+// the CI test above covers the same server path on the closed-form simulator. Measured
+// 2026-12-16 17:51 UTC (load average 5.8-7.5, 2 workers): passed in 54 s wall, 210 simulations,
+// bond_plasticity named with ε_p = 0.2562 vs truth 0.3 (-14.6 %, inside the 15 % tolerance but
+// outside the reported 95 % interval 0.2336-0.2788), held-out RMSE 6.13 → 0.49 (noise 0.31),
+// nested-model p = 1.1e-20; lineage and report page as asserted. Set DEMCAL_GAP_REPORT_OUT=FILE
+// to keep the report page.
 #[ignore = "real-lab gap job: cargo test --release --test gap_server -- --ignored --nocapture"]
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn real_lab_gap_job_names_plasticity_and_stores_the_extended_set() {

@@ -330,10 +330,10 @@ fn real_model_text() -> String {
 
 // Ignored: the real lab simulator on three tensile conditions is a few hundred strip simulations;
 // the CI test above covers the same server path on the closed-form simulator. Measured
-// 2026-12-16 17:51 UTC (load average 5.8-7.5, 2 workers): passed in 54 s wall, 210 simulations,
-// bond_plasticity named with ε_p = 0.2562 vs truth 0.3 (-14.6 %, inside the 15 % tolerance but
-// outside the reported 95 % interval 0.2336-0.2788), held-out RMSE 6.13 → 0.49 (noise 0.31),
-// nested-model p = 1.1e-20; lineage and report page as asserted. Set DEMCAL_GAP_REPORT_OUT=FILE
+// 2026-12-16 18:05 UTC on main 17ecc52 (load average 4.7-6.2, 2 workers): passed in 80 s wall,
+// 345 simulations, bond_plasticity named with ε_p = 0.3004 vs truth 0.3 (95 % interval
+// 0.2972-0.3036), held-out RMSE 6.13 → 0.30 (noise 0.31), nested-model p = 7.4e-21; lineage and
+// report page as asserted. Set DEMCAL_GAP_REPORT_OUT=FILE
 // to keep the report page.
 #[ignore = "real-lab gap job: cargo test --release --test gap_server -- --ignored --nocapture"]
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]

@@ -506,9 +506,8 @@ impl World {
             return integrator::kick(&mut self.p, dt, g, max_speed, self.pool.as_ref());
         }
         self.evaluate_forces(Reduce::Later);
-        let Some(pool) = self.pool.as_ref() else {
-            return None;
-        };
+        // Checked just above; `?` only keeps the borrow short.
+        let pool = self.pool.as_ref()?;
         let kick = Kick::new(dt, g, max_speed);
         let n = self.p.len();
         let p = &mut self.p;

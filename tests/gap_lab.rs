@@ -6,13 +6,14 @@
 //! ~0.1–0.2 s per simulation, deterministic strip; see that file for why) and the plan
 //! `configs/gap_tensile_plan.toml` (machine and transverse direction at 5 mm/s, machine direction
 //! at 50 mm/s): plasticity found, negative control at three seeds, a confounded case. Sized for
-//! CI (a few hundred simulations of ~0.1–0.2 s each), but `#[ignore]`d until a run on the landed
-//! code has passed: the machine was too loaded to finish one before the landing deadline. Results
-//! of the last completed run (before the scaled normal equations, `stats::pinv_sym_scaled`, and
-//! the 200-point curves): plasticity named with ε_p = 0.145 vs truth 0.3 (LM did not move the
-//! stiffness: the bug that fix addresses), confounded case named viscosity/plasticity instead of
-//! viscosity/anisotropy (ordering of tied candidates: fixed by refitting ties), negative control
-//! seed 1 no cause named (lack of fit flagged from the 40-point curve smear).
+//! CI (a few hundred simulations of ~0.1–0.2 s each). Measured on the shared 2-core machine (load
+//! 5–6, 2026-12-16): plasticity named with ε_p = 0.2990 vs truth 0.3, held-out rmse 7.97 → 0.31
+//! (noise 0.31), 150 s; negative control at seeds 1–3 adequate (lack-of-fit p = 0.138, 0.141,
+//! 0.048), no cause, 73–106 s each; confounded case: viscosity and anisotropy reported confounded,
+//! no cause, the 50 mm/s pull suggested (separates them by 196 sd), 129 s. Two fixes made these
+//! pass: every refit also starts from the calibrated baseline (from the recalibrated one alone
+//! Levenberg–Marquardt stalled in the stiffness compensation at ε_p = 0.243), and refitted
+//! candidates with parallel projected signatures count as confounded.
 //! Each test prints its named cause, recovered value, held-out errors and wall time
 //! (`cargo test --release --test gap_lab -- --nocapture`).
 //!
@@ -105,7 +106,6 @@ fn summary(name: &str, r: &Report, truth: Option<f64>, secs: f64) {
 /// 15 %, and predict each held-out condition within 1.5× noise and ≥ 50 % better than the
 /// recalibrated baseline.
 #[test]
-#[ignore = "real-lab gap analysis, not yet verified passing on the landed code (see the file header); run: cargo test --release --test gap_lab -- --ignored --nocapture"]
 fn bond_plasticity_hidden_in_real_tensile_curves_is_found() {
     let base = tiny_model();
     let truth = 0.3;
@@ -181,7 +181,6 @@ fn bond_plasticity_hidden_in_real_tensile_curves_is_found() {
 /// Data from the baseline itself (three synth seeds, i.e. three independent noise draws): no
 /// cause may be named in any of them.
 #[test]
-#[ignore = "real-lab gap analysis, not yet verified passing on the landed code (see the file header); run: cargo test --release --test gap_lab -- --ignored --nocapture"]
 fn negative_control_on_real_tensile_names_no_cause() {
     let base = tiny_model();
     let plan = read("configs/gap_tensile_plan.toml");
@@ -205,7 +204,6 @@ fn negative_control_on_real_tensile_names_no_cause() {
 /// distance. The report must say confounded, name no cause, and suggest the measurement that
 /// separates them (the transverse direction or the faster pull, offered as probes).
 #[test]
-#[ignore = "real-lab gap analysis, not yet verified passing on the landed code (see the file header); run: cargo test --release --test gap_lab -- --ignored --nocapture"]
 fn confounded_mechanisms_on_real_tensile_are_reported_with_a_discriminating_measurement() {
     let mut base = tiny_model();
     base.parameters

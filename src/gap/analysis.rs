@@ -295,7 +295,13 @@ pub fn analyze(
     for (ci, f) in &fits {
         let c = &candidates[*ci];
         let sig_gain = c.refit.as_ref().is_some_and(|r| r.p_value < alpha);
-        if *ci != best_ci && sig_gain && f.sse - best_fit.sse < crit {
+        // Either the refits fit equally well, or the signatures are parallel once the calibrated
+        // parameters are projected out: then the data cannot tell the two apart whatever SSE the
+        // optimiser reached (with no residual degrees of freedom left, a piecewise response can
+        // leave one fit a few χ² units short of an exact one).
+        let parallel = attribution::cosine(&sig, &best_name, &c.mechanism).abs()
+            >= model.analysis.confounding_cosine;
+        if *ci != best_ci && sig_gain && (f.sse - best_fit.sse < crit || parallel) {
             confounded.push(c.mechanism.clone());
             alternatives.push((c.mechanism.clone(), f.point.clone()));
         }

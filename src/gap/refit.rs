@@ -1,6 +1,7 @@
 //! Refits by optimisation over simulations: Levenberg–Marquardt (Marquardt's diagonal scaling, so
 //! parameters of very different size mix) on the standardised residuals, with forward-difference
-//! Jacobians from real simulations at each variable's step, bounds by clipping, and the
+//! Jacobians from real simulations at each variable's step, a coordinate probe (± 1, 4, 16 steps per
+//! variable) when a damped step no longer helps, bounds by clipping, and the
 //! covariance `(GᵀG)⁻¹ · max(1, χ²/(N − k))` at the optimum (inflated when the fit is still
 //! worse than noise, so intervals stay honest).
 
@@ -164,6 +165,46 @@ pub fn jacobian(
     Ok(DMatrix::from_fn(rows.len(), vars.len(), |r, k| cols[k][r]))
 }
 
+/// The best of the coordinate moves `x ± {1, 4, 16} step_k` (within bounds), if any lowers the
+/// SSE: a response quantised by the recording (a break one sample later) hides a slope below
+/// some multiple of the step.
+fn pattern_step(
+    p: &Problem,
+    point: &Point,
+    vars: &FitVars,
+    which: &[usize],
+    rows: &[usize],
+    cur: f64,
+    bs: &[(f64, f64, f64)],
+) -> Result<Option<(Point, Prediction, f64)>, GapError> {
+    let x0 = vars.get(point);
+    let moves: Vec<Vec<f64>> = (0..x0.len())
+        .flat_map(|k| [-16.0, -4.0, -1.0, 1.0, 4.0, 16.0].map(|m| (k, m)))
+        .filter_map(|(k, m)| {
+            let (lo, hi, h) = bs[k];
+            let v = (x0[k] + m * h).clamp(lo, hi);
+            ((v - x0[k]).abs() > 1e-6 * h).then(|| {
+                let mut x = x0.clone();
+                x[k] = v;
+                x
+            })
+        })
+        .collect();
+    let tried: Vec<(Point, Prediction, f64)> = moves
+        .into_par_iter()
+        .map(|x| {
+            let cand = vars.set(point, &x);
+            let pred = p.predict(&cand, which)?;
+            let c = sse(p, &pred, rows);
+            Ok((cand, pred, c))
+        })
+        .collect::<Result<_, GapError>>()?;
+    Ok(tried
+        .into_iter()
+        .filter(|t| t.2 < cur)
+        .min_by(|a, b| a.2.total_cmp(&b.2)))
+}
+
 /// Levenberg–Marquardt from `start` over the measurements `which`.
 pub fn refit(
     p: &Problem,
@@ -226,7 +267,18 @@ pub fn refit(
                 lambda *= 4.0;
             }
             if !accepted {
-                break;
+                // A bond that breaks one step later makes a response piecewise in the parameters,
+                // so a forward-difference Jacobian can miss a direction the data still pull along
+                // (seen: the bond stiffness frozen while a 2-residual fit stayed 8 χ² units above
+                // an exact one). Before giving up, probe each variable by ± 1, 4 and 16 steps.
+                match pattern_step(p, &point, vars, which, &rows, cur, &bs)? {
+                    Some((cand, cpred, c)) if cur - c > 1e-4 * cur.max(1.0) => {
+                        point = cand;
+                        pred = cpred;
+                        cur = c;
+                    }
+                    _ => break,
+                }
             }
             g = jacobian(p, &point, vars, which, &rows, &pred)?;
         }

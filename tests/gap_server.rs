@@ -30,35 +30,9 @@ use gap_common::{Toy, toy_model};
 use serde_json::{Value, json};
 use server_common::{TestServer, test_config, test_registry};
 
-/// The four tensile conditions of tests/gap_statistics.rs (two speeds × two directions).
-const TOY_PLAN: &str = r#"
-[[measurements]]
-experiment = "tensile"
-conditions = { speed_mm_s = 5, direction = "md" }
-responses = ["peak_force_n", "tensile_distance_mm"]
-curve_points = 40
-[[measurements]]
-experiment = "tensile"
-conditions = { speed_mm_s = 5, direction = "td" }
-responses = ["peak_force_n", "tensile_distance_mm"]
-curve_points = 40
-[[measurements]]
-experiment = "tensile"
-conditions = { speed_mm_s = 50, direction = "md" }
-responses = ["peak_force_n", "tensile_distance_mm"]
-curve_points = 40
-[[measurements]]
-experiment = "tensile"
-conditions = { speed_mm_s = 50, direction = "td" }
-responses = ["peak_force_n", "tensile_distance_mm"]
-curve_points = 40
-"#;
-
-const NOISE: &str = "peak_force_n=2%,tensile_distance_mm=2%,curve=2%";
-
 fn synth_json(truth: &Model, plan: &str, seed: u64, sim: &dyn Simulator) -> Value {
     let plan = Plan::parse(plan).expect("plan");
-    let noise = parse_noise(NOISE).expect("noise");
+    let noise = parse_noise(gap_common::TENSILE_NOISE).expect("noise");
     serde_json::to_value(synthesize(truth, &plan, &noise, seed, sim).expect("synth")).expect("json")
 }
 
@@ -215,7 +189,12 @@ async fn gap_job_over_http_names_the_cause_stores_lineage_and_serves_the_report(
     let base = toy_model("");
     let model = serde_json::to_value(&base).expect("model json");
     let truth = 0.2;
-    let data = synth_json(&with(&base, "bond_plasticity", truth), TOY_PLAN, 7, &Toy);
+    let data = synth_json(
+        &with(&base, "bond_plasticity", truth),
+        gap_common::TENSILE_PLAN,
+        7,
+        &Toy,
+    );
     let (s, _dir) = toy_server().await;
 
     // Refused before queueing, with the field named.
@@ -271,7 +250,7 @@ async fn gap_job_over_http_names_the_cause_stores_lineage_and_serves_the_report(
 
     // Negative control: data from the baseline itself — no cause, nothing stored, and the page
     // says so.
-    let data0 = synth_json(&base, TOY_PLAN, 3, &Toy);
+    let data0 = synth_json(&base, gap_common::TENSILE_PLAN, 3, &Toy);
     let (id0, r0) = run_gap(
         &s,
         serde_json::to_value(&base).unwrap(),

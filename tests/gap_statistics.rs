@@ -67,38 +67,13 @@ fn assert_found(r: &Report, mech: &str, truth: f64) {
     );
 }
 
-const TENSILE_PLAN: &str = r#"
-[[measurements]]
-experiment = "tensile"
-conditions = { speed_mm_s = 5, direction = "md" }
-responses = ["peak_force_n", "tensile_distance_mm"]
-curve_points = 40
-[[measurements]]
-experiment = "tensile"
-conditions = { speed_mm_s = 5, direction = "td" }
-responses = ["peak_force_n", "tensile_distance_mm"]
-curve_points = 40
-[[measurements]]
-experiment = "tensile"
-conditions = { speed_mm_s = 50, direction = "md" }
-responses = ["peak_force_n", "tensile_distance_mm"]
-curve_points = 40
-[[measurements]]
-experiment = "tensile"
-conditions = { speed_mm_s = 50, direction = "td" }
-responses = ["peak_force_n", "tensile_distance_mm"]
-curve_points = 40
-"#;
-
-const TENSILE_NOISE: &str = "peak_force_n=2%,tensile_distance_mm=2%,curve=2%";
-
 #[test]
 fn bond_plasticity_hidden_in_tensile_curves_is_found() {
     let base = toy_model("");
     let d = data(
         &truth_with(&base, "bond_plasticity", 0.2),
-        TENSILE_PLAN,
-        TENSILE_NOISE,
+        gap_common::TENSILE_PLAN,
+        gap_common::TENSILE_NOISE,
         7,
     );
     let r = analyze(&base, &d, &Toy, None, None).unwrap();
@@ -123,8 +98,8 @@ fn bond_viscosity_hidden_at_two_speeds_is_found() {
     let base = toy_model("");
     let d = data(
         &truth_with(&base, "bond_viscosity", 0.01),
-        TENSILE_PLAN,
-        TENSILE_NOISE,
+        gap_common::TENSILE_PLAN,
+        gap_common::TENSILE_NOISE,
         11,
     );
     let r = analyze(&base, &d, &Toy, None, None).unwrap();
@@ -213,7 +188,7 @@ fn negative_control_names_no_cause_for_any_seed() {
     let base = toy_model("");
     for seed in 1..=4 {
         for (plan, noise) in [
-            (TENSILE_PLAN, TENSILE_NOISE),
+            (gap_common::TENSILE_PLAN, gap_common::TENSILE_NOISE),
             (MIXTURE_PLAN, "angle_deg=0.3"),
         ] {
             let d = data(&base, plan, noise, seed);

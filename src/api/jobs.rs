@@ -13,7 +13,7 @@ use super::error::ApiError;
 use super::extract::{Page, idempotency_key, opt_timestamp, submission_body, timestamp};
 use super::state::AppState;
 use crate::jobs::check_job;
-use crate::store::{CancelOutcome, JobFilter, JobRow, JobStatus};
+use crate::store::{CancelOutcome, JobFilter, JobRow, JobStatus, RunRow};
 
 /// The public view of a job (`spec` only when `with_spec`).
 pub fn job_view(job: &JobRow, with_spec: bool) -> Value {
@@ -122,6 +122,26 @@ async fn find(state: &AppState, id: &str) -> Result<JobRow, ApiError> {
         .ok_or_else(|| ApiError::NotFound(format!("job {id}")))
 }
 
+/// The stored run of a succeeded job; 409 with `not_yet` (e.g. "no result") while it is not.
+async fn succeeded_run(
+    state: &AppState,
+    id: &str,
+    job: &JobRow,
+    not_yet: &str,
+) -> Result<RunRow, ApiError> {
+    if job.status != JobStatus::Succeeded {
+        return Err(ApiError::Conflict(format!(
+            "job {id} is {}; {not_yet}",
+            job.status.as_str()
+        )));
+    }
+    state
+        .store()
+        .run(id)
+        .await?
+        .ok_or_else(|| ApiError::Internal(format!("succeeded job {id} has no run row")))
+}
+
 pub async fn get(
     State(state): State<AppState>,
     Path(id): Path<String>,
@@ -154,22 +174,12 @@ pub async fn result(
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
     let job = find(&state, &id).await?;
-    if job.status != JobStatus::Succeeded {
-        let why = job
-            .error
-            .as_deref()
-            .map(|e| format!(": {e}"))
-            .unwrap_or_default();
-        return Err(ApiError::Conflict(format!(
-            "job {id} is {}; no result{why}",
-            job.status.as_str()
-        )));
-    }
-    let run = state
-        .store()
-        .run(&id)
-        .await?
-        .ok_or_else(|| ApiError::Internal(format!("succeeded job {id} has no run row")))?;
+    let why = job
+        .error
+        .as_deref()
+        .map(|e| format!(": {e}"))
+        .unwrap_or_default();
+    let run = succeeded_run(&state, &id, &job, &format!("no result{why}")).await?;
     Ok(Json(run.result))
 }
 
@@ -178,17 +188,7 @@ pub async fn plot(
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
     let job = find(&state, &id).await?;
-    if job.status != JobStatus::Succeeded {
-        return Err(ApiError::Conflict(format!(
-            "job {id} is {}; nothing to plot yet",
-            job.status.as_str()
-        )));
-    }
-    let run = state
-        .store()
-        .run(&id)
-        .await?
-        .ok_or_else(|| ApiError::Internal(format!("succeeded job {id} has no run row")))?;
+    let run = succeeded_run(&state, &id, &job, "nothing to plot yet").await?;
     let kind = state
         .queue
         .registry
@@ -212,16 +212,6 @@ pub async fn report(
             job.kind
         )));
     }
-    if job.status != JobStatus::Succeeded {
-        return Err(ApiError::Conflict(format!(
-            "job {id} is {}; no report yet",
-            job.status.as_str()
-        )));
-    }
-    let run = state
-        .store()
-        .run(&id)
-        .await?
-        .ok_or_else(|| ApiError::Internal(format!("succeeded job {id} has no run row")))?;
+    let run = succeeded_run(&state, &id, &job, "no report yet").await?;
     Ok(Html(super::gap_report::render(&id, &run.result)))
 }

@@ -125,3 +125,30 @@ step = 1.0
     );
     demcal::gap::Model::parse(&text).expect("toy model parses")
 }
+
+/// Four tensile conditions for the toy simulator: two speeds × two directions, 40-point curves.
+pub const TENSILE_PLAN: &str = r#"
+[[measurements]]
+experiment = "tensile"
+conditions = { speed_mm_s = 5, direction = "md" }
+responses = ["peak_force_n", "tensile_distance_mm"]
+curve_points = 40
+[[measurements]]
+experiment = "tensile"
+conditions = { speed_mm_s = 5, direction = "td" }
+responses = ["peak_force_n", "tensile_distance_mm"]
+curve_points = 40
+[[measurements]]
+experiment = "tensile"
+conditions = { speed_mm_s = 50, direction = "md" }
+responses = ["peak_force_n", "tensile_distance_mm"]
+curve_points = 40
+[[measurements]]
+experiment = "tensile"
+conditions = { speed_mm_s = 50, direction = "td" }
+responses = ["peak_force_n", "tensile_distance_mm"]
+curve_points = 40
+"#;
+
+/// Measurement noise of the toy tensile data.
+pub const TENSILE_NOISE: &str = "peak_force_n=2%,tensile_distance_mm=2%,curve=2%";

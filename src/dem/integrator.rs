@@ -135,12 +135,18 @@ pub(crate) fn kick_drift(
             .enumerate()
         {
             let s = lo + k;
+            // Updated in locals and stored once, the new position is read back from registers
+            // (see `Kick::apply` for why).
+            let (mut nv, mut nw) = (*v, *w);
             if !kin[s] {
-                *v += half * (force[s] * inv_m[s] + g);
-                *w += (half * inv_i[s]) * torque[s];
+                nv += half * (force[s] * inv_m[s] + g);
+                nw += (half * inv_i[s]) * torque[s];
             }
-            *x += dt * *v;
-            max_d2 = max_d2.max((*x - pos_ref[s]).norm_squared());
+            *v = nv;
+            *w = nw;
+            let nx = *x + dt * nv;
+            *x = nx;
+            max_d2 = max_d2.max((nx - pos_ref[s]).norm_squared());
         }
         max_d2
     };
@@ -242,11 +248,19 @@ impl Kick {
             .enumerate()
         {
             let s = lo + k;
+            // The new velocities are kept in locals for the guard. Written as `*v += …` and
+            // then read back through `v`, the compiler stored x,y as one 16-byte and z as one
+            // 8-byte store and reloaded y,z as one 16-byte load spanning both stores, which the
+            // CPU cannot forward: a profile put a third of this loop's time on that load. Same
+            // arithmetic, so the same bits.
+            let (mut nv, mut nw) = (*v, *w);
             if !fixed.kinematic[s] {
-                *v += half * (*f * fixed.inv_mass[s] + g);
-                *w += (half * fixed.inv_inertia[s]) * *q;
+                nv += half * (*f * fixed.inv_mass[s] + g);
+                nw += (half * fixed.inv_inertia[s]) * *q;
             }
-            if let Some(why) = guards::check(v, &fixed.pos[s], w, self.bound2) {
+            *v = nv;
+            *w = nw;
+            if let Some(why) = guards::check(&nv, &fixed.pos[s], &nw, self.bound2) {
                 guards::note(&mut bad, fixed.id_of[s], why);
             }
         }

@@ -146,7 +146,8 @@ pub struct World {
     forces_valid: bool,
     bonds: usize,
     broken: BTreeSet<(u32, u32)>,
-    pool: Option<rayon::ThreadPool>,
+    /// Shared so that [`World::step`] can run the whole step inside it (see there).
+    pool: Option<std::sync::Arc<rayon::ThreadPool>>,
 }
 
 impl World {
@@ -185,12 +186,12 @@ impl World {
         }
         guards::validate_config(&config)?;
         let pool = if config.threads > 1 {
-            Some(
+            Some(std::sync::Arc::new(
                 rayon::ThreadPoolBuilder::new()
                     .num_threads(config.threads)
                     .build()
                     .map_err(|e| DemError::invalid("threads", e.to_string()))?,
-            )
+            ))
         } else {
             None
         };
@@ -383,11 +384,26 @@ impl World {
 
     /// One velocity-Verlet step (kick–drift–kick, §5.1): forces of step n+1 use the full-step
     /// positions and the half-step velocities.
+    ///
+    /// With several threads the whole step runs inside the thread pool: the parallel phases
+    /// (first kick + drift, forces, final kick) then fork from a pool thread, which works on
+    /// its own share at once, instead of each phase being injected from the caller's thread,
+    /// which sleeps until the pool is done and must be woken (three cross-thread hand-overs
+    /// per step, on two cores a third thread that competes with the workers for a core). Not a
+    /// bit changes: the same work, in the same order per particle.
     pub fn step(&mut self) -> Result<(), DemError> {
+        match self.pool.clone() {
+            Some(pool) => pool.install(|| self.step_here()),
+            None => self.step_here(),
+        }
+    }
+
+    /// [`World::step`] on the current thread.
+    fn step_here(&mut self) -> Result<(), DemError> {
         self.prepare()?;
         let dt = self.dt.unwrap_or(0.0);
         let g = self.config.gravity_m_s2;
-        let max_d2 = integrator::kick_drift(&mut self.p, dt, g, self.pool.as_ref());
+        let max_d2 = integrator::kick_drift(&mut self.p, dt, g, self.pool.as_deref());
         let mut max_wall: f64 = 0.0;
         for w in &mut self.walls {
             if w.active {
@@ -479,7 +495,7 @@ impl World {
             laws: &self.laws,
             dt: self.dt.unwrap_or(0.0),
             range_extra: self.range_extra,
-            pool: self.pool.as_ref(),
+            pool: self.pool.as_deref(),
         };
         forces::compute(
             &ctx,
@@ -503,11 +519,11 @@ impl World {
         let nt = self.sched.bounds().len() - 1;
         if self.pool.is_none() || nt < 2 {
             self.compute_forces();
-            return integrator::kick(&mut self.p, dt, g, max_speed, self.pool.as_ref());
+            return integrator::kick(&mut self.p, dt, g, max_speed, self.pool.as_deref());
         }
         self.evaluate_forces(Reduce::Later);
         // Checked just above; `?` only keeps the borrow short.
-        let pool = self.pool.as_ref()?;
+        let pool = self.pool.as_deref()?;
         let kick = Kick::new(dt, g, max_speed);
         let n = self.p.len();
         let p = &mut self.p;

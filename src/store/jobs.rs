@@ -175,28 +175,42 @@ fn job_from_row(row: &SqliteRow) -> Result<JobRow, StoreError> {
     })
 }
 
+/// The one INSERT of a new, queued job (shared by [`Store::submit_job`] and campaign expansion).
+macro_rules! insert_job_sql {
+    () => {
+        "INSERT INTO jobs (id, kind, spec, input_hash, status, priority, idempotency_key, request_hash, \
+         campaign_id, created_at, updated_at) VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?)"
+    };
+}
+
+/// Binds a [`NewJob`] to the placeholders of `insert_job_sql!`, in column order.
+fn bind_new_job<'q>(
+    query: sqlx::query::Query<'q, sqlx::Sqlite, sqlx::sqlite::SqliteArguments<'q>>,
+    job: &'q NewJob,
+    now: i64,
+) -> sqlx::query::Query<'q, sqlx::Sqlite, sqlx::sqlite::SqliteArguments<'q>> {
+    query
+        .bind(&job.id)
+        .bind(&job.kind)
+        .bind(job.spec.to_string())
+        .bind(&job.input_hash)
+        .bind(job.priority)
+        .bind(&job.idempotency_key)
+        .bind(&job.request_hash)
+        .bind(&job.campaign_id)
+        .bind(now)
+        .bind(now)
+}
+
 /// Insert one job inside an open transaction (shared with campaign transitions).
 pub(super) async fn insert_job_in(
     conn: &mut sqlx::SqliteConnection,
     job: &NewJob,
     now: i64,
 ) -> Result<(), StoreError> {
-    sqlx::query(
-        "INSERT INTO jobs (id, kind, spec, input_hash, status, priority, idempotency_key, request_hash, \
-         campaign_id, created_at, updated_at) VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?)",
-    )
-    .bind(&job.id)
-    .bind(&job.kind)
-    .bind(job.spec.to_string())
-    .bind(&job.input_hash)
-    .bind(job.priority)
-    .bind(&job.idempotency_key)
-    .bind(&job.request_hash)
-    .bind(&job.campaign_id)
-    .bind(now)
-    .bind(now)
-    .execute(&mut *conn)
-    .await?;
+    bind_new_job(sqlx::query(insert_job_sql!()), job, now)
+        .execute(&mut *conn)
+        .await?;
     Ok(())
 }
 
@@ -209,21 +223,14 @@ impl Store {
         // (`ON CONFLICT DO NOTHING`), atomically, so two racing requests with the same key still
         // create exactly one job; the loser reads the winner's row.
         let now = now_ms();
-        let inserted = sqlx::query(
-            "INSERT INTO jobs (id, kind, spec, input_hash, status, priority, idempotency_key, request_hash, \
-             campaign_id, created_at, updated_at) VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?) \
-             ON CONFLICT (idempotency_key) DO NOTHING RETURNING *",
+        let inserted = bind_new_job(
+            sqlx::query(concat!(
+                insert_job_sql!(),
+                " ON CONFLICT (idempotency_key) DO NOTHING RETURNING *"
+            )),
+            job,
+            now,
         )
-        .bind(&job.id)
-        .bind(&job.kind)
-        .bind(job.spec.to_string())
-        .bind(&job.input_hash)
-        .bind(job.priority)
-        .bind(&job.idempotency_key)
-        .bind(&job.request_hash)
-        .bind(&job.campaign_id)
-        .bind(now)
-        .bind(now)
         .fetch_optional(&self.pool)
         .await?;
         if let Some(row) = inserted {

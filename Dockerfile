@@ -1,10 +1,15 @@
 # syntax=docker/dockerfile:1
 # demcal job server. Build:  docker build -t demcal .
+#   (podman/buildah: podman build --format docker -t demcal .  — the default OCI format drops
+#   HEALTHCHECK.)
 # Run:    docker run --rm -p 8080:8080 -v demcal-data:/var/lib/demcal demcal
 # The server binds 0.0.0.0 inside the container, which it refuses without an API token; create
 # one first (it is stored, hashed, in the volume's database):
 #   docker run --rm -v demcal-data:/var/lib/demcal demcal token create --role admin
 # or start with DEMCAL_ALLOW_UNAUTHENTICATED_REMOTE=1 on a trusted network only.
+# It runs as uid/gid 10001: a named volume gets that ownership from the image; a bind-mounted host
+# directory must be writable by 10001 (else "unable to open database file").
+# scripts/docker_smoke.sh IMAGE ENGINE checks all of this against a built image.
 
 # ---- build stage -------------------------------------------------------------------------------
 FROM rust:1-bookworm AS build
@@ -36,7 +41,8 @@ RUN apt-get update \
     && mkdir -p /var/lib/demcal /opt/demcal \
     && chown demcal:demcal /var/lib/demcal
 COPY --from=build /src/target/release/demcal /usr/local/bin/demcal
-# Campaign configs and the API description, for `docker run … cat` and curl --data-binary.
+# Campaign configs and the API description, e.g.
+#   docker run --rm --entrypoint cat demcal /opt/demcal/configs/campaign_demo.toml | curl … --data-binary @-
 COPY --from=build /src/configs /opt/demcal/configs
 COPY --from=build /src/api /opt/demcal/api
 USER demcal:demcal

@@ -53,6 +53,14 @@ fn instructions(text: &str) -> Vec<(String, String)> {
     out
 }
 
+/// The arguments of the first `op` instruction (panics naming `op` when there is none).
+fn first(ins: &[(String, String)], op: &str) -> String {
+    ins.iter()
+        .find(|(o, _)| o == op)
+        .map(|(_, a)| a.clone())
+        .unwrap_or_else(|| panic!("no {op} instruction"))
+}
+
 #[test]
 fn dockerfile_is_a_sound_multi_stage_non_root_build() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -101,11 +109,7 @@ fn dockerfile_is_a_sound_multi_stage_non_root_build() {
     let name = user.split(':').next().unwrap();
     assert!(name != "root" && name != "0", "runs as root: {user}");
     // The database lives on the declared volume.
-    let volume = runtime
-        .iter()
-        .find(|(op, _)| op == "VOLUME")
-        .map(|(_, a)| a.clone())
-        .expect("VOLUME");
+    let volume = first(runtime, "VOLUME");
     let volume: Vec<String> = serde_json::from_str(&volume).expect("VOLUME as JSON array");
     let env = runtime
         .iter()
@@ -125,16 +129,8 @@ fn dockerfile_is_a_sound_multi_stage_non_root_build() {
         env.contains("DEMCAL_BIND=0.0.0.0:"),
         "the container must listen on all interfaces"
     );
-    let entry = runtime
-        .iter()
-        .find(|(op, _)| op == "ENTRYPOINT")
-        .map(|(_, a)| a.clone())
-        .expect("ENTRYPOINT");
-    let cmd = runtime
-        .iter()
-        .find(|(op, _)| op == "CMD")
-        .map(|(_, a)| a.clone())
-        .expect("CMD");
+    let entry = first(runtime, "ENTRYPOINT");
+    let cmd = first(runtime, "CMD");
     assert!(
         entry.contains("demcal") && cmd.contains("serve"),
         "does not start demcal serve: {entry} {cmd}"
@@ -169,4 +165,54 @@ fn dockerfile_is_a_sound_multi_stage_non_root_build() {
             "`demcal serve --help` does not mention {needle}"
         );
     }
+}
+
+/// `scripts/docker_smoke.sh` (the check that was run against a built image, README "Docker") must
+/// test the image this Dockerfile describes: the volume path, the uid, the port and the health
+/// route it probes are the Dockerfile's.
+#[test]
+fn smoke_script_checks_what_the_dockerfile_declares() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("Dockerfile")).expect("Dockerfile");
+    let ins = instructions(&text);
+    let script =
+        std::fs::read_to_string(root.join("scripts/docker_smoke.sh")).expect("docker_smoke.sh");
+    let volume = first(&ins, "VOLUME");
+    let volume: Vec<String> = serde_json::from_str(&volume).expect("VOLUME as JSON array");
+    assert!(
+        script.contains(&format!("\"$VOLUME:{}\"", volume[0])),
+        "the smoke script does not mount the volume at {}",
+        volume[0]
+    );
+    let uid = text
+        .split("--uid ")
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .expect("useradd --uid N");
+    assert!(uid.parse::<u32>().is_ok_and(|u| u != 0), "uid {uid}");
+    assert!(
+        script.contains(&format!("uid={uid}(demcal) gid={uid}(demcal)")),
+        "the smoke script does not check uid {uid}"
+    );
+    let port = text
+        .split("DEMCAL_BIND=0.0.0.0:")
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .expect("DEMCAL_BIND port");
+    assert!(
+        script.contains(&format!("${{PORT}}:{port}\"")),
+        "the smoke script does not publish container port {port}"
+    );
+    let health = first(&ins, "HEALTHCHECK");
+    let url = format!("http://127.0.0.1:{port}/health");
+    assert!(
+        health.contains(&url),
+        "HEALTHCHECK does not probe {url}: {health}"
+    );
+    assert!(
+        script.contains(&url),
+        "the smoke script does not run the HEALTHCHECK command"
+    );
+    let expose = first(&ins, "EXPOSE");
+    assert_eq!(expose, port, "EXPOSE and DEMCAL_BIND disagree");
 }

@@ -17,7 +17,8 @@
 //! Each test prints its named cause, recovered value, held-out errors and wall time
 //! (`cargo test --release --test gap_lab -- --nocapture`).
 //!
-//! The mixture test (`soil_film_adhesion` at three film contents) is `#[ignore]`d: see its doc.
+//! The mixture test (`soil_film_adhesion` at three film contents) is `#[ignore]`d: see its doc for
+//! what it measured.
 
 use std::time::Instant;
 
@@ -251,31 +252,40 @@ responses = ["peak_force_n", "tensile_distance_mm"]
 }
 
 /// `soil_film_adhesion` hidden in mixture angles at three film contents (1 + 0, 2 + 1 and 4 + 2
-/// small + medium pieces per layer block of `configs/mixture_tiny.toml`): the truth has a
-/// soil–film JKR surface energy of 2 J/m², the baseline none; soil rolling friction is
-/// recalibrated. Not in CI: a mixture run is several seconds of CPU and the analysis needs a few
-/// hundred of them. Run:
-/// `cargo test --release --test gap_lab -- --ignored soil_film_adhesion --nocapture`.
-/// NOT YET RUN (the mixture test landed on main at 15:30 UTC on the day this was written): its
-/// tolerances are the issue's, untuned.
+/// small + medium pieces in the one block of `configs/mixture_gap_tiny.toml`): the truth has a
+/// soil–film JKR surface energy of 0.6 J/m², the baseline none; the soil's rolling friction is
+/// recalibrated. The response is the heap's geometric angle (see the config for why).
+/// Run: `cargo test --release --test gap_lab -- --ignored soil_film_adhesion --nocapture`.
+///
+/// Measured on the shared 2-core machine (2026-12-16, load 4–6). With 3 analysis seeds and 3
+/// replicates per condition (45 simulations, 141 s) and with 6 + 6 (90 simulations, 207 s) the
+/// analysis said "adequate" (lack-of-fit p = 0.389 and 0.188, α = 0.01): every residual pointed
+/// the right way (measured − simulated +2.6 to +5.9°) and the score test put 88 % / 99.8 % of the
+/// misfit on `soil_film_adhesion` with a linear estimate of 0.58 / 0.70 J/m² (truth 0.6), but the
+/// seed scatter of this heap (sd 1.4–5.8° per run, from where the film pieces land) hides a 3–4°
+/// effect at that replication. That verdict is the honest one — the analysis does not claim what
+/// the data cannot show. With 12 + 12 (this setting) it ran for over 80 minutes (> 1 400
+/// simulations) without finishing: not measured to the end. Not in CI for that reason; the
+/// closed-form version of this test (`tests/gap_statistics.rs`) is.
 #[test]
 #[ignore = "mixture_repose study: hundreds of mixture simulations; run with -- --ignored soil_film_adhesion"]
 fn soil_film_adhesion_hidden_in_real_mixture_angles_is_found() {
     let template: toml::Value =
-        toml::from_str(&read("configs/mixture_tiny.toml")).expect("mixture_tiny parses");
+        toml::from_str(&read("configs/mixture_gap_tiny.toml")).expect("mixture_gap_tiny parses");
     let mut model = Model::parse(
         r#"
 name = "tiny mixture, no soil-film adhesion"
-seeds = 3
+seeds = 12
 [parameters.soil_rolling_friction]
-paths = ["layers[0].soil.rolling_friction", "layers[1].soil.rolling_friction", "layers[2].soil.rolling_friction", "layers[3].soil.rolling_friction"]
+paths = ["layers[0].soil.rolling_friction"]
 value = 0.13
 lower = 0.0
 upper = 0.5
-step = 0.01
+step = 0.02
 [mechanisms.soil_film_adhesion]
 paths = ["interactions.soil_film.surface_energy_j_m2"]
-step = 0.5
+step = 0.25
+upper = 4.0
 "#,
     )
     .expect("model parses");
@@ -283,27 +293,18 @@ step = 0.5
         "mixture_repose".into(),
         serde_json::to_value(template).expect("json"),
     );
-    let pieces = |s: u32, m: u32| {
-        let mut c = serde_json::Map::new();
-        for l in 0..4 {
-            c.insert(
-                format!("layers[{l}].pieces"),
-                serde_json::json!({"small": s, "medium": m, "large": 0}),
-            );
-        }
-        serde_json::to_string(&serde_json::Value::Object(c)).expect("json")
-    };
+    let pieces = |s: u32, m: u32| serde_json::json!({"layers[0].pieces": {"small": s, "medium": m, "large": 0}});
     let plan = serde_json::json!({"measurements": [
-        {"id": "film-1", "experiment": "mixture_repose", "conditions": serde_json::from_str::<serde_json::Value>(&pieces(1, 0)).unwrap(), "replicates": 3, "responses": ["angle_deg"]},
-        {"id": "film-3", "experiment": "mixture_repose", "conditions": serde_json::from_str::<serde_json::Value>(&pieces(2, 1)).unwrap(), "replicates": 3, "responses": ["angle_deg"]},
-        {"id": "film-6", "experiment": "mixture_repose", "conditions": serde_json::from_str::<serde_json::Value>(&pieces(4, 2)).unwrap(), "replicates": 3, "responses": ["angle_deg"]},
+        {"id": "film-1", "experiment": "mixture_repose", "conditions": pieces(1, 0), "replicates": 12, "responses": ["geometric_angle_deg"]},
+        {"id": "film-3", "experiment": "mixture_repose", "conditions": pieces(2, 1), "replicates": 12, "responses": ["geometric_angle_deg"]},
+        {"id": "film-6", "experiment": "mixture_repose", "conditions": pieces(4, 2), "replicates": 12, "responses": ["geometric_angle_deg"]},
     ]})
     .to_string();
-    let truth = 2.0;
+    let truth = 0.6;
     let data = synth(
         &with(&model, "soil_film_adhesion", truth),
         &plan,
-        "angle_deg=0.5",
+        "geometric_angle_deg=0.5",
         3,
     );
     let (r, secs) = gap(&model, &data);

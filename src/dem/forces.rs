@@ -16,6 +16,7 @@ use super::Vec3;
 use super::bond::{self, PairKinematics};
 use super::contact::{self, ContactHistory, Geometry, PairLaw};
 use super::neighbour::{BONDED, DIRECT_I, DIRECT_J, LIVE, PairIdx, PairList, WallPair};
+use super::pair_batch::{self, Bodies};
 use super::state::Particles;
 use super::wall::WallSlot;
 
@@ -243,25 +244,42 @@ pub(crate) fn compute(
     );
     let id_of = &particles.id_of;
     let reach = ctx.range_extra;
-    // One pair: its force and torques, or `None` when it contributes nothing this step.
-    let pair_kernel = |pr: &PairIdx, h: &mut ContactHistory, flag: &mut u8| -> Option<PairOut> {
+    let bodies = Bodies {
+        pos,
+        vel,
+        omega,
+        radius,
+        mass,
+        inertia,
+        roll,
+    };
+    let batch: Vec<bool> = laws.iter().map(pair_batch::batchable).collect();
+    // Whether the pair is in range (or bonded); ends the history of one that left the range.
+    let in_range = |pr: &PairIdx, h: &mut ContactHistory, flag: &mut u8| -> bool {
         let (i, j) = (pr.i as usize, pr.j as usize);
         if i >= np || j >= np {
-            return None;
+            return false;
         }
         let d = pos[i] - pos[j];
         let dist2 = d.norm_squared();
-        let (ri, rj) = (radius[i], radius[j]);
-        let rsum = ri + rj;
-        let cut = rsum + reach;
+        let cut = radius[i] + radius[j] + reach;
         if dist2 >= cut * cut && *flag & BONDED == 0 {
             if *flag & LIVE != 0 {
                 // Out of range from now on: end the history once.
                 h.end();
                 *flag &= !LIVE;
             }
-            return None;
+            return false;
         }
+        true
+    };
+    // One pair in range: its force and torques, or `None` when it contributes nothing this step.
+    let pair_kernel = |pr: &PairIdx, h: &mut ContactHistory, flag: &mut u8| -> Option<PairOut> {
+        let (i, j) = (pr.i as usize, pr.j as usize);
+        let d = pos[i] - pos[j];
+        let dist2 = d.norm_squared();
+        let (ri, rj) = (radius[i], radius[j]);
+        let rsum = ri + rj;
         let law = &laws[pr.law as usize];
         let dist = dist2.sqrt();
         let n = d * (1.0 / dist);
@@ -365,6 +383,39 @@ pub(crate) fn compute(
             *f = Vec3::zeros();
             *q = Vec3::zeros();
         }
+        let (force, torque) = (&mut *t.force, &mut *t.torque);
+        // Macros rather than closures: each expands in place, so a result is summed from
+        // registers (a call made it round-trip through the stack, a store-forwarding stall).
+        macro_rules! add {
+            ($pr:expr, $fl:expr, $o:expr, $po:expr) => {{
+                let (pr, po): (&PairIdx, PairOut) = ($pr, $po);
+                let direct = $fl & (DIRECT_I | DIRECT_J);
+                if direct & DIRECT_I != 0 {
+                    let k = pr.i as usize - lo;
+                    force[k] += po.force;
+                    torque[k] += po.torque_i;
+                }
+                if direct & DIRECT_J != 0 {
+                    let k = pr.j as usize - lo;
+                    force[k] -= po.force;
+                    torque[k] += po.torque_j;
+                }
+                if direct != DIRECT_I | DIRECT_J {
+                    *$o = po;
+                }
+            }};
+        }
+        macro_rules! scalar {
+            ($pr:expr, $h:expr, $fl:expr, $o:expr) => {
+                if let Some(po) = pair_kernel($pr, $h, $fl) {
+                    add!($pr, *$fl, $o, po);
+                }
+            };
+        }
+        // Batchable pairs in range are evaluated two at a time; a lone one waits in `pending`
+        // for a partner of the same law. Results are summed in pair order all the same (the
+        // evaluation of a pair reads no force), so nothing changes but the speed.
+        let mut pending: Option<(&PairIdx, &mut ContactHistory, &mut u8, &mut PairOut)> = None;
         for (((pr, h), fl), o) in t
             .pairs
             .iter()
@@ -372,23 +423,51 @@ pub(crate) fn compute(
             .zip(t.flags.iter_mut())
             .zip(t.out.iter_mut())
         {
-            let Some(po) = pair_kernel(pr, h, fl) else {
+            if !in_range(pr, h, fl) {
                 continue;
-            };
-            let direct = *fl & (DIRECT_I | DIRECT_J);
-            if direct & DIRECT_I != 0 {
-                let k = pr.i as usize - lo;
-                t.force[k] += po.force;
-                t.torque[k] += po.torque_i;
             }
-            if direct & DIRECT_J != 0 {
-                let k = pr.j as usize - lo;
-                t.force[k] -= po.force;
-                t.torque[k] += po.torque_j;
+            if !batch[pr.law as usize] || *fl & BONDED != 0 || h.bond.is_some() {
+                if let Some((pp, ph, pfl, po)) = pending.take() {
+                    scalar!(pp, ph, pfl, po);
+                }
+                scalar!(pr, h, fl, o);
+                continue;
             }
-            if direct != DIRECT_I | DIRECT_J {
-                *o = po;
+            match pending.take() {
+                Some((pp, ph, pfl, po)) if pp.law == pr.law => {
+                    let ij = [
+                        (pp.i as usize, pp.j as usize),
+                        (pr.i as usize, pr.j as usize),
+                    ];
+                    let law = &laws[pr.law as usize];
+                    let [ra, rb] = pair_batch::eval2(law, &bodies, ij, [ph, h], dt, inv_dt);
+                    macro_rules! lane {
+                        ($p:expr, $f:expr, $out:expr, $r:expr) => {
+                            *$f =
+                                (*$f & (DIRECT_I | DIRECT_J)) | if $r.is_some() { LIVE } else { 0 };
+                            if let Some((force, torque_i, torque_j)) = $r {
+                                let po = PairOut {
+                                    force,
+                                    torque_i,
+                                    torque_j,
+                                };
+                                add!($p, *$f, $out, po);
+                            }
+                        };
+                    }
+                    lane!(pp, pfl, po, ra);
+                    lane!(pr, fl, o, rb);
+                }
+                other => {
+                    if let Some((pp, ph, pfl, po)) = other {
+                        scalar!(pp, ph, pfl, po);
+                    }
+                    pending = Some((pr, h, fl, o));
+                }
             }
+        }
+        if let Some((pp, ph, pfl, po)) = pending.take() {
+            scalar!(pp, ph, pfl, po);
         }
         for ((wp, h), o) in t
             .wpairs

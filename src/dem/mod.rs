@@ -14,6 +14,7 @@
 //! | `state` | particles as structure of arrays (slot order = cell order, ids stable) |
 //! | `grid`, `neighbour` | cell grid; Verlet pair list with skin, reorder on rebuild, contact histories |
 //! | `forces` | pair and wall kernels, thread-parallel schedule, wall reactions (§1–§4) |
+//! | `pair_batch`, `simd` | two Hertz–Mindlin pairs at once in SIMD lanes, bit-identical to `forces` |
 //! | `integrator` | velocity Verlet, Rayleigh and bond time step (§5) |
 //! | `guards` | settings refused before a run, divergence test after each step |
 //! | [`benchmark`] | the reference performance scenario (`demcal bench`) |
@@ -50,6 +51,8 @@ mod integrator;
 pub mod jkr;
 pub mod material;
 mod neighbour;
+mod pair_batch;
+mod simd;
 mod state;
 pub mod wall;
 pub mod world;

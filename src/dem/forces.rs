@@ -54,6 +54,9 @@ pub(crate) struct Schedule {
     /// Buffered contributions (only the entries of pairs with a boundary end are read).
     out: Vec<PairOut>,
     wout: Vec<WallOut>,
+    /// Whether some listed pair has a law of `pair_batch` (found at the first force evaluation
+    /// after a rebuild).
+    batched: Option<bool>,
 }
 
 impl Default for Schedule {
@@ -67,6 +70,7 @@ impl Default for Schedule {
             binc: vec![],
             out: vec![],
             wout: vec![],
+            batched: None,
         }
     }
 }
@@ -194,6 +198,7 @@ impl Schedule {
         self.out.resize(list.pairs.len(), PairOut::default());
         self.wout.clear();
         self.wout.resize(list.wpairs.len(), WallOut::default());
+        self.batched = None;
     }
 }
 
@@ -254,6 +259,9 @@ pub(crate) fn compute(
         roll,
     };
     let batch: Vec<bool> = laws.iter().map(pair_batch::batchable).collect();
+    let any_batch = *sched
+        .batched
+        .get_or_insert_with(|| list.pairs.iter().any(|p| batch[p.law as usize]));
     // Whether the pair is in range (or bonded); ends the history of one that left the range.
     let in_range = |pr: &PairIdx, h: &mut ContactHistory, flag: &mut u8| -> bool {
         let (i, j) = (pr.i as usize, pr.j as usize);
@@ -273,71 +281,85 @@ pub(crate) fn compute(
         }
         true
     };
-    // One pair in range: its force and torques, or `None` when it contributes nothing this step.
-    let pair_kernel = |pr: &PairIdx, h: &mut ContactHistory, flag: &mut u8| -> Option<PairOut> {
-        let (i, j) = (pr.i as usize, pr.j as usize);
-        let d = pos[i] - pos[j];
-        let dist2 = d.norm_squared();
-        let (ri, rj) = (radius[i], radius[j]);
-        let rsum = ri + rj;
-        let law = &laws[pr.law as usize];
-        let dist = dist2.sqrt();
-        let n = d * (1.0 / dist);
-        let delta = rsum - dist;
-        let (mi, mj) = (mass[i], mass[j]);
-        let g = Geometry {
-            n,
-            delta,
-            r_star: ri * rj / rsum,
-            m_star: mi * mj / (mi + mj),
-            l_i: ri - 0.5 * delta,
-            l_j: rj - 0.5 * delta,
-            v_rel: vel[i] - vel[j],
-            omega_i: omega[i],
-            omega_j: omega[j],
-            inertia_i: inertia[i],
-            inertia_j: inertia[j],
-            roll_i: roll[i],
-            roll_j: roll[j],
-        };
-        let cf = contact::evaluate(law, &g, h, dt, inv_dt);
-        let mut live = cf.is_some();
-        let cf = cf.unwrap_or_default();
-        let mut o = PairOut {
-            force: cf.force,
-            torque_i: cf.torque_i,
-            torque_j: cf.torque_j,
-        };
-        if let (Some(state), Some(params)) = (h.bond.as_mut(), law.bond.as_ref()) {
-            let kin = PairKinematics {
-                normal: n,
-                distance_m: dist,
-                radius_i_m: ri,
-                radius_j_m: rj,
-                velocity_i_m_s: vel[i],
-                velocity_j_m_s: vel[j],
-                angular_velocity_i_rad_s: omega[i],
-                angular_velocity_j_rad_s: omega[j],
-                mass_i_kg: mi,
-                mass_j_kg: mj,
-                id_i: id_of[i] as usize,
-                id_j: id_of[j] as usize,
-            };
-            let b = bond::apply(params, state, &kin, dt);
-            o.force += b.force_i;
-            o.torque_i += b.torque_i;
-            o.torque_j += b.torque_j;
-            live = true;
-            if b.broken {
-                h.bond = None;
-                h.bond_broken = true;
+    // One pair: its force and torques, or `None` when it contributes nothing this step. With
+    // `test`, the range test of `in_range` is made here (in the plain loop: the split test was
+    // measured slower on the JKR bed); without, the pair is known to be in range.
+    let pair_kernel =
+        |pr: &PairIdx, h: &mut ContactHistory, flag: &mut u8, test: bool| -> Option<PairOut> {
+            let (i, j) = (pr.i as usize, pr.j as usize);
+            if test && (i >= np || j >= np) {
+                return None;
             }
-        }
-        *flag = (*flag & (DIRECT_I | DIRECT_J))
-            | if live { LIVE } else { 0 }
-            | if h.bond.is_some() { BONDED } else { 0 };
-        live.then_some(o)
-    };
+            let d = pos[i] - pos[j];
+            let dist2 = d.norm_squared();
+            let (ri, rj) = (radius[i], radius[j]);
+            let rsum = ri + rj;
+            let cut = rsum + reach;
+            if test && dist2 >= cut * cut && *flag & BONDED == 0 {
+                if *flag & LIVE != 0 {
+                    h.end();
+                    *flag &= !LIVE;
+                }
+                return None;
+            }
+            let law = &laws[pr.law as usize];
+            let dist = dist2.sqrt();
+            let n = d * (1.0 / dist);
+            let delta = rsum - dist;
+            let (mi, mj) = (mass[i], mass[j]);
+            let g = Geometry {
+                n,
+                delta,
+                r_star: ri * rj / rsum,
+                m_star: mi * mj / (mi + mj),
+                l_i: ri - 0.5 * delta,
+                l_j: rj - 0.5 * delta,
+                v_rel: vel[i] - vel[j],
+                omega_i: omega[i],
+                omega_j: omega[j],
+                inertia_i: inertia[i],
+                inertia_j: inertia[j],
+                roll_i: roll[i],
+                roll_j: roll[j],
+            };
+            let cf = contact::evaluate(law, &g, h, dt, inv_dt);
+            let mut live = cf.is_some();
+            let cf = cf.unwrap_or_default();
+            let mut o = PairOut {
+                force: cf.force,
+                torque_i: cf.torque_i,
+                torque_j: cf.torque_j,
+            };
+            if let (Some(state), Some(params)) = (h.bond.as_mut(), law.bond.as_ref()) {
+                let kin = PairKinematics {
+                    normal: n,
+                    distance_m: dist,
+                    radius_i_m: ri,
+                    radius_j_m: rj,
+                    velocity_i_m_s: vel[i],
+                    velocity_j_m_s: vel[j],
+                    angular_velocity_i_rad_s: omega[i],
+                    angular_velocity_j_rad_s: omega[j],
+                    mass_i_kg: mi,
+                    mass_j_kg: mj,
+                    id_i: id_of[i] as usize,
+                    id_j: id_of[j] as usize,
+                };
+                let b = bond::apply(params, state, &kin, dt);
+                o.force += b.force_i;
+                o.torque_i += b.torque_i;
+                o.torque_j += b.torque_j;
+                live = true;
+                if b.broken {
+                    h.bond = None;
+                    h.bond_broken = true;
+                }
+            }
+            *flag = (*flag & (DIRECT_I | DIRECT_J))
+                | if live { LIVE } else { 0 }
+                | if h.bond.is_some() { BONDED } else { 0 };
+            live.then_some(o)
+        };
     let walls_ro: &[WallSlot] = walls;
     let wall_kernel = |wp: &WallPair, h: &mut ContactHistory| -> WallOut {
         let s = wp.p as usize;
@@ -407,7 +429,7 @@ pub(crate) fn compute(
         }
         macro_rules! scalar {
             ($pr:expr, $h:expr, $fl:expr, $o:expr) => {
-                if let Some(po) = pair_kernel($pr, $h, $fl) {
+                if let Some(po) = pair_kernel($pr, $h, $fl, false) {
                     add!($pr, *$fl, $o, po);
                 }
             };
@@ -483,6 +505,53 @@ pub(crate) fn compute(
             }
         }
     };
+    // No batchable pair (a JKR bed, say): the plain loop, in a function of its own; sharing one
+    // with the batched loop made the JKR bed's pair loop slower.
+    let run_plain = |t: Task<'_>| {
+        let lo = t.lo;
+        for (f, q) in t.force.iter_mut().zip(t.torque.iter_mut()) {
+            *f = Vec3::zeros();
+            *q = Vec3::zeros();
+        }
+        for (((pr, h), fl), o) in t
+            .pairs
+            .iter()
+            .zip(t.hist.iter_mut())
+            .zip(t.flags.iter_mut())
+            .zip(t.out.iter_mut())
+        {
+            let Some(po) = pair_kernel(pr, h, fl, true) else {
+                continue;
+            };
+            let direct = *fl & (DIRECT_I | DIRECT_J);
+            if direct & DIRECT_I != 0 {
+                let k = pr.i as usize - lo;
+                t.force[k] += po.force;
+                t.torque[k] += po.torque_i;
+            }
+            if direct & DIRECT_J != 0 {
+                let k = pr.j as usize - lo;
+                t.force[k] -= po.force;
+                t.torque[k] += po.torque_j;
+            }
+            if direct != DIRECT_I | DIRECT_J {
+                *o = po;
+            }
+        }
+        for ((wp, h), o) in t
+            .wpairs
+            .iter()
+            .zip(t.whist.iter_mut())
+            .zip(t.wout.iter_mut())
+        {
+            *o = wall_kernel(wp, h);
+            let s = wp.p as usize;
+            if h.active && !boundary[s] {
+                t.force[s - lo] += o.force;
+                t.torque[s - lo] += o.torque;
+            }
+        }
+    };
     {
         let nt = sched.bounds.len() - 1;
         let mut tasks: Vec<Task<'_>> = Vec::with_capacity(nt);
@@ -523,9 +592,15 @@ pub(crate) fn compute(
                 wout: wo,
             });
         }
-        match ctx.pool {
-            Some(pool) if nt > 1 => pool.install(|| tasks.into_par_iter().for_each(run_task)),
-            _ => tasks.into_iter().for_each(run_task),
+        match (ctx.pool, any_batch) {
+            (Some(pool), true) if nt > 1 => {
+                pool.install(|| tasks.into_par_iter().for_each(run_task))
+            }
+            (Some(pool), false) if nt > 1 => {
+                pool.install(|| tasks.into_par_iter().for_each(run_plain))
+            }
+            (_, true) => tasks.into_iter().for_each(run_task),
+            (_, false) => tasks.into_iter().for_each(run_plain),
         }
     }
     if reduce == Reduce::Now {

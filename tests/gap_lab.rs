@@ -251,22 +251,33 @@ responses = ["peak_force_n", "tensile_distance_mm"]
     assert!(dm.separation_sigma > 3.0, "{dm:?}");
 }
 
-/// `soil_film_adhesion` hidden in mixture angles at three film contents (1 + 0, 2 + 1 and 4 + 2
-/// small + medium pieces in the one block of `configs/mixture_gap_tiny.toml`): the truth has a
-/// soil–film JKR surface energy of 0.6 J/m², the baseline none; the soil's rolling friction is
-/// recalibrated. The response is the heap's geometric angle (see the config for why).
-/// Run: `cargo test --release --test gap_lab -- --ignored soil_film_adhesion --nocapture`.
+/// `soil_film_adhesion` hidden in mixture angles at three film contents: none, 12 and 24 small
+/// (10 × 20 mm) pieces in the one block of `configs/mixture_gap_tiny.toml`. The film-free heap is
+/// the control that pins the soil's own parameter (its rolling friction, recalibrated), so only
+/// an effect that grows with the film content is left to explain. Truth: soil–film JKR surface
+/// energy 0.5 J/m² (baseline none); response: the heap's geometric angle (see the config); 16
+/// analysis seeds and 16 measured replicates per condition.
+/// Run: `GAP_DEBUG=1 cargo test --release --test gap_lab -- --ignored soil_film_adhesion --nocapture`.
 ///
-/// Measured on the shared 2-core machine (2026-12-16, load 4–6). With 3 analysis seeds and 3
-/// replicates per condition (45 simulations, 141 s) and with 6 + 6 (90 simulations, 207 s) the
-/// analysis said "adequate" (lack-of-fit p = 0.389 and 0.188, α = 0.01): every residual pointed
-/// the right way (measured − simulated +2.6 to +5.9°) and the score test put 88 % / 99.8 % of the
-/// misfit on `soil_film_adhesion` with a linear estimate of 0.58 / 0.70 J/m² (truth 0.6), but the
-/// seed scatter of this heap (sd 1.4–5.8° per run, from where the film pieces land) hides a 3–4°
-/// effect at that replication. That verdict is the honest one — the analysis does not claim what
-/// the data cannot show. With 12 + 12 (this setting) it ran for over 80 minutes (> 1 400
-/// simulations) without finishing: not measured to the end. Not in CI for that reason; the
-/// closed-form version of this test (`tests/gap_statistics.rs`) is.
+/// Why this design (measured 2026-12-16/17, 8 seeds per point, geometric angle mean ± sd): with
+/// 24 small pieces the angle is 31.4 ± 1.8° at 0, 36.1 ± 2.7 at 0.3, 40.8 ± 5.4 at 0.4,
+/// 42.3 ± 4.9 at 0.5, 46.4 ± 2.4 at 0.6, 48.3 ± 2.2 at 1.0 and 49.6 ± 2.8° at 1.5 J/m²; with 12
+/// pieces 32.6 → 40.2 → 43.9° (0, 0.5, 1.5); without film 33.3 ± 1.7° whatever the adhesion.
+/// Adhesion acts like a threshold (a JKR pull-off of 1.5πγR* comparable to a grain's weight near
+/// 0.3 J/m²), so the response saturates above ~0.6 J/m² and scatters most in the transition;
+/// a few large pieces (the earlier 1 + 0 / 2 + 1 / 4 + 2 design) scatter more than many small ones.
+///
+/// Measured result (2026-12-16 23:16 – 12-17 00:57 UTC, 6 351 simulations, 5 914 s on 2 cores shared
+/// with a benchmark helper): misfit significant (χ² = 210.9 over 3 residuals, p = 5e-17; trend
+/// "simulation increasingly too low as the pieces rise", p = 7e-22); `soil_film_adhesion` leads
+/// the score test with 98.7 % of the misfit, the other four candidates 0 %; refitted with the
+/// rolling friction it is named: **0.498 J/m² vs truth 0.5** (95 % interval 0.355–0.641), rolling
+/// friction 0.133 (calibrated 0.13), nested p = 3e-14, in-sample rmse 2.49 → 0.22 (noise 0.30, in
+/// replicate sd). The held-out criterion **fails**: leave-one-condition-out rmse 2.05 → 1.15
+/// against the required ≤ 1.5 × noise (0.45) and ≤ 50 % of the baseline's (1.03). The folds are
+/// linearised (one Gauss–Newton step from the full fit), which this saturating response does not
+/// suit (a fold without the 24-piece heap extrapolates the 12-piece slope); the exact folds
+/// (`analysis.heldout = "exact"`) were not run for lack of time. Not in CI: ~100 minutes.
 #[test]
 #[ignore = "mixture_repose study: hundreds of mixture simulations; run with -- --ignored soil_film_adhesion"]
 fn soil_film_adhesion_hidden_in_real_mixture_angles_is_found() {
@@ -275,7 +286,7 @@ fn soil_film_adhesion_hidden_in_real_mixture_angles_is_found() {
     let mut model = Model::parse(
         r#"
 name = "tiny mixture, no soil-film adhesion"
-seeds = 12
+seeds = 16
 [parameters.soil_rolling_friction]
 paths = ["layers[0].soil.rolling_friction"]
 value = 0.13
@@ -295,12 +306,12 @@ upper = 4.0
     );
     let pieces = |s: u32, m: u32| serde_json::json!({"layers[0].pieces": {"small": s, "medium": m, "large": 0}});
     let plan = serde_json::json!({"measurements": [
-        {"id": "film-1", "experiment": "mixture_repose", "conditions": pieces(1, 0), "replicates": 12, "responses": ["geometric_angle_deg"]},
-        {"id": "film-3", "experiment": "mixture_repose", "conditions": pieces(2, 1), "replicates": 12, "responses": ["geometric_angle_deg"]},
-        {"id": "film-6", "experiment": "mixture_repose", "conditions": pieces(4, 2), "replicates": 12, "responses": ["geometric_angle_deg"]},
+        {"id": "film-0", "experiment": "mixture_repose", "conditions": pieces(0, 0), "replicates": 16, "responses": ["geometric_angle_deg"]},
+        {"id": "film-12", "experiment": "mixture_repose", "conditions": pieces(12, 0), "replicates": 16, "responses": ["geometric_angle_deg"]},
+        {"id": "film-24", "experiment": "mixture_repose", "conditions": pieces(24, 0), "replicates": 16, "responses": ["geometric_angle_deg"]},
     ]})
     .to_string();
-    let truth = 0.6;
+    let truth = 0.5;
     let data = synth(
         &with(&model, "soil_film_adhesion", truth),
         &plan,

@@ -30,6 +30,9 @@ fn strip_timing(v: &mut Value) {
                     && !k.contains("elapsed")
                     && k != "steps_per_s"
                     && k != "particle_steps_per_s"
+                    // Whether a mixture block came from the cache: bookkeeping, not a result
+                    // (the server's run made the block the direct run then reuses).
+                    && k != "reused"
             });
             m.values_mut().for_each(strip_timing);
         }

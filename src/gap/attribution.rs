@@ -74,7 +74,7 @@ pub fn signatures(
         slots: (0..p.layout.slots.len()).collect(),
         mechanism: None,
     };
-    let jn = jacobian(p, base, &nuis, &all, &rows, base_pred)?;
+    let jn = jacobian(p, base, &nuis, &all, &rows, base_pred)?.value;
     let z = p.z(base_pred);
     let r = DVector::from_iterator(rows.len(), rows.iter().map(|&i| z[i]));
     let residual = stats::project_out(&jn, &r);
@@ -92,7 +92,7 @@ pub fn signatures(
                 slots: Vec::new(),
                 mechanism: Some(name.clone()),
             };
-            let g = jacobian(p, base, &vars, &all, &rows, base_pred)?;
+            let g = jacobian(p, base, &vars, &all, &rows, base_pred)?.value;
             let mech = p
                 .registry
                 .get(name)

@@ -5,7 +5,9 @@
 //! condition for real. `linearised` folds take one Gauss–Newton step from the full-data optimum
 //! with the full-data Jacobian; `exact` folds rerun Levenberg–Marquardt. In both, a variable
 //! that only the left-out measurement informs is reset to its starting (baseline) value, so the
-//! held-out prediction never sees the held-out data.
+//! held-out prediction never sees the held-out data. "Informs" is a test, not a norm: the
+//! finite-difference slopes of the kept rows must stand out of their paired seed noise
+//! ([`informed`]), so a slope that is only simulation noise does not count as information.
 //! AIC = χ² + 2k and BIC = χ² + k ln N for Gaussian residuals of known scale (constants dropped).
 
 use nalgebra::DVector;
@@ -15,7 +17,7 @@ use super::GapError;
 use super::discrepancy::rmse_in_noise_units;
 use super::params::Point;
 use super::problem::{Prediction, Problem};
-use super::refit::{FitResult, FitVars, refit};
+use super::refit::{FitResult, FitVars, Jacobian, refit};
 use super::stats::{self, pinv_sym_scaled};
 
 #[derive(Debug, Clone, Serialize)]
@@ -35,6 +37,18 @@ pub struct Gain {
     /// Nested test: extended vs recalibrated baseline (χ²₁, or F(1, ν) with estimated noise).
     pub p_value: f64,
     pub heldout_method: String,
+    /// Each held-out prediction next to its measurement (seed means, the response's units), so
+    /// a poor held-out rmse shows which condition the folds could not predict.
+    pub heldout: Vec<HeldOut>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct HeldOut {
+    pub measurement: String,
+    pub response: String,
+    pub measured: f64,
+    pub before: f64,
+    pub after: f64,
 }
 
 /// Held-out seed-mean predictions of every entry (each from the fold that left it out).
@@ -49,6 +63,7 @@ pub fn heldout(
     let mut out = Prediction {
         mean: vec![f64::NAN; p.entries.len()],
         var: vec![f64::NAN; p.entries.len()],
+        per_seed: vec![Vec::new(); p.entries.len()],
         curves: Default::default(),
     };
     let x_star = vars.get(&fit.point);
@@ -58,18 +73,8 @@ pub fn heldout(
         let keep: Vec<usize> = (0..fit.rows.len())
             .filter(|&r| p.entries[fit.rows[r]].measurement != k)
             .collect();
-        let col_norm = |rows: &[usize], c: usize| {
-            rows.iter()
-                .map(|&r| fit.jacobian[(r, c)].powi(2))
-                .sum::<f64>()
-                .sqrt()
-        };
-        let all_rows: Vec<usize> = (0..fit.rows.len()).collect();
         let ident: Vec<bool> = (0..vars.len())
-            .map(|c| {
-                let full = col_norm(&all_rows, c);
-                full > 0.0 && col_norm(&keep, c) > 1e-6 * full
-            })
+            .map(|c| informed(&fit.jacobian, &keep, c))
             .collect();
         let mut x = x_star.clone();
         for c in 0..vars.len() {
@@ -101,7 +106,7 @@ pub fn heldout(
             let cols: Vec<usize> = (0..vars.len()).filter(|&c| ident[c]).collect();
             if !cols.is_empty() && !keep.is_empty() {
                 let j = nalgebra::DMatrix::from_fn(keep.len(), cols.len(), |r, c| {
-                    fit.jacobian[(keep[r], cols[c])]
+                    fit.jacobian.value[(keep[r], cols[c])]
                 });
                 let zr = DVector::from_iterator(keep.len(), keep.iter().map(|&r| z[fit.rows[r]]));
                 let step = pinv_sym_scaled(&(j.transpose() * &j), 1e-12) * (j.transpose() * zr);
@@ -124,6 +129,34 @@ pub fn heldout(
         }
     }
     Ok(out)
+}
+
+/// Level at which kept rows' slopes must stand out of their seed noise to inform a variable.
+const INFORMED_LEVEL: f64 = 0.05;
+
+/// Whether the kept rows inform variable `c`: slopes without seed noise (one seed, or a
+/// deterministic response) that are not negligible next to the full data's, or noisy slopes that
+/// are jointly significant, Σ (G/se)² above the χ²(df) quantile at [`INFORMED_LEVEL`]. Forward
+/// differences of a chaotic response (a heap of grains) on rows a variable hardly acts on are
+/// noise; a fold fitted to the two or three conditions left would use that noise as signal,
+/// solve a nearly singular system and throw the variable to a bound.
+fn informed(j: &Jacobian, keep: &[usize], c: usize) -> bool {
+    let full = j.value.column(c).norm();
+    if full == 0.0 {
+        return false;
+    }
+    let (mut q, mut df, mut exact) = (0.0, 0usize, 0.0);
+    for &r in keep {
+        let (g, se) = (j.value[(r, c)], j.noise[(r, c)]);
+        if se > 0.0 {
+            q += (g / se).powi(2);
+            df += 1;
+        } else {
+            exact += g * g;
+        }
+    }
+    exact.sqrt() > 1e-6 * full
+        || (df > 0 && q > stats::chi2_quantile(1.0 - INFORMED_LEVEL, df as f64))
 }
 
 fn vars_bounds(p: &Problem, vars: &FitVars) -> Vec<(f64, f64)> {
@@ -170,5 +203,54 @@ pub fn measure(p: &Problem, g: GainInputs) -> Gain {
         } else {
             "linearised".into()
         },
+        heldout: p
+            .entries
+            .iter()
+            .enumerate()
+            .map(|(i, e)| HeldOut {
+                measurement: p.data.measurements[e.measurement].id.clone(),
+                response: e.label(),
+                measured: e.y,
+                before: g.heldout_before.mean[i],
+                after: g.heldout_after.mean[i],
+            })
+            .collect(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DMatrix;
+
+    fn jac(value: &[f64], noise: &[f64]) -> Jacobian {
+        Jacobian {
+            value: DMatrix::from_column_slice(value.len(), 1, value),
+            noise: DMatrix::from_column_slice(noise.len(), 1, noise),
+        }
+    }
+
+    /// Two kept rows whose slopes are one seed-noise unit each: Σ (G/se)² = 2 < χ²₂(0.95) = 5.99.
+    #[test]
+    fn slopes_within_their_seed_noise_do_not_inform() {
+        let j = jac(&[40.0, 30.0, -30.0], &[5.0, 30.0, 30.0]);
+        assert!(!informed(&j, &[1, 2], 0));
+        assert!(informed(&j, &[0, 1], 0), "row 0 is 8 se from zero");
+    }
+
+    /// One kept row just either side of the χ²₁(0.95) = 3.841 line (|G/se| = 1.960).
+    #[test]
+    fn one_row_is_tested_at_the_five_percent_level() {
+        assert!(informed(&jac(&[1.97, 9.0], &[1.0, 1.0]), &[0], 0));
+        assert!(!informed(&jac(&[1.95, 9.0], &[1.0, 1.0]), &[0], 0));
+    }
+
+    /// One seed: no noise estimate, so any slope that is not negligible next to the full column
+    /// counts, and a variable no kept row responds to does not.
+    #[test]
+    fn deterministic_slopes_inform_unless_negligible() {
+        assert!(informed(&jac(&[1e-3, 2.0], &[0.0, 0.0]), &[0], 0));
+        assert!(!informed(&jac(&[1e-7, 2.0], &[0.0, 0.0]), &[0], 0));
+        assert!(!informed(&jac(&[0.0, 0.0], &[0.0, 0.0]), &[0, 1], 0));
     }
 }

@@ -66,6 +66,10 @@ pub struct Prediction {
     pub mean: Vec<f64>,
     /// Sample variance over seeds (0 with one seed).
     pub var: Vec<f64>,
+    /// The per-seed values behind `mean` (seed order of `Problem::seeds`; empty where not
+    /// simulated): differences of two predictions on the same seeds are paired, and their noise
+    /// is what decides whether a finite-difference slope is real (`refit::jacobian`).
+    pub per_seed: Vec<Vec<f64>>,
     /// Seed-mean simulated curve per measurement (for plots and curve residuals).
     pub curves: BTreeMap<usize, Vec<[f64; 2]>>,
 }
@@ -232,6 +236,7 @@ impl<'a> Problem<'a> {
         }
         let mut mean = vec![f64::NAN; self.entries.len()];
         let mut var = vec![f64::NAN; self.entries.len()];
+        let mut per_seed = vec![Vec::new(); self.entries.len()];
         for (i, e) in self.entries.iter().enumerate() {
             let Some(runs) = by_m.get(&e.measurement) else {
                 continue;
@@ -255,6 +260,7 @@ impl<'a> Problem<'a> {
             let (mu, v) = mean_var(&vals);
             mean[i] = mu;
             var[i] = v;
+            per_seed[i] = vals;
         }
         let mut curves = BTreeMap::new();
         for (m, runs) in &by_m {
@@ -264,7 +270,12 @@ impl<'a> Problem<'a> {
                 curves.insert(*m, c);
             }
         }
-        Ok(Prediction { mean, var, curves })
+        Ok(Prediction {
+            mean,
+            var,
+            per_seed,
+            curves,
+        })
     }
 
     /// Measurements a change of `slot` (a calibrated parameter) acts on.

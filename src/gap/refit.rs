@@ -98,9 +98,9 @@ pub struct FitResult {
     pub point: Point,
     #[serde(skip)]
     pub pred: Prediction,
-    /// d(μ/sd)/dx at the optimum, rows = entries of the fitted measurements.
+    /// d(μ/sd)/dx at the optimum with its seed noise, rows = entries of the fitted measurements.
     #[serde(skip)]
-    pub jacobian: DMatrix<f64>,
+    pub jacobian: Jacobian,
     #[serde(skip)]
     pub rows: Vec<usize>,
 }
@@ -120,7 +120,18 @@ pub fn sse(p: &Problem, pred: &Prediction, rows: &[usize]) -> f64 {
     rows.iter().map(|&i| z[i] * z[i]).sum()
 }
 
-/// Forward-difference Jacobian `G[row, k] = (μ(x + h_k e_k) − μ(x)) / (h_k sd)` over `rows`.
+/// A forward-difference Jacobian and the seed noise of each of its entries.
+#[derive(Debug, Clone)]
+pub struct Jacobian {
+    /// `G[row, k] = (μ(x + h_k e_k) − μ(x)) / (h_k sd)`: z units per unit of variable `k`.
+    pub value: DMatrix<f64>,
+    /// Standard error of each entry from the paired per-seed differences (both predictions run
+    /// the same seeds): sd of the differences / √seeds, same units. 0 where a row is not
+    /// affected by the variable or the model runs one seed.
+    pub noise: DMatrix<f64>,
+}
+
+/// Forward differences over `rows` at each variable's step (inward at an upper bound).
 pub fn jacobian(
     p: &Problem,
     point: &Point,
@@ -128,10 +139,10 @@ pub fn jacobian(
     which: &[usize],
     rows: &[usize],
     at: &Prediction,
-) -> Result<DMatrix<f64>, GapError> {
+) -> Result<Jacobian, GapError> {
     let x = vars.get(point);
     let bs = vars.bounds_steps(p);
-    let cols: Vec<Vec<f64>> = (0..vars.len())
+    let cols: Vec<(Vec<f64>, Vec<f64>)> = (0..vars.len())
         .into_par_iter()
         .map(|k| {
             let (lo, hi, h) = bs[k];
@@ -148,8 +159,9 @@ pub fn jacobian(
                 .filter(|m| which.contains(m))
                 .collect();
             let mut col = vec![0.0; rows.len()];
+            let mut noise = vec![0.0; rows.len()];
             if affected.is_empty() || h == 0.0 {
-                return Ok(col);
+                return Ok((col, noise));
             }
             let mut xk = x.clone();
             xk[k] += h;
@@ -157,12 +169,28 @@ pub fn jacobian(
             for (r, &i) in rows.iter().enumerate() {
                 if pk.mean[i].is_finite() {
                     col[r] = (pk.mean[i] - at.mean[i]) / (h * p.sd[i]);
+                    noise[r] = paired_se(&pk.per_seed[i], &at.per_seed[i]) / (h.abs() * p.sd[i]);
                 }
             }
-            Ok(col)
+            Ok((col, noise))
         })
         .collect::<Result<_, GapError>>()?;
-    Ok(DMatrix::from_fn(rows.len(), vars.len(), |r, k| cols[k][r]))
+    Ok(Jacobian {
+        value: DMatrix::from_fn(rows.len(), vars.len(), |r, k| cols[k].0[r]),
+        noise: DMatrix::from_fn(rows.len(), vars.len(), |r, k| cols[k].1[r]),
+    })
+}
+
+/// Standard error of the mean of the paired differences `a − b` (0 for fewer than two pairs).
+fn paired_se(a: &[f64], b: &[f64]) -> f64 {
+    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+    let n = d.len();
+    if n < 2 || b.len() != n {
+        return 0.0;
+    }
+    let m = d.iter().sum::<f64>() / n as f64;
+    let v = d.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64;
+    (v / n as f64).sqrt()
 }
 
 /// The best of the coordinate moves `x ± {1, 4, 16} step_k` (within bounds), if any lowers the
@@ -225,13 +253,14 @@ pub fn refit(
     let mut cur = sse(p, &pred, &rows);
     let mut lambda = 1e-3;
     let mut its = 0;
-    let mut g = jacobian(p, &point, vars, which, &rows, &pred)?;
+    let mut jac = jacobian(p, &point, vars, which, &rows, &pred)?;
     if !vars.is_empty() {
         for _ in 0..iterations {
             its += 1;
             let z = p.z(&pred);
             let zr = DVector::from_iterator(rows.len(), rows.iter().map(|&i| z[i]));
-            let a = g.transpose() * &g;
+            let g = &jac.value;
+            let a = g.transpose() * g;
             let b = g.transpose() * zr;
             let dmax = a.diagonal().max().max(1e-300);
             let mut accepted = false;
@@ -280,12 +309,13 @@ pub fn refit(
                     _ => break,
                 }
             }
-            g = jacobian(p, &point, vars, which, &rows, &pred)?;
+            jac = jacobian(p, &point, vars, which, &rows, &pred)?;
         }
     }
     let k = vars.len();
     let dof = rows.len().saturating_sub(k).max(1) as f64;
-    let cov = pinv_sym_scaled(&(g.transpose() * &g), 1e-12) * (cur / dof).max(1.0);
+    let g = &jac.value;
+    let cov = pinv_sym_scaled(&(g.transpose() * g), 1e-12) * (cur / dof).max(1.0);
     let sd = (0..k).map(|i| cov[(i, i)].max(0.0).sqrt()).collect();
     Ok(FitResult {
         names: vars.names(p),
@@ -296,7 +326,7 @@ pub fn refit(
         iterations: its,
         point,
         pred,
-        jacobian: g,
+        jacobian: jac,
         rows,
     })
 }

@@ -20,6 +20,9 @@ use super::pair_batch::{self, Bodies};
 use super::state::Particles;
 use super::wall::WallSlot;
 
+/// Pairs range-tested per block before the in-range ones are evaluated (`compute`).
+const RANGE_BLOCK: usize = 128;
+
 /// One pair's contribution: force on i (j gets −force) and the torques on i and j.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct PairOut {
@@ -262,28 +265,10 @@ pub(crate) fn compute(
     let any_batch = *sched
         .batched
         .get_or_insert_with(|| list.pairs.iter().any(|p| batch[p.law as usize]));
-    // Whether the pair is in range (or bonded); ends the history of one that left the range.
-    let in_range = |pr: &PairIdx, h: &mut ContactHistory, flag: &mut u8| -> bool {
-        let (i, j) = (pr.i as usize, pr.j as usize);
-        if i >= np || j >= np {
-            return false;
-        }
-        let d = pos[i] - pos[j];
-        let dist2 = d.norm_squared();
-        let cut = radius[i] + radius[j] + reach;
-        if dist2 >= cut * cut && *flag & BONDED == 0 {
-            if *flag & LIVE != 0 {
-                // Out of range from now on: end the history once.
-                h.end();
-                *flag &= !LIVE;
-            }
-            return false;
-        }
-        true
-    };
     // One pair: its force and torques, or `None` when it contributes nothing this step. With
-    // `test`, the range test of `in_range` is made here (in the plain loop: the split test was
-    // measured slower on the JKR bed); without, the pair is known to be in range.
+    // `test`, the range test (out of range and not bonded: the history ends, once) is made here
+    // (in the plain loop: the split test was measured slower on the JKR bed); without, the pair
+    // is known to be in range.
     let pair_kernel =
         |pr: &PairIdx, h: &mut ContactHistory, flag: &mut u8, test: bool| -> Option<PairOut> {
             let (i, j) = (pr.i as usize, pr.j as usize);
@@ -427,69 +412,97 @@ pub(crate) fn compute(
                 }
             }};
         }
+        let (pairs, hist, flags, out) = (t.pairs, &mut *t.hist, &mut *t.flags, &mut *t.out);
         macro_rules! scalar {
-            ($pr:expr, $h:expr, $fl:expr, $o:expr) => {
-                if let Some(po) = pair_kernel($pr, $h, $fl, false) {
-                    add!($pr, *$fl, $o, po);
+            ($k:expr) => {{
+                let k: usize = $k;
+                if let Some(po) = pair_kernel(&pairs[k], &mut hist[k], &mut flags[k], false) {
+                    add!(&pairs[k], flags[k], &mut out[k], po);
                 }
-            };
+            }};
         }
-        // Batchable pairs in range are evaluated two at a time; a lone one waits in `pending`
-        // for a partner of the same law. Results are summed in pair order all the same (the
-        // evaluation of a pair reads no force), so nothing changes but the speed.
-        let mut pending: Option<(&PairIdx, &mut ContactHistory, &mut u8, &mut PairOut)> = None;
-        for (((pr, h), fl), o) in t
-            .pairs
-            .iter()
-            .zip(t.hist.iter_mut())
-            .zip(t.flags.iter_mut())
-            .zip(t.out.iter_mut())
-        {
-            if !in_range(pr, h, fl) {
-                continue;
-            }
-            if !batch[pr.law as usize] || *fl & BONDED != 0 || h.bond.is_some() {
-                if let Some((pp, ph, pfl, po)) = pending.take() {
-                    scalar!(pp, ph, pfl, po);
+        // The range test runs first over a block of pairs, without a branch on its outcome:
+        // in the cell order whether a listed pair is in range is close to random, so a branch
+        // on it was mispredicted for a large share of the pairs (a profile put ~14 % of the
+        // step on that test). The block's in-range pairs, in pair order, are evaluated next.
+        // Batchable ones go two at a time; a lone one waits in `pending` for a partner of the
+        // same law. Results are summed in pair order all the same (the evaluation of a pair
+        // reads no force), so nothing changes but the speed.
+        let mut keep = [0u32; RANGE_BLOCK];
+        let mut pending: Option<usize> = None;
+        for base in (0..pairs.len()).step_by(RANGE_BLOCK) {
+            let end = (base + RANGE_BLOCK).min(pairs.len());
+            let mut m = 0;
+            for k in base..end {
+                let pr = &pairs[k];
+                let (i, j) = (pr.i as usize, pr.j as usize);
+                if i >= np || j >= np {
+                    continue;
                 }
-                scalar!(pr, h, fl, o);
-                continue;
-            }
-            match pending.take() {
-                Some((pp, ph, pfl, po)) if pp.law == pr.law => {
-                    let ij = [
-                        (pp.i as usize, pp.j as usize),
-                        (pr.i as usize, pr.j as usize),
-                    ];
-                    let law = &laws[pr.law as usize];
-                    let [ra, rb] = pair_batch::eval2(law, &bodies, ij, [ph, h], dt, inv_dt);
-                    macro_rules! lane {
-                        ($p:expr, $f:expr, $out:expr, $r:expr) => {
-                            *$f =
-                                (*$f & (DIRECT_I | DIRECT_J)) | if $r.is_some() { LIVE } else { 0 };
-                            if let Some((force, torque_i, torque_j)) = $r {
-                                let po = PairOut {
-                                    force,
-                                    torque_i,
-                                    torque_j,
-                                };
-                                add!($p, *$f, $out, po);
-                            }
-                        };
-                    }
-                    lane!(pp, pfl, po, ra);
-                    lane!(pr, fl, o, rb);
+                // The range test of `pair_kernel`, the same operations.
+                let d = pos[i] - pos[j];
+                let dist2 = d.norm_squared();
+                let cut = radius[i] + radius[j] + reach;
+                let fl = flags[k];
+                let gone = (dist2 >= cut * cut) & (fl & BONDED == 0);
+                keep[m] = k as u32;
+                m += usize::from(!gone);
+                if gone & (fl & LIVE != 0) {
+                    hist[k].end();
+                    flags[k] = fl & !LIVE;
                 }
-                other => {
-                    if let Some((pp, ph, pfl, po)) = other {
-                        scalar!(pp, ph, pfl, po);
+            }
+            for &k in &keep[..m] {
+                let k = k as usize;
+                let pr = &pairs[k];
+                if !batch[pr.law as usize] || flags[k] & BONDED != 0 || hist[k].bond.is_some() {
+                    if let Some(p) = pending.take() {
+                        scalar!(p);
                     }
-                    pending = Some((pr, h, fl, o));
+                    scalar!(k);
+                    continue;
+                }
+                match pending.take() {
+                    Some(p) if pairs[p].law == pr.law => {
+                        let pp = &pairs[p];
+                        let ij = [
+                            (pp.i as usize, pp.j as usize),
+                            (pr.i as usize, pr.j as usize),
+                        ];
+                        let law = &laws[pr.law as usize];
+                        let (below, from) = hist.split_at_mut(k);
+                        let hs = [&mut below[p], &mut from[0]];
+                        let [ra, rb] = pair_batch::eval2(law, &bodies, ij, hs, dt, inv_dt);
+                        macro_rules! lane {
+                            ($k:expr, $r:expr) => {{
+                                let k: usize = $k;
+                                let f = (flags[k] & (DIRECT_I | DIRECT_J))
+                                    | if $r.is_some() { LIVE } else { 0 };
+                                flags[k] = f;
+                                if let Some((force, torque_i, torque_j)) = $r {
+                                    let po = PairOut {
+                                        force,
+                                        torque_i,
+                                        torque_j,
+                                    };
+                                    add!(&pairs[k], f, &mut out[k], po);
+                                }
+                            }};
+                        }
+                        lane!(p, ra);
+                        lane!(k, rb);
+                    }
+                    other => {
+                        if let Some(p) = other {
+                            scalar!(p);
+                        }
+                        pending = Some(k);
+                    }
                 }
             }
         }
-        if let Some((pp, ph, pfl, po)) = pending.take() {
-            scalar!(pp, ph, pfl, po);
+        if let Some(p) = pending.take() {
+            scalar!(p);
         }
         for ((wp, h), o) in t
             .wpairs

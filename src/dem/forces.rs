@@ -17,6 +17,7 @@ use super::bond::{self, PairKinematics};
 use super::contact::{self, ContactHistory, Geometry, PairLaw};
 use super::neighbour::{BONDED, DIRECT_I, DIRECT_J, LIVE, PairIdx, PairList, WallPair};
 use super::pair_batch::{self, Bodies};
+use super::simd;
 use super::state::Particles;
 use super::wall::WallSlot;
 
@@ -451,6 +452,9 @@ pub(crate) fn compute(
                     hist[k].end();
                     flags[k] = fl & !LIVE;
                 }
+            }
+            for &k in &keep[..m] {
+                simd::prefetch(&hist[k as usize]);
             }
             for &k in &keep[..m] {
                 let k = k as usize;

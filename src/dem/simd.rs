@@ -370,3 +370,19 @@ impl Neg for V2 {
         }
     }
 }
+
+/// Ask for the cache line holding `*x` ahead of use; a hint only, it changes no value. Used for
+/// the contact histories of the pairs a range pre-filter kept, which are read a few dozen pair
+/// evaluations later and otherwise miss the cache on first touch (a profile put ~5 % of a step
+/// on that first load).
+#[inline(always)]
+pub(super) fn prefetch<T>(x: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: SSE is part of the x86-64 baseline; a prefetch never faults.
+    unsafe {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        _mm_prefetch::<_MM_HINT_T0>((x as *const T).cast::<i8>());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = x;
+}

@@ -49,6 +49,11 @@ pub(crate) struct Schedule {
     /// Thread t owns slots `bounds[t]..bounds[t+1]` and evaluates pairs `pbounds[t]..pbounds[t+1]`.
     bounds: Vec<usize>,
     pbounds: Vec<usize>,
+    /// Slot ranges of the boundary reduction fused with the final kick (`reduce_boundary`):
+    /// split on their own cost, because every boundary particle lies in a range above the first
+    /// (the first thread's pairs reach up, never down), so splitting them at `bounds` left the
+    /// last thread all the reduction (~14 µs of a ~45 µs phase on the 10k bed).
+    kbounds: Vec<usize>,
     /// Slots whose contributions are summed by the boundary reduction (`bnd`), with their
     /// incident pairs (pair index << 1 | side, in pair order) in `binc[binc_start[b]..]`.
     boundary: Vec<bool>,
@@ -68,6 +73,7 @@ impl Default for Schedule {
         Schedule {
             bounds: vec![0, 0],
             pbounds: vec![0, 0],
+            kbounds: vec![0, 0],
             boundary: vec![],
             bnd: vec![],
             binc_start: vec![0],
@@ -98,6 +104,13 @@ impl Schedule {
     /// Thread t owns slots `bounds()[t]..bounds()[t+1]`.
     pub fn bounds(&self) -> &[usize] {
         &self.bounds
+    }
+
+    /// Thread t sums the boundary particles among slots `kick_bounds()[t]..kick_bounds()[t+1]`
+    /// and kicks that range (any split gives the same bits: each particle's sum and kick are
+    /// the same arithmetic whichever thread does them).
+    pub fn kick_bounds(&self) -> &[usize] {
+        &self.kbounds
     }
 
     /// Split the work among `threads` threads after a rebuild of `list` over `n` particles.
@@ -182,6 +195,7 @@ impl Schedule {
                 }
             }
         }
+        self.plan_kick(n, nt, &index);
         for b in 0..self.bnd.len() {
             self.binc_start[b + 1] += self.binc_start[b];
         }
@@ -203,6 +217,40 @@ impl Schedule {
         self.wout.clear();
         self.wout.resize(list.wpairs.len(), WallOut::default());
         self.batched = None;
+    }
+}
+
+impl Schedule {
+    /// `kbounds` for `nt` threads over `n` slots, balancing the cost of the final kick per
+    /// particle against that of the boundary reduction per incident pair (weights 5 : 3, from
+    /// the measured ~6.5 ns per kicked particle and ~3.9 ns per summed pair contribution).
+    /// `index` maps a slot to its boundary number; `binc_start[b + 1]` still holds the count
+    /// of boundary particle b's pairs (called before the prefix sum).
+    fn plan_kick(&mut self, n: usize, nt: usize, index: &[u32]) {
+        const KICK: u64 = 5;
+        const PAIR: u64 = 3;
+        let cost = |s: usize| -> u64 {
+            KICK + match index[s] {
+                u32::MAX => 0,
+                b => PAIR * u64::from(self.binc_start[b as usize + 1]),
+            }
+        };
+        let total: u64 = (0..n).map(cost).sum();
+        let mut kb = vec![0];
+        let mut acc = 0u64;
+        let mut t = 1;
+        for s in 0..n {
+            while t < nt && acc * nt as u64 >= t as u64 * total {
+                kb.push(s);
+                t += 1;
+            }
+            acc += cost(s);
+        }
+        while kb.len() < nt {
+            kb.push(n);
+        }
+        kb.push(n);
+        self.kbounds = kb;
     }
 }
 

@@ -511,8 +511,8 @@ impl World {
 
     /// The second half of a step: forces, then the final half kick and the divergence guard.
     /// With several threads the boundary reduction of the forces runs inside the kick's parallel
-    /// region, each thread summing the boundary particles of its own slot range before kicking
-    /// that range — no serial reduction, one fork–join fewer, and the same bits (each particle's
+    /// region, each thread summing the boundary particles of a slot range of its own
+    /// ([`forces::Schedule::kick_bounds`]) before kicking that range — no serial reduction, one fork–join fewer, and the same bits (each particle's
     /// sum and kick are the same arithmetic whichever thread does them).
     fn forces_and_kick(&mut self, dt: f64, g: Vec3) -> guards::Fault {
         let max_speed = self.config.max_speed_m_s;
@@ -535,7 +535,7 @@ impl World {
             id_of: &p.id_of[..n],
         };
         let (sched, list) = (&self.sched, &self.list);
-        let bounds = sched.bounds();
+        let bounds = sched.kick_bounds();
         // One task per thread range: (lo, force, torque, vel, omega) of that range.
         type Range<'a> = (
             usize,

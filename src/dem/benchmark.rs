@@ -175,15 +175,11 @@ pub fn build(config: &BenchConfig) -> Result<World, DemError> {
 pub fn run(config: &BenchConfig) -> Result<BenchReport, DemError> {
     let mut world = build(config)?;
     world.prepare()?;
-    for _ in 0..config.warmup_steps {
-        world.step()?;
-    }
+    world.step_n(config.warmup_steps)?;
     let rebuilds0 = world.rebuild_count();
     let cpu0 = process_cpu_s();
     let started = Instant::now();
-    for _ in 0..config.timed_steps {
-        world.step()?;
-    }
+    world.step_n(config.timed_steps)?;
     let wall_s = started.elapsed().as_secs_f64();
     let cpu_s = process_cpu_s().zip(cpu0).map(|(b, a)| b - a);
     let n = world.particle_count();

@@ -398,6 +398,18 @@ impl World {
         }
     }
 
+    /// `n` steps ([`World::step`]), stopping at the first error. With several threads they run
+    /// in one hand-over to the pool instead of one per step: each `install` from outside the
+    /// pool wakes a worker and then blocks the caller on a latch that the worker must set and
+    /// the caller be woken from, twice per step (~20 µs of a ~1.6 ms step measured under load,
+    /// outside the step's own work). The same steps in the same order, so the same bits.
+    pub fn step_n(&mut self, n: u64) -> Result<(), DemError> {
+        match self.pool.clone() {
+            Some(pool) => pool.install(|| (0..n).try_for_each(|_| self.step_here())),
+            None => (0..n).try_for_each(|_| self.step_here()),
+        }
+    }
+
     /// [`World::step`] on the current thread.
     fn step_here(&mut self) -> Result<(), DemError> {
         self.prepare()?;
@@ -454,8 +466,11 @@ impl World {
         let dt = self.dt.unwrap_or(1.0);
         let n = (duration_s / dt).round() as u64;
         let every = every_steps.max(1);
-        for k in 1..=n {
-            if let Err(e) = self.step() {
+        let mut k = 0;
+        while k < n {
+            // Up to the next observer call, in one hand-over to the pool (`step_n`).
+            let m = (every - k % every).min(n - k);
+            if let Err(e) = self.step_n(m) {
                 return Ok(match e {
                     DemError::Diverged {
                         particle, time_s, ..
@@ -467,7 +482,8 @@ impl World {
                     other => return Err(other),
                 });
             }
-            if (k % every == 0 || k == n) && observer(self) == Control::Stop {
+            k += m;
+            if observer(self) == Control::Stop {
                 return Ok(StopReason::Cancelled);
             }
         }

@@ -277,7 +277,18 @@ responses = ["peak_force_n", "tensile_distance_mm"]
 /// against the required ≤ 1.5 × noise (0.45) and ≤ 50 % of the baseline's (1.03). The folds are
 /// linearised (one Gauss–Newton step from the full fit), which this saturating response does not
 /// suit (a fold without the 24-piece heap extrapolates the 12-piece slope); the exact folds
-/// (`analysis.heldout = "exact"`) were not run for lack of time. Not in CI: ~100 minutes.
+/// (`analysis.heldout = "exact"`) were not run for lack of time.
+///
+/// Rerun after `9c21b3c` (a fold counts a variable as informed only when the kept conditions'
+/// finite-difference slopes stand out of their paired seed noise; 2026-12-17 02:00–03:53 UTC,
+/// 6 160 simulations, 6 782 s on 2 cores shared with a helper and a CI run): the same misfit and
+/// nested p (7.6e-15), but held-out rmse 2.07 → **2.26** and so **no cause named**. From the
+/// rmse (not printed per fold in that run, which lacked `GAP_DEBUG`): the film-24 fold reset the
+/// adhesion to 0 and predicted the baseline heap (3.86 replicate sd off), i.e. the 12-piece heap's
+/// *local* slope at γ ≈ 0.5 (step 0.25, where the response saturates) was not significant, though
+/// the 12-piece heap carries the adhesion's whole 6.3° effect. Next: let the excursion from the
+/// baseline (x* − x₀, the mechanism's total effect on the kept rows) count as information too.
+/// Not in CI: ~100 minutes.
 #[test]
 #[ignore = "mixture_repose study: hundreds of mixture simulations; run with -- --ignored soil_film_adhesion"]
 fn soil_film_adhesion_hidden_in_real_mixture_angles_is_found() {

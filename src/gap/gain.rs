@@ -7,7 +7,9 @@
 //! that only the left-out measurement informs is reset to its starting (baseline) value, so the
 //! held-out prediction never sees the held-out data. "Informs" is a test, not a norm: the
 //! finite-difference slopes of the kept rows must stand out of their paired seed noise
-//! ([`informed`]), so a slope that is only simulation noise does not count as information.
+//! ([`informed`]), so a slope that is only simulation noise does not count as information; or
+//! the variable's whole excursion from its start must ([`excursion_informs`]), so a saturated
+//! response whose local slope is flat still counts.
 //! AIC = χ² + 2k and BIC = χ² + k ln N for Gaussian residuals of known scale (constants dropped).
 
 use nalgebra::DVector;
@@ -17,7 +19,7 @@ use super::GapError;
 use super::discrepancy::rmse_in_noise_units;
 use super::params::Point;
 use super::problem::{Prediction, Problem};
-use super::refit::{FitResult, FitVars, Jacobian, refit};
+use super::refit::{FitResult, FitVars, Jacobian, paired_se, refit};
 use super::stats::{self, pinv_sym_scaled};
 
 #[derive(Debug, Clone, Serialize)]
@@ -69,12 +71,30 @@ pub fn heldout(
     let x_star = vars.get(&fit.point);
     let x_start = vars.get(start);
     let z = p.z(&fit.pred);
+    let measured: Vec<usize> = (0..n_m)
+        .filter(|&m| fit.rows.iter().any(|&i| p.entries[i].measurement == m))
+        .collect();
+    let excursions: Vec<Option<Prediction>> = (0..vars.len())
+        .map(|c| {
+            if x_star[c] == x_start[c] {
+                return Ok(None);
+            }
+            let mut x = x_star.clone();
+            x[c] = x_start[c];
+            p.predict(&vars.set(&fit.point, &x), &measured).map(Some)
+        })
+        .collect::<Result<_, GapError>>()?;
     for k in 0..n_m {
         let keep: Vec<usize> = (0..fit.rows.len())
             .filter(|&r| p.entries[fit.rows[r]].measurement != k)
             .collect();
         let ident: Vec<bool> = (0..vars.len())
-            .map(|c| informed(&fit.jacobian, &keep, c))
+            .map(|c| {
+                informed(&fit.jacobian, &keep, c)
+                    || excursions[c]
+                        .as_ref()
+                        .is_some_and(|e| excursion_informs(p, fit, e, &keep))
+            })
             .collect();
         let mut x = x_star.clone();
         for c in 0..vars.len() {
@@ -134,20 +154,49 @@ pub fn heldout(
 /// Level at which kept rows' slopes must stand out of their seed noise to inform a variable.
 const INFORMED_LEVEL: f64 = 0.05;
 
-/// Whether the kept rows inform variable `c`: slopes without seed noise (one seed, or a
-/// deterministic response) that are not negligible next to the full data's, or noisy slopes that
-/// are jointly significant, Σ (G/se)² above the χ²(df) quantile at [`INFORMED_LEVEL`]. Forward
-/// differences of a chaotic response (a heap of grains) on rows a variable hardly acts on are
-/// noise; a fold fitted to the two or three conditions left would use that noise as signal,
-/// solve a nearly singular system and throw the variable to a bound.
+/// Whether the kept rows inform variable `c` through its local slope: slopes without seed noise
+/// (one seed, or a deterministic response) that are not negligible next to the full data's, or
+/// noisy slopes that are jointly significant. Forward differences of a chaotic response (a heap
+/// of grains) on rows a variable hardly acts on are noise; a fold fitted to the two or three
+/// conditions left would use that noise as signal, solve a nearly singular system and throw the
+/// variable to a bound.
 fn informed(j: &Jacobian, keep: &[usize], c: usize) -> bool {
     let full = j.value.column(c).norm();
-    if full == 0.0 {
-        return false;
-    }
+    full > 0.0
+        && stands_out(
+            keep.iter().map(|&r| (j.value[(r, c)], j.noise[(r, c)])),
+            1e-6 * full,
+        )
+}
+
+/// Whether the kept rows inform a variable through its whole excursion: the fit with the variable
+/// moved back to its start (`reset`) against the fit itself, paired over seeds. On a saturating
+/// response (adhesion beyond its threshold) the local slope at the optimum can be lost in seed
+/// noise while a kept condition still carries the variable's full effect.
+fn excursion_informs(p: &Problem, fit: &FitResult, reset: &Prediction, keep: &[usize]) -> bool {
+    let effect = |i: usize| {
+        let d = (fit.pred.mean[i] - reset.mean[i]) / p.sd[i];
+        let se = paired_se(&fit.pred.per_seed[i], &reset.per_seed[i]) / p.sd[i];
+        (
+            if d.is_finite() { d } else { 0.0 },
+            if se.is_finite() { se } else { 0.0 },
+        )
+    };
+    let full = fit
+        .rows
+        .iter()
+        .map(|&i| effect(i).0.powi(2))
+        .sum::<f64>()
+        .sqrt();
+    full > 0.0 && stands_out(keep.iter().map(|&r| effect(fit.rows[r])), 1e-6 * full)
+}
+
+/// (effect, its standard error) pairs in z units: effects with an error are tested jointly,
+/// Σ (g/se)² above the χ²(df) quantile at [`INFORMED_LEVEL`]; effects without one count when
+/// their norm exceeds `negligible`.
+fn stands_out(effects: impl Iterator<Item = (f64, f64)>, negligible: f64) -> bool {
     let (mut q, mut df, mut exact) = (0.0, 0usize, 0.0);
-    for &r in keep {
-        let (g, se) = (j.value[(r, c)], j.noise[(r, c)]);
+    for (g, se) in effects {
         if se > 0.0 {
             q += (g / se).powi(2);
             df += 1;
@@ -155,7 +204,7 @@ fn informed(j: &Jacobian, keep: &[usize], c: usize) -> bool {
             exact += g * g;
         }
     }
-    exact.sqrt() > 1e-6 * full
+    exact.sqrt() > negligible
         || (df > 0 && q > stats::chi2_quantile(1.0 - INFORMED_LEVEL, df as f64))
 }
 

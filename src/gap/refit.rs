@@ -182,7 +182,7 @@ pub fn jacobian(
 }
 
 /// Standard error of the mean of the paired differences `a − b` (0 for fewer than two pairs).
-fn paired_se(a: &[f64], b: &[f64]) -> f64 {
+pub(super) fn paired_se(a: &[f64], b: &[f64]) -> f64 {
     let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
     let n = d.len();
     if n < 2 || b.len() != n {

@@ -286,9 +286,9 @@ responses = ["peak_force_n", "tensile_distance_mm"]
 /// rmse (not printed per fold in that run, which lacked `GAP_DEBUG`): the film-24 fold reset the
 /// adhesion to 0 and predicted the baseline heap (3.86 replicate sd off), i.e. the 12-piece heap's
 /// *local* slope at γ ≈ 0.5 (step 0.25, where the response saturates) was not significant, though
-/// the 12-piece heap carries the adhesion's whole 6.3° effect. Next: let the excursion from the
-/// baseline (x* − x₀, the mechanism's total effect on the kept rows) count as information too.
-/// Not in CI: ~100 minutes.
+/// the 12-piece heap carries the adhesion's whole 6.3° effect. Since `4d18fb6` the excursion from
+/// the start (the fit vs the fit with the variable reset, on the kept rows) counts as information
+/// too; this study has not been rerun with it yet. Not in CI: ~100 minutes.
 #[test]
 #[ignore = "mixture_repose study: hundreds of mixture simulations; run with -- --ignored soil_film_adhesion"]
 fn soil_film_adhesion_hidden_in_real_mixture_angles_is_found() {

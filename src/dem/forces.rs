@@ -429,16 +429,37 @@ pub(crate) fn compute(
         }
     };
     let boundary = &sched.boundary;
-    // One thread's share: the pairs whose lower slot it owns, then the wall pairs of its
-    // particles. Ends it owns that are not boundary particles are summed directly, in pair
-    // order then wall order, exactly the order a serial pass uses; everything else goes
-    // through the buffers and the boundary reduction below.
-    let run_task = |t: Task<'_>| {
-        let lo = t.lo;
+    // Shared by both task loops below: clear a task's particle loads, and add its wall contacts
+    // (boundary particles get theirs in the reduction).
+    let zero_loads = |t: &mut Task<'_>| {
         for (f, q) in t.force.iter_mut().zip(t.torque.iter_mut()) {
             *f = Vec3::zeros();
             *q = Vec3::zeros();
         }
+    };
+    let wall_loads = |t: &mut Task<'_>| {
+        let lo = t.lo;
+        for ((wp, h), o) in t
+            .wpairs
+            .iter()
+            .zip(t.whist.iter_mut())
+            .zip(t.wout.iter_mut())
+        {
+            *o = wall_kernel(wp, h);
+            let s = wp.p as usize;
+            if h.active && !boundary[s] {
+                t.force[s - lo] += o.force;
+                t.torque[s - lo] += o.torque;
+            }
+        }
+    };
+    // One thread's share: the pairs whose lower slot it owns, then the wall pairs of its
+    // particles. Ends it owns that are not boundary particles are summed directly, in pair
+    // order then wall order, exactly the order a serial pass uses; everything else goes
+    // through the buffers and the boundary reduction below.
+    let run_task = |mut t: Task<'_>| {
+        let lo = t.lo;
+        zero_loads(&mut t);
         let (force, torque) = (&mut *t.force, &mut *t.torque);
         // Macros rather than closures: each expands in place, so a result is summed from
         // registers (a call made it round-trip through the stack, a store-forwarding stall).
@@ -556,28 +577,13 @@ pub(crate) fn compute(
         if let Some(p) = pending.take() {
             scalar!(p);
         }
-        for ((wp, h), o) in t
-            .wpairs
-            .iter()
-            .zip(t.whist.iter_mut())
-            .zip(t.wout.iter_mut())
-        {
-            *o = wall_kernel(wp, h);
-            let s = wp.p as usize;
-            if h.active && !boundary[s] {
-                t.force[s - lo] += o.force;
-                t.torque[s - lo] += o.torque;
-            }
-        }
+        wall_loads(&mut t);
     };
     // No batchable pair (a JKR bed, say): the plain loop, in a function of its own; sharing one
     // with the batched loop made the JKR bed's pair loop slower.
-    let run_plain = |t: Task<'_>| {
+    let run_plain = |mut t: Task<'_>| {
         let lo = t.lo;
-        for (f, q) in t.force.iter_mut().zip(t.torque.iter_mut()) {
-            *f = Vec3::zeros();
-            *q = Vec3::zeros();
-        }
+        zero_loads(&mut t);
         for (((pr, h), fl), o) in t
             .pairs
             .iter()
@@ -603,19 +609,7 @@ pub(crate) fn compute(
                 *o = po;
             }
         }
-        for ((wp, h), o) in t
-            .wpairs
-            .iter()
-            .zip(t.whist.iter_mut())
-            .zip(t.wout.iter_mut())
-        {
-            *o = wall_kernel(wp, h);
-            let s = wp.p as usize;
-            if h.active && !boundary[s] {
-                t.force[s - lo] += o.force;
-                t.torque[s - lo] += o.torque;
-            }
-        }
+        wall_loads(&mut t);
     };
     {
         let nt = sched.bounds.len() - 1;

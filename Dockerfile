@@ -22,6 +22,7 @@ RUN mkdir -p src benches \
     && echo 'fn main() {}' > benches/engine.rs \
     && cargo build --release --locked --bin demcal \
     && rm -rf src benches
+COPY build.rs ./
 COPY src ./src
 COPY benches ./benches
 COPY migrations ./migrations

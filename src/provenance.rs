@@ -6,6 +6,12 @@ use sha2::{Digest, Sha256};
 /// Version string stored with every result (`engine_version`).
 pub const ENGINE_VERSION: &str = concat!("demcal ", env!("CARGO_PKG_VERSION"));
 
+/// Fingerprint (FNV-1a, hex) of the sources a simulation's numbers depend on — `src/dem`,
+/// `src/lab` and `Cargo.lock` at build time (`build.rs`). [`ENGINE_VERSION`] names a release;
+/// this tells two builds of one version apart, so stored simulations of an edited engine are not
+/// reused (`gap::sim_cache`).
+pub const ENGINE_SOURCE: &str = env!("DEMCAL_ENGINE_SOURCE");
+
 /// SHA-256 (hex) of the canonical JSON form of `value`.
 ///
 /// Canonical means object keys sorted recursively, so that a TOML file and the equivalent JSON

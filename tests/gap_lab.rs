@@ -25,7 +25,7 @@ use std::time::Instant;
 use demcal::gap::measurements::Measurement;
 use demcal::gap::mechanism::Registry;
 use demcal::gap::synth::{Plan, parse_noise, synthesize};
-use demcal::gap::{LabSimulator, MeasurementsFile, Model, Report, analyze};
+use demcal::gap::{LabSimulator, MeasurementsFile, Model, Report, SimCache, analyze};
 
 const NOISE: &str = "peak_force_n=2%,tensile_distance_mm=2%,curve=2%";
 
@@ -37,6 +37,15 @@ fn read(rel: &str) -> String {
 fn tiny_model() -> Model {
     Model::parse(&read("configs/gap_tensile_tiny.toml"))
         .expect("configs/gap_tensile_tiny.toml parses")
+}
+
+/// With `GAP_CACHE=DIR`, finished simulations are kept there and reused by a rerun (e.g. after a
+/// change to the held-out folds only the new cases run).
+fn cached(sim: LabSimulator) -> LabSimulator {
+    match std::env::var("GAP_CACHE") {
+        Ok(dir) => sim.with_cache(SimCache::open(dir).expect("GAP_CACHE directory")),
+        Err(_) => sim,
+    }
 }
 
 /// `demcal synth` in-process: the truth model simulated on the plan with the real lab.
@@ -54,7 +63,7 @@ fn synth(truth: &Model, plan: &str, noise: &str, seed: u64) -> MeasurementsFile 
         })
         .collect();
     let registry = Registry::for_model(truth, &items).expect("registry");
-    let sim = LabSimulator::new(truth, &registry);
+    let sim = cached(LabSimulator::new(truth, &registry));
     synthesize(
         truth,
         &plan,
@@ -67,7 +76,7 @@ fn synth(truth: &Model, plan: &str, noise: &str, seed: u64) -> MeasurementsFile 
 
 fn gap(base: &Model, data: &MeasurementsFile) -> (Report, f64) {
     let registry = Registry::for_model(base, &data.measurements).expect("registry");
-    let sim = LabSimulator::new(base, &registry);
+    let sim = cached(LabSimulator::new(base, &registry));
     let t = Instant::now();
     let r = analyze(base, data, &sim, None, None).expect("analysis runs");
     (r, t.elapsed().as_secs_f64())

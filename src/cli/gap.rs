@@ -8,7 +8,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::gap::mechanism::Registry;
 use crate::gap::synth::{Plan, parse_noise, synthesize};
-use crate::gap::{LabSimulator, MeasurementsFile, Model, analyze, svg};
+use crate::gap::{LabSimulator, MeasurementsFile, Model, SimCache, analyze, svg};
 
 #[derive(Args)]
 pub struct GapArgs {
@@ -27,6 +27,10 @@ pub struct GapArgs {
     /// Write the extended model file (when a cause is named) here.
     #[arg(long)]
     pub extended_model: Option<PathBuf>,
+    /// Keep finished simulations in this directory and reuse them when the same case (engine
+    /// version, spec, seed) comes up again, e.g. in a rerun with other analysis options.
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -77,7 +81,10 @@ pub fn run(args: GapArgs) -> anyhow::Result<()> {
     let data = MeasurementsFile::parse(&read(&args.measurements)?)?;
     let model = Model::parse(&read(&args.model)?)?;
     let registry = Registry::for_model(&model, &data.measurements)?;
-    let sim = LabSimulator::new(&model, &registry);
+    let mut sim = LabSimulator::new(&model, &registry);
+    if let Some(dir) = &args.cache {
+        sim = sim.with_cache(SimCache::open(dir)?);
+    }
     let pb = bar();
     let progress = |f: f64, stage: &str| {
         pb.set_position((f * 1000.0) as u64);

@@ -8,6 +8,7 @@
 //! | [`mechanism`] | the registry of candidate mechanisms (θ = 0 is the baseline bit for bit) |
 //! | [`params`] | refittable slots and their resolution into per-condition values |
 //! | [`simulator`] | the `Simulator` trait and the lab implementation |
+//! | [`sim_cache`] | finished lab simulations on disk, keyed by engine version and spec |
 //! | [`problem`] | residual entries, fixed noise weights, cached parallel prediction |
 //! | [`discrepancy`] | lack-of-fit test, residual trends, residuals along curves |
 //! | [`attribution`] | signatures, score test, confounding, discriminating measurement |
@@ -33,6 +34,7 @@ pub mod model;
 pub mod params;
 pub mod problem;
 pub mod refit;
+pub mod sim_cache;
 pub mod simulator;
 pub mod spec_path;
 pub mod stats;
@@ -43,4 +45,5 @@ pub use analysis::{Report, analyze};
 pub use error::GapError;
 pub use measurements::MeasurementsFile;
 pub use model::Model;
+pub use sim_cache::SimCache;
 pub use simulator::{LabSimulator, SimCase, SimOutput, Simulator};

@@ -11,6 +11,7 @@ use std::collections::BTreeMap;
 use serde_json::{Map, Value};
 
 use super::mechanism::{Mapping, MechanismValues, Registry};
+use super::sim_cache::SimCache;
 use super::{GapError, Model, spec_path};
 use crate::lab::RunContext;
 
@@ -43,6 +44,7 @@ pub struct LabSimulator {
     covariates: Vec<String>,
     param_paths: BTreeMap<String, Vec<String>>,
     mechanism_paths: BTreeMap<String, Vec<String>>,
+    cache: Option<SimCache>,
 }
 
 impl LabSimulator {
@@ -68,7 +70,14 @@ impl LabSimulator {
                     Mapping::ParameterShift { .. } => None,
                 })
                 .collect(),
+            cache: None,
         }
+    }
+
+    /// Reads finished cases from, and stores new ones in, `cache` ([`SimCache`]).
+    pub fn with_cache(mut self, cache: SimCache) -> LabSimulator {
+        self.cache = Some(cache);
+        self
     }
 
     /// The full spec of one case (what `demcal run` would be given).
@@ -132,6 +141,9 @@ impl LabSimulator {
 impl Simulator for LabSimulator {
     fn simulate(&self, case: &SimCase, seed: u64) -> Result<SimOutput, GapError> {
         let spec = self.spec(case, seed)?;
+        if let Some(hit) = self.cache.as_ref().and_then(|c| c.get(&spec)) {
+            return Ok(output_from_result(&hit));
+        }
         let result =
             crate::lab::run_experiment(&spec, &RunContext::serial()).map_err(|e| match e {
                 crate::lab::LabError::Invalid { field, message } => GapError::Invalid {
@@ -147,6 +159,9 @@ impl Simulator for LabSimulator {
                     source: other,
                 },
             })?;
+        if let Some(c) = &self.cache {
+            c.put(&spec, &result);
+        }
         Ok(output_from_result(&result))
     }
 }
@@ -308,6 +323,15 @@ upper = 2.0e8
             sim.spec(&case, 5).unwrap()["bond"]["plasticity"],
             json!(0.3)
         );
+
+        // A cached case is read back, not run.
+        let dir = tempfile::tempdir().unwrap();
+        let cache = SimCache::open(dir.path()).unwrap();
+        let on_spec = sim.spec(&case, 5).unwrap();
+        cache.put(&on_spec, &json!({"peak_force_n": 1.25, "seed": 5}));
+        let cached = LabSimulator::new(&model, &reg).with_cache(cache);
+        let out = cached.simulate(&case, 5).unwrap();
+        assert_eq!(out.responses.get("peak_force_n"), Some(&1.25));
     }
 
     #[test]

@@ -288,16 +288,22 @@ responses = ["peak_force_n", "tensile_distance_mm"]
 /// suit (a fold without the 24-piece heap extrapolates the 12-piece slope); the exact folds
 /// (`analysis.heldout = "exact"`) were not run for lack of time.
 ///
-/// Rerun after `9c21b3c` (a fold counts a variable as informed only when the kept conditions'
-/// finite-difference slopes stand out of their paired seed noise; 2026-12-17 02:00–03:53 UTC,
-/// 6 160 simulations, 6 782 s on 2 cores shared with a helper and a CI run): the same misfit and
-/// nested p (7.6e-15), but held-out rmse 2.07 → **2.26** and so **no cause named**. From the
-/// rmse (not printed per fold in that run, which lacked `GAP_DEBUG`): the film-24 fold reset the
-/// adhesion to 0 and predicted the baseline heap (3.86 replicate sd off), i.e. the 12-piece heap's
-/// *local* slope at γ ≈ 0.5 (step 0.25, where the response saturates) was not significant, though
-/// the 12-piece heap carries the adhesion's whole 6.3° effect. Since `4d18fb6` the excursion from
-/// the start (the fit vs the fit with the variable reset, on the kept rows) counts as information
-/// too; this study has not been rerun with it yet. Not in CI: ~100 minutes.
+/// Rerun after `9c21b3c` (held-out folds test the kept rows' slopes against seed noise): held-out
+/// rmse 2.07 → 2.26, no cause named — the film-24 fold had reset the adhesion.
+///
+/// Rerun after `4d18fb6` (the excursion from the start informs a fold too; 2026-12-17 05:12–06:04
+/// UTC, 5 616 simulations, 3 104 s on 2 idle cores, `GAP_CACHE` on): misfit significant (χ² 210.9,
+/// p 5e-17), `soil_film_adhesion` named with **0.539 J/m² vs truth 0.5** (+7.8 %; interval 0–1.30
+/// from the noisy local Jacobian), rolling friction 0.125, nested p 9.2e-15, in-sample rmse 2.49 →
+/// 0.16 (noise 0.30), held-out rmse 2.15 → **0.62**: ≤ 50 % of the baseline's holds, ≤ 1.5 × noise
+/// (0.45) **fails**. Per fold (°, measured / held-out prediction): film-0 32.71 / 33.32 (rolling
+/// friction reset, the film-free heap of the baseline), film-12 38.98 / 41.96 (γ 0.519), film-24
+/// 42.98 / 41.23 (γ 0.472). The film-12 fold decides it: its measured mean (the truth model's
+/// 16 synthetic replicates gave 38.77 at γ 0.5) lies ~1.8° below the model's mean there (16-seed
+/// means at γ 0.52–0.54 span 39.2–42.1), and each prediction is a fresh draw: a change of 1e-7
+/// in γ gives film-24 means of 43.41 / 41.21 / 43.34°, so the same seeds carry no common-random-
+/// number correlation, and the in-sample rmse below the noise is the optimiser keeping lucky draws.
+/// Replayed from its cache (`GAP_CACHE`) in 0.5 s with every number identical. Not in CI.
 #[test]
 #[ignore = "mixture_repose study: hundreds of mixture simulations; run with -- --ignored soil_film_adhesion"]
 fn soil_film_adhesion_hidden_in_real_mixture_angles_is_found() {

@@ -48,6 +48,15 @@ fn cached(sim: LabSimulator) -> LabSimulator {
     }
 }
 
+/// The synthetic data set's seed: `default`, or `GAP_SYNTH_SEED` to repeat a study on other
+/// data (how often a criterion holds across data sets, not on one draw).
+fn synth_seed(default: u64) -> u64 {
+    std::env::var("GAP_SYNTH_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+}
+
 /// `demcal synth` in-process: the truth model simulated on the plan with the real lab.
 fn synth(truth: &Model, plan: &str, noise: &str, seed: u64) -> MeasurementsFile {
     let plan = Plan::parse(plan).expect("plan parses");
@@ -266,7 +275,8 @@ responses = ["peak_force_n", "tensile_distance_mm"]
 /// an effect that grows with the film content is left to explain. Truth: soil–film JKR surface
 /// energy 0.5 J/m² (baseline none); response: the heap's geometric angle (see the config); 16
 /// analysis seeds and 16 measured replicates per condition.
-/// Run: `GAP_DEBUG=1 cargo test --release --test gap_lab -- --ignored soil_film_adhesion --nocapture`.
+/// Run: `GAP_DEBUG=1 cargo test --release --test gap_lab -- --ignored soil_film_adhesion --nocapture`
+/// (`GAP_CACHE=DIR` keeps and reuses the simulations, `GAP_SYNTH_SEED=N` draws other data).
 ///
 /// Why this design (measured 2026-12-16/17, 8 seeds per point, geometric angle mean ± sd): with
 /// 24 small pieces the angle is 31.4 ± 1.8° at 0, 36.1 ± 2.7 at 0.3, 40.8 ± 5.4 at 0.4,
@@ -342,7 +352,7 @@ upper = 4.0
         &with(&model, "soil_film_adhesion", truth),
         &plan,
         "geometric_angle_deg=0.5",
-        3,
+        synth_seed(3),
     );
     let (r, secs) = gap(&model, &data);
     summary("soil_film_adhesion", &r, Some(truth), secs);

@@ -13,7 +13,7 @@
 //! so neither an engine change, a hash collision nor an edited file can hand back another
 //! case's result; a stale entry is simply overwritten by the new run.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde_json::{Value, json};
 use sha2::{Digest, Sha256};
@@ -37,10 +37,6 @@ impl SimCache {
             )
         })?;
         Ok(SimCache { dir })
-    }
-
-    pub fn dir(&self) -> &Path {
-        &self.dir
     }
 
     fn path(&self, spec: &Value) -> PathBuf {

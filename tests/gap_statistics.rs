@@ -145,6 +145,39 @@ fn soil_film_adhesion_hidden_in_mixture_angles_is_found() {
     assert_found(&r, "soil_film_adhesion", 0.5);
 }
 
+/// The toy's seed noise is one draw per seed shared by every condition, so the seed-effect test
+/// finds it and held-out predictions keep the fitting seeds (the folds' parameters absorb the
+/// shared draw). `analysis.heldout_seeds` overrides that, and then held-out predictions, and
+/// only they, run on the extra seeds: every fold (before and after, one per measurement)
+/// simulates its left-out condition on 9 more seeds, and nothing fitted changes.
+#[test]
+fn heldout_predictions_use_the_heldout_seeds() {
+    let base = toy_model("");
+    let d = data(
+        &truth_with(&base, "soil_film_adhesion", 0.5),
+        MIXTURE_PLAN,
+        "angle_deg=0.3",
+        3,
+    );
+    let r = analyze(&base, &d, &Toy, None, None).unwrap();
+    let g = r.gain.as_ref().unwrap();
+    assert!(g.seed_noise_shared_p.is_some_and(|p| p < 0.05), "{g:?}");
+    assert_eq!(g.heldout_seeds, base.seeds);
+    let mut more = base.clone();
+    more.analysis.heldout_seeds = Some(4 * base.seeds);
+    let r4 = analyze(&more, &d, &Toy, None, None).unwrap();
+    let folds = 2 * d.measurements.len();
+    assert_eq!(r4.simulations - r.simulations, folds * 3 * base.seeds);
+    assert_eq!(
+        r4.cause.as_ref().map(|c| c.value),
+        r.cause.as_ref().map(|c| c.value)
+    );
+    let g4 = r4.gain.unwrap();
+    assert_eq!(g4.heldout_seeds, 4 * base.seeds);
+    assert_eq!(g4.rmse_after, g.rmse_after);
+    assert_ne!(g4.heldout_rmse_after, g.heldout_rmse_after);
+}
+
 #[test]
 fn moisture_cohesion_hidden_across_moistures_is_found() {
     let plan = r#"
@@ -286,6 +319,13 @@ fn bad_inputs_name_the_field() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("analysis.alpha"), "{e}");
+    let e = Model::parse("[analysis]\nheldout_seeds = 0")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("analysis.heldout_seeds") && e.contains("1..=256"),
+        "{e}"
+    );
     // A single-valued response without replicates needs a declared noise.
     let d = MeasurementsFile::parse(
         r#"{"measurements": [{"experiment": "repose", "responses": {"angle_deg": [44.0]}}]}"#,

@@ -230,13 +230,15 @@ fn gain(out: &mut String, g: &Value) {
         out,
         "<table id=\"gain\"><tr><th></th><th>baseline</th><th>extended</th></tr>\
          <tr><td>RMSE (fitted data)</td><td>{}</td><td>{}</td></tr>\
-         <tr><td>RMSE held out ({})</td><td>{}</td><td>{}</td></tr>\
+         <tr><td>RMSE held out ({} folds, {} seeds per prediction)</td><td>{}</td><td>{}</td></tr>\
          <tr><td>AIC</td><td>{}</td><td>{}</td></tr>\
          <tr><td>BIC</td><td>{}</td><td>{}</td></tr></table>\
-         <p>Recalibrated baseline RMSE {}; noise SD {}; nested-model test p = {}.</p>",
+         <p>Recalibrated baseline RMSE {}; noise SD {}; nested-model test p = {}; \
+         seed noise shared between conditions: p = {}.</p>",
         num(&g["rmse_before"]),
         num(&g["rmse_after"]),
         text(&g["heldout_method"]),
+        text(&g["heldout_seeds"]),
         num(&g["heldout_rmse_before"]),
         num(&g["heldout_rmse_after"]),
         num(&g["aic_before"]),
@@ -245,7 +247,8 @@ fn gain(out: &mut String, g: &Value) {
         num(&g["bic_after"]),
         num(&g["rmse_recalibrated"]),
         num(&g["noise_sd"]),
-        p(&g["p_value"])
+        p(&g["p_value"]),
+        p(&g["seed_noise_shared_p"])
     );
 }
 

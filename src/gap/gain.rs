@@ -39,6 +39,11 @@ pub struct Gain {
     /// Nested test: extended vs recalibrated baseline (χ²₁, or F(1, ν) with estimated noise).
     pub p_value: f64,
     pub heldout_method: String,
+    /// Seeds of every held-out prediction ([`Problem::heldout_seeds`]).
+    pub heldout_seeds: usize,
+    /// p-value that the baseline's seed noise is shared between conditions (`null`: untestable,
+    /// e.g. fewer than 3 seeds); below 0.05 the held-out predictions keep the fitting seeds.
+    pub seed_noise_shared_p: Option<f64>,
     /// Each held-out prediction next to its measurement (seed means, the response's units), so
     /// a poor held-out rmse shows which condition the folds could not predict.
     pub heldout: Vec<HeldOut>,
@@ -62,6 +67,7 @@ pub fn heldout(
     exact: bool,
 ) -> Result<Prediction, GapError> {
     let n_m = p.data.measurements.len();
+    let seeds = p.heldout_seeds();
     let mut out = Prediction {
         mean: vec![f64::NAN; p.entries.len()],
         var: vec![f64::NAN; p.entries.len()],
@@ -140,7 +146,7 @@ pub fn heldout(
             }
             vars.set(&fit.point, &x)
         };
-        let pred = p.predict(&point, &[k])?;
+        let pred = p.predict_on(&point, &[k], &seeds)?;
         for (i, e) in p.entries.iter().enumerate() {
             if e.measurement == k {
                 out.mean[i] = pred.mean[i];
@@ -252,6 +258,8 @@ pub fn measure(p: &Problem, g: GainInputs) -> Gain {
         } else {
             "linearised".into()
         },
+        heldout_seeds: p.heldout_seeds().len(),
+        seed_noise_shared_p: p.seed_noise_shared_p,
         heldout: p
             .entries
             .iter()

@@ -181,6 +181,10 @@ pub struct AnalysisOptions {
     /// Leave-one-condition-out refits: `linearised` (one Gauss–Newton step from the full fit,
     /// then a real simulation of the held-out condition) or `exact` (full refit per fold).
     pub heldout: String,
+    /// Seeds of each held-out prediction (default 4 × `seeds`): the prediction of a condition
+    /// no fold saw is compared with its measurement, so its own seed noise is kept well below
+    /// the measurement's (a 16-seed heap mean still scatters by ~1° on a tiny mixture heap).
+    pub heldout_seeds: Option<usize>,
     /// Mechanisms to consider (default: every registered one).
     pub candidates: Vec<String>,
     /// Experiments to analyse (default: all); measurements of other experiments are left out
@@ -200,6 +204,7 @@ impl Default for AnalysisOptions {
             probe_conditions: Vec::new(),
             design_space: BTreeMap::new(),
             heldout: "linearised".into(),
+            heldout_seeds: None,
             candidates: Vec::new(),
             experiments: Vec::new(),
         }
@@ -320,6 +325,14 @@ impl Model {
             return Err(GapError::invalid(
                 "analysis.heldout",
                 "must be \"linearised\" or \"exact\"",
+            ));
+        }
+        if let Some(n) = a.heldout_seeds
+            && !(1..=256).contains(&n)
+        {
+            return Err(GapError::invalid(
+                "analysis.heldout_seeds",
+                format!("{n} is not in 1..=256"),
             ));
         }
         for (i, e) in a.experiments.iter().enumerate() {

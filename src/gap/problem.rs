@@ -60,6 +60,36 @@ impl Entry {
     }
 }
 
+/// Level of the seed-effect test below which seed noise counts as shared between conditions.
+const SHARED_SEED_LEVEL: f64 = 0.05;
+
+/// The seed-effect test ([`super::stats::seed_effect_p`]) on the baseline's per-seed predictions: one
+/// row per measurement, the mean of its standardised entries (entries of one simulation, such
+/// as the points of a curve, are correlated by construction and must not count as conditions).
+fn seed_sharing(entries: &[Entry], pred: &Prediction) -> Option<f64> {
+    let mut rows: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
+    let mut counts: BTreeMap<usize, usize> = BTreeMap::new();
+    for (i, e) in entries.iter().enumerate() {
+        let vals = &pred.per_seed[i];
+        let sd = pred.var[i].sqrt();
+        if vals.len() < 3 || !(sd.is_finite() && sd > 0.0) {
+            continue;
+        }
+        let row = rows
+            .entry(e.measurement)
+            .or_insert_with(|| vec![0.0; vals.len()]);
+        for (r, v) in row.iter_mut().zip(vals) {
+            *r += (v - pred.mean[i]) / sd;
+        }
+        *counts.entry(e.measurement).or_default() += 1;
+    }
+    let rows: Vec<Vec<f64>> = rows
+        .into_iter()
+        .map(|(m, r)| r.into_iter().map(|v| v / counts[&m] as f64).collect())
+        .collect();
+    super::stats::seed_effect_p(&rows)
+}
+
 /// Seed-mean prediction of every entry (NaN where the measurement was not simulated).
 #[derive(Debug, Clone)]
 pub struct Prediction {
@@ -86,6 +116,9 @@ pub struct Problem<'a> {
     pub noise_df: Option<usize>,
     /// Total sd of every entry's residual, in the entry's units (fixed, see module header).
     pub sd: Vec<f64>,
+    /// p-value that the baseline's seed noise is shared between conditions ([`seed_sharing`]);
+    /// decides the default seeds of held-out predictions ([`Problem::heldout_seeds`]).
+    pub seed_noise_shared_p: Option<f64>,
     sim: &'a dyn Simulator,
     cache: Mutex<HashMap<CacheKey, Arc<SimOutput>>>,
     pub simulations: AtomicUsize,
@@ -120,6 +153,7 @@ impl<'a> Problem<'a> {
             registry,
             layout,
             sd: vec![0.0; entries.len()],
+            seed_noise_shared_p: None,
             entries,
             noise_df,
             sim,
@@ -130,6 +164,7 @@ impl<'a> Problem<'a> {
         let base = p.layout.baseline(model);
         let pred = p.predict(&base, &p.all())?;
         p.sd = p.fixed_sd(&pred);
+        p.seed_noise_shared_p = seed_sharing(&p.entries, &pred);
         Ok(p)
     }
 
@@ -138,9 +173,33 @@ impl<'a> Problem<'a> {
     }
 
     pub fn seeds(&self) -> Vec<u64> {
-        (0..self.model.seeds as u64)
-            .map(|k| self.model.seed0 + k)
-            .collect()
+        self.seed_run(self.model.seeds)
+    }
+
+    /// Seeds of a held-out prediction: `analysis.heldout_seeds` when given; otherwise 4 × the
+    /// fitting seeds when the baseline's seed noise is independent between conditions, and the
+    /// fitting seeds themselves when it is shared (or cannot be tested).
+    ///
+    /// Why: a fold's parameters are fitted on the fitting seeds. Where a seed pushes every
+    /// condition the same way (a strip's strength draw), the fit absorbs that push and the same
+    /// seeds carry it to the held-out condition, so fresh seeds would only add their own noise.
+    /// Where conditions scatter independently (a heap of grains, whose seed mean decorrelates
+    /// for any change of the input), nothing carries over, and the prediction's own seed noise
+    /// is the part more seeds remove.
+    pub fn heldout_seeds(&self) -> Vec<u64> {
+        let independent = self
+            .seed_noise_shared_p
+            .is_some_and(|p| p >= SHARED_SEED_LEVEL);
+        let n = match self.model.analysis.heldout_seeds {
+            Some(n) => n,
+            None if independent => 4 * self.model.seeds,
+            None => self.model.seeds,
+        };
+        self.seed_run(n)
+    }
+
+    fn seed_run(&self, n: usize) -> Vec<u64> {
+        (0..n as u64).map(|k| self.model.seed0 + k).collect()
     }
 
     fn fixed_sd(&self, pred: &Prediction) -> Vec<f64> {
@@ -221,7 +280,16 @@ impl<'a> Problem<'a> {
 
     /// Seed-mean predictions of the entries of `which` measurements (others NaN).
     pub fn predict(&self, point: &Point, which: &[usize]) -> Result<Prediction, GapError> {
-        let seeds = self.seeds();
+        self.predict_on(point, which, &self.seeds())
+    }
+
+    /// [`Problem::predict`] on the given seeds instead of the model's.
+    pub fn predict_on(
+        &self,
+        point: &Point,
+        which: &[usize],
+        seeds: &[u64],
+    ) -> Result<Prediction, GapError> {
         let jobs: Vec<(usize, u64)> = which
             .iter()
             .flat_map(|&m| seeds.iter().map(move |&s| (m, s)))
@@ -485,4 +553,68 @@ fn build_entries(
         df_total += df;
     }
     Ok((entries, any_estimated.then_some(df_total)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A fixed, well-mixed pseudo-random sequence (splitmix64 → uniform − ½).
+    fn noise(k: u64) -> f64 {
+        let mut x = k.wrapping_add(0x9E3779B97F4A7C15);
+        x = (x ^ (x >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+        x = (x ^ (x >> 27)).wrapping_mul(0x94D049BB133111EB);
+        (x ^ (x >> 31)) as f64 / u64::MAX as f64 - 0.5
+    }
+
+    /// Three conditions of 16 seeds, with noise `own` per (condition, seed) and `shared` per seed.
+    fn baseline(shared: f64, own: f64) -> (Vec<Entry>, Prediction) {
+        let entries: Vec<Entry> = (0..3)
+            .map(|m| Entry {
+                measurement: m,
+                kind: EntryKind::Response("angle_deg".into()),
+                y: 30.0,
+                n: 16,
+                scale: 1.0,
+            })
+            .collect();
+        let per_seed: Vec<Vec<f64>> = (0..3u64)
+            .map(|m| {
+                (0..16u64)
+                    .map(|s| 30.0 + shared * noise(s) + own * noise(1000 + 16 * m + s))
+                    .collect()
+            })
+            .collect();
+        let (mean, var) = per_seed.iter().map(|v| mean_var(v)).unzip();
+        let pred = Prediction {
+            mean,
+            var,
+            per_seed,
+            curves: BTreeMap::new(),
+        };
+        (entries, pred)
+    }
+
+    #[test]
+    fn seed_noise_of_its_own_per_condition_is_not_shared() {
+        let (e, p) = baseline(0.0, 1.0);
+        let pv = seed_sharing(&e, &p).expect("testable");
+        assert!(pv >= SHARED_SEED_LEVEL, "p = {pv}");
+    }
+
+    #[test]
+    fn a_draw_per_seed_common_to_all_conditions_is_shared() {
+        let (e, p) = baseline(1.0, 0.2);
+        let pv = seed_sharing(&e, &p).expect("testable");
+        assert!(pv < 1e-6, "p = {pv}");
+    }
+
+    #[test]
+    fn fewer_than_three_seeds_cannot_be_tested() {
+        let (e, mut p) = baseline(1.0, 0.2);
+        for v in &mut p.per_seed {
+            v.truncate(2);
+        }
+        assert_eq!(seed_sharing(&e, &p), None);
+    }
 }

@@ -95,6 +95,39 @@ pub fn group_test(groups: &[Vec<f64>]) -> Option<f64> {
     Some(chi2_sf(between, (g.len() - 1) as f64))
 }
 
+/// Two-way analysis of variance without replication on `rows[m][s]` (rows = conditions, columns
+/// = simulation seeds): p-value of the seed (column) effect, F = MS_seed / MS_residual on
+/// (S − 1, (S − 1)(M − 1)) degrees of freedom. Each row is standardised first, so conditions of
+/// different scatter weigh alike. A small p says a seed pushes every condition the same way
+/// (shared seed noise). `None` with fewer than 2 rows, 3 seeds or any row without scatter.
+pub fn seed_effect_p(rows: &[Vec<f64>]) -> Option<f64> {
+    let m = rows.len();
+    let s = rows.first()?.len();
+    if m < 2 || s < 3 || rows.iter().any(|r| r.len() != s) {
+        return None;
+    }
+    let mut u = Vec::with_capacity(m);
+    for r in rows {
+        let mean = r.iter().sum::<f64>() / s as f64;
+        let sd = (r.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (s - 1) as f64).sqrt();
+        if !(sd.is_finite() && sd > 0.0) {
+            return None;
+        }
+        u.push(r.iter().map(|v| (v - mean) / sd).collect::<Vec<f64>>());
+    }
+    let col: Vec<f64> = (0..s)
+        .map(|j| u.iter().map(|r| r[j]).sum::<f64>() / m as f64)
+        .collect();
+    let ss_seed = m as f64 * col.iter().map(|c| c * c).sum::<f64>();
+    let ss_total: f64 = u.iter().flatten().map(|v| v * v).sum();
+    let ss_resid = ss_total - ss_seed;
+    let (d1, d2) = ((s - 1) as f64, ((s - 1) * (m - 1)) as f64);
+    if ss_resid <= 1e-12 * ss_total {
+        return Some(0.0);
+    }
+    Some(f_sf((ss_seed / d1) / (ss_resid / d2), d1, d2))
+}
+
 /// Residual of `r` after least-squares projection onto the columns of `j` (pseudo-inverse, so
 /// unidentifiable combinations are harmless).
 pub fn project_out(j: &DMatrix<f64>, r: &DVector<f64>) -> DVector<f64> {
@@ -198,6 +231,26 @@ mod tests {
         // F(1, 10) upper 5 % point 4.964603.
         assert!((f_sf(4.964603, 1.0, 10.0) - 0.05).abs() < 1e-6);
         assert!((t_two_sided(1.959964, f64::INFINITY) - 0.05).abs() < 1e-6);
+    }
+
+    /// Hand-computed two-way table: rows (1, 2, 3, 4) and (1, 3, 2, 4), each with sd √(5/3).
+    /// Standardised, the seed means are (−1.5, 0, 0, 1.5)·√(3/5) (in units of the rows' sd),
+    /// SS_seed = 2 · 4.5 · 3/5 = 5.4 of SS_total = 6, so F = (5.4/3)/(0.6/3) = 9 on (3, 3).
+    #[test]
+    fn seed_effect_matches_a_hand_computed_table() {
+        let p = seed_effect_p(&[vec![1.0, 2.0, 3.0, 4.0], vec![1.0, 3.0, 2.0, 4.0]]).unwrap();
+        assert!((p - f_sf(9.0, 3.0, 3.0)).abs() < 1e-12, "{p}");
+        let opposite = seed_effect_p(&[vec![1.0, 2.0, 3.0], vec![3.0, 2.0, 1.0]]).unwrap();
+        assert!((opposite - 1.0).abs() < 1e-12, "{opposite}");
+        assert_eq!(
+            seed_effect_p(&[vec![1.0, 2.0, 3.0], vec![2.0, 4.0, 6.0]]),
+            Some(0.0)
+        );
+        assert_eq!(seed_effect_p(&[vec![1.0, 2.0, 3.0]]), None);
+        assert_eq!(
+            seed_effect_p(&[vec![1.0, 1.0, 1.0], vec![1.0, 2.0, 3.0]]),
+            None
+        );
     }
 
     #[test]

@@ -146,12 +146,12 @@ fn soil_film_adhesion_hidden_in_mixture_angles_is_found() {
 }
 
 /// The toy's seed noise is one draw per seed shared by every condition, so the seed-effect test
-/// finds it and held-out predictions keep the fitting seeds (the folds' parameters absorb the
-/// shared draw). `analysis.heldout_seeds` overrides that, and then held-out predictions, and
-/// only they, run on the extra seeds: every fold (before and after, one per measurement)
-/// simulates its left-out condition on 9 more seeds, and nothing fitted changes.
+/// finds it and the held-out phase keeps the fitting seeds (the folds' parameters absorb the
+/// shared draw). `analysis.heldout_seeds` overrides that: the optimum is then simulated again
+/// on fresh seeds and every fold (before and after, one per measurement) simulates its
+/// left-out condition on them, while nothing fitted changes.
 #[test]
-fn heldout_predictions_use_the_heldout_seeds() {
+fn heldout_phase_runs_on_the_heldout_seeds() {
     let base = toy_model("");
     let d = data(
         &truth_with(&base, "soil_film_adhesion", 0.5),
@@ -163,11 +163,18 @@ fn heldout_predictions_use_the_heldout_seeds() {
     let g = r.gain.as_ref().unwrap();
     assert!(g.seed_noise_shared_p.is_some_and(|p| p < 0.05), "{g:?}");
     assert_eq!(g.heldout_seeds, base.seeds);
+    assert_eq!(g.rmse_after_heldout_seeds, g.rmse_after);
     let mut more = base.clone();
     more.analysis.heldout_seeds = Some(4 * base.seeds);
     let r4 = analyze(&more, &d, &Toy, None, None).unwrap();
     let folds = 2 * d.measurements.len();
-    assert_eq!(r4.simulations - r.simulations, folds * 3 * base.seeds);
+    // Each fold: 12 fresh-seed simulations instead of at most 3 on the fitting seeds.
+    assert!(
+        r4.simulations >= r.simulations + folds * 9,
+        "{} vs {}",
+        r4.simulations,
+        r.simulations
+    );
     assert_eq!(
         r4.cause.as_ref().map(|c| c.value),
         r.cause.as_ref().map(|c| c.value)
@@ -175,6 +182,7 @@ fn heldout_predictions_use_the_heldout_seeds() {
     let g4 = r4.gain.unwrap();
     assert_eq!(g4.heldout_seeds, 4 * base.seeds);
     assert_eq!(g4.rmse_after, g.rmse_after);
+    assert_ne!(g4.rmse_after_heldout_seeds, g4.rmse_after);
     assert_ne!(g4.heldout_rmse_after, g.heldout_rmse_after);
 }
 

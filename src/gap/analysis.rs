@@ -15,7 +15,7 @@ use super::gain::{self, Gain, GainInputs};
 use super::measurements::MeasurementsFile;
 use super::params::Point;
 use super::problem::{Prediction, Problem};
-use super::refit::{FitResult, FitVars, refit};
+use super::refit::{self, FitResult, FitVars, refit};
 use super::simulator::Simulator;
 use super::{GapError, Model, stats};
 
@@ -323,23 +323,28 @@ pub fn analyze(
         slots: nuisance.clone(),
         mechanism: Some(best_name.clone()),
     };
-    let ho_after = gain::heldout(&p, &base, &best_fit, &vars_best, exact)?;
-    let ho_before = gain::heldout(
-        &p,
-        &base,
-        &recal,
-        &FitVars {
-            slots: nuisance.clone(),
-            mechanism: None,
-        },
-        exact,
-    )?;
+    let vars_recal = FitVars {
+        slots: nuisance.clone(),
+        mechanism: None,
+    };
+    let ph = p.on_seeds(p.heldout_seeds());
+    let (best_h, recal_h) = if ph.seeds() == p.seeds() {
+        (best_fit.clone(), recal.clone())
+    } else {
+        (
+            refit::reevaluate(&ph, &best_fit, &vars_best)?,
+            refit::reevaluate(&ph, &recal, &vars_recal)?,
+        )
+    };
+    let ho_after = gain::heldout(&ph, &base, &best_h, &vars_best, exact)?;
+    let ho_before = gain::heldout(&ph, &base, &recal_h, &vars_recal, exact)?;
     let g = gain::measure(
         &p,
         GainInputs {
             baseline_pred: &base_pred,
             recalibrated: &recal,
             extended: &best_fit,
+            extended_reseeded: &best_h,
             heldout_before: &ho_before,
             heldout_after: &ho_after,
             exact,

@@ -10,6 +10,8 @@
 //! ([`informed`]), so a slope that is only simulation noise does not count as information; or
 //! the variable's whole excursion from its start must ([`excursion_informs`]), so a saturated
 //! response whose local slope is flat still counts.
+//! The whole held-out phase runs on [`Problem::heldout_seeds`]: fresh seeds where the baseline's
+//! seed noise is independent between conditions, the fitting seeds where it is shared.
 //! AIC = χ² + 2k and BIC = χ² + k ln N for Gaussian residuals of known scale (constants dropped).
 
 use nalgebra::DVector;
@@ -29,6 +31,10 @@ pub struct Gain {
     /// The baseline with its calibrated parameters refitted to these data.
     pub rmse_recalibrated: f64,
     pub rmse_after: f64,
+    /// `rmse_after` with the extended optimum simulated again on the held-out seeds: where
+    /// those are fresh, the optimiser did not select on their noise, so this is the in-sample
+    /// error without the winner's curse (equal to `rmse_after` on the fitting seeds).
+    pub rmse_after_heldout_seeds: f64,
     pub heldout_rmse_before: f64,
     pub heldout_rmse_after: f64,
     pub noise_sd: f64,
@@ -58,7 +64,8 @@ pub struct HeldOut {
     pub after: f64,
 }
 
-/// Held-out seed-mean predictions of every entry (each from the fold that left it out).
+/// Held-out seed-mean predictions of every entry (each from the fold that left it out), on
+/// `p`'s seeds; `fit` must have been evaluated on the same seeds ([`super::refit::reevaluate`]).
 pub fn heldout(
     p: &Problem,
     start: &Point,
@@ -67,7 +74,6 @@ pub fn heldout(
     exact: bool,
 ) -> Result<Prediction, GapError> {
     let n_m = p.data.measurements.len();
-    let seeds = p.heldout_seeds();
     let mut out = Prediction {
         mean: vec![f64::NAN; p.entries.len()],
         var: vec![f64::NAN; p.entries.len()],
@@ -146,7 +152,7 @@ pub fn heldout(
             }
             vars.set(&fit.point, &x)
         };
-        let pred = p.predict_on(&point, &[k], &seeds)?;
+        let pred = p.predict(&point, &[k])?;
         for (i, e) in p.entries.iter().enumerate() {
             if e.measurement == k {
                 out.mean[i] = pred.mean[i];
@@ -230,6 +236,8 @@ pub struct GainInputs<'a> {
     pub baseline_pred: &'a Prediction,
     pub recalibrated: &'a FitResult,
     pub extended: &'a FitResult,
+    /// `extended` re-evaluated on the held-out seeds ([`super::refit::reevaluate`]).
+    pub extended_reseeded: &'a FitResult,
     pub heldout_before: &'a Prediction,
     pub heldout_after: &'a Prediction,
     pub exact: bool,
@@ -245,6 +253,7 @@ pub fn measure(p: &Problem, g: GainInputs) -> Gain {
         rmse_before,
         rmse_recalibrated: rmse_in_noise_units(p, &g.recalibrated.pred, |_| true).0,
         rmse_after: rmse_in_noise_units(p, &g.extended.pred, |_| true).0,
+        rmse_after_heldout_seeds: rmse_in_noise_units(p, &g.extended_reseeded.pred, |_| true).0,
         heldout_rmse_before: rmse_in_noise_units(p, g.heldout_before, |_| true).0,
         heldout_rmse_after: rmse_in_noise_units(p, g.heldout_after, |_| true).0,
         noise_sd,

@@ -60,6 +60,10 @@ impl Entry {
     }
 }
 
+fn seed_run(first: u64, n: usize) -> Vec<u64> {
+    (0..n as u64).map(|k| first + k).collect()
+}
+
 /// Level of the seed-effect test below which seed noise counts as shared between conditions.
 const SHARED_SEED_LEVEL: f64 = 0.05;
 
@@ -119,9 +123,11 @@ pub struct Problem<'a> {
     /// p-value that the baseline's seed noise is shared between conditions ([`seed_sharing`]);
     /// decides the default seeds of held-out predictions ([`Problem::heldout_seeds`]).
     pub seed_noise_shared_p: Option<f64>,
+    /// Seeds every prediction runs on (`seed0, seed0 + 1, …`; see [`Problem::on_seeds`]).
+    seeds: Vec<u64>,
     sim: &'a dyn Simulator,
-    cache: Mutex<HashMap<CacheKey, Arc<SimOutput>>>,
-    pub simulations: AtomicUsize,
+    cache: Arc<Mutex<HashMap<CacheKey, Arc<SimOutput>>>>,
+    pub simulations: Arc<AtomicUsize>,
     cancel: Option<&'a AtomicBool>,
 }
 
@@ -156,9 +162,10 @@ impl<'a> Problem<'a> {
             seed_noise_shared_p: None,
             entries,
             noise_df,
+            seeds: seed_run(model.seed0, model.seeds),
             sim,
-            cache: Mutex::new(HashMap::new()),
-            simulations: AtomicUsize::new(0),
+            cache: Arc::new(Mutex::new(HashMap::new())),
+            simulations: Arc::new(AtomicUsize::new(0)),
             cancel,
         };
         let base = p.layout.baseline(model);
@@ -173,7 +180,27 @@ impl<'a> Problem<'a> {
     }
 
     pub fn seeds(&self) -> Vec<u64> {
-        self.seed_run(self.model.seeds)
+        self.seeds.clone()
+    }
+
+    /// The same problem (entries, fixed weights, simulation cache and counter) predicting on
+    /// other seeds.
+    pub fn on_seeds(&self, seeds: Vec<u64>) -> Problem<'a> {
+        Problem {
+            model: self.model,
+            data: self.data,
+            registry: self.registry.clone(),
+            layout: self.layout.clone(),
+            entries: self.entries.clone(),
+            noise_df: self.noise_df,
+            sd: self.sd.clone(),
+            seed_noise_shared_p: self.seed_noise_shared_p,
+            seeds,
+            sim: self.sim,
+            cache: self.cache.clone(),
+            simulations: self.simulations.clone(),
+            cancel: self.cancel,
+        }
     }
 
     /// Seeds of a held-out prediction: `analysis.heldout_seeds` when given; otherwise 4 × the
@@ -280,16 +307,7 @@ impl<'a> Problem<'a> {
 
     /// Seed-mean predictions of the entries of `which` measurements (others NaN).
     pub fn predict(&self, point: &Point, which: &[usize]) -> Result<Prediction, GapError> {
-        self.predict_on(point, which, &self.seeds())
-    }
-
-    /// [`Problem::predict`] on the given seeds instead of the model's.
-    pub fn predict_on(
-        &self,
-        point: &Point,
-        which: &[usize],
-        seeds: &[u64],
-    ) -> Result<Prediction, GapError> {
+        let seeds = &self.seeds;
         let jobs: Vec<(usize, u64)> = which
             .iter()
             .flat_map(|&m| seeds.iter().map(move |&s| (m, s)))

@@ -312,21 +312,57 @@ pub fn refit(
             jac = jacobian(p, &point, vars, which, &rows, &pred)?;
         }
     }
+    Ok(fit_result(p, vars, point, pred, jac, rows, its))
+}
+
+/// A fit's optimum simulated again on `p`'s seeds (e.g. [`Problem::on_seeds`] with seeds the
+/// optimiser never saw): prediction, SSE, Jacobian and parameter sd from those seeds.
+pub fn reevaluate(p: &Problem, fit: &FitResult, vars: &FitVars) -> Result<FitResult, GapError> {
+    let which: Vec<usize> = p
+        .all()
+        .into_iter()
+        .filter(|&m| fit.rows.iter().any(|&i| p.entries[i].measurement == m))
+        .collect();
+    let pred = p.predict(&fit.point, &which)?;
+    let jac = jacobian(p, &fit.point, vars, &which, &fit.rows, &pred)?;
+    let rows = fit.rows.clone();
+    Ok(fit_result(
+        p,
+        vars,
+        fit.point.clone(),
+        pred,
+        jac,
+        rows,
+        fit.iterations,
+    ))
+}
+
+/// Gauss–Newton covariance at the optimum, inflated by the residual variance when it exceeds 1.
+fn fit_result(
+    p: &Problem,
+    vars: &FitVars,
+    point: Point,
+    pred: Prediction,
+    jac: Jacobian,
+    rows: Vec<usize>,
+    iterations: usize,
+) -> FitResult {
     let k = vars.len();
+    let cur = sse(p, &pred, &rows);
     let dof = rows.len().saturating_sub(k).max(1) as f64;
     let g = &jac.value;
     let cov = pinv_sym_scaled(&(g.transpose() * g), 1e-12) * (cur / dof).max(1.0);
     let sd = (0..k).map(|i| cov[(i, i)].max(0.0).sqrt()).collect();
-    Ok(FitResult {
+    FitResult {
         names: vars.names(p),
         values: vars.get(&point),
         sd,
         sse: cur,
         n_residuals: rows.len(),
-        iterations: its,
+        iterations,
         point,
         pred,
         jacobian: jac,
         rows,
-    })
+    }
 }

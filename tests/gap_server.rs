@@ -366,3 +366,51 @@ async fn real_lab_gap_job_names_plasticity_and_stores_the_extended_set() {
     assert_report_page(&s, &id, &r, eid).await;
     s.stop().await;
 }
+
+/// With `server.sim_cache_dir` set, a `gap` job keeps every lab simulation it finished there and
+/// a second job on the same input reads them back: the cache gains no entry and the report's
+/// numbers are the same. Data from the tiny real film model itself (no misfit, so no refits).
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn gap_jobs_reuse_the_server_simulation_cache() {
+    let text = real_model_text();
+    let model = Model::parse(&text).expect("model");
+    let plan_text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/configs/gap_tensile_plan.toml"
+    ))
+    .expect("plan");
+    let items: Vec<Measurement> = Plan::parse(&plan_text)
+        .expect("plan")
+        .measurements
+        .iter()
+        .map(|it| Measurement {
+            id: it.id.clone(),
+            experiment: it.experiment.clone(),
+            conditions: it.conditions.clone(),
+            responses: Default::default(),
+            curve: None,
+        })
+        .collect();
+    let sim = LabSimulator::new(
+        &model,
+        &Mechanisms::for_model(&model, &items).expect("registry"),
+    );
+    let data = synth_json(&model, &plan_text, 1, &sim);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cache_dir = dir.path().join("simcache");
+    let mut config = test_config(&dir.path().join("demcal.db"));
+    config.server.sim_cache_dir = cache_dir.display().to_string();
+    let registry = demcal::api::server::standard_registry(&config).expect("registry");
+    let s = TestServer::start_with(config, registry).await;
+    let entries = || std::fs::read_dir(&cache_dir).map_or(0, |d| d.count());
+    let (_, r1) = run_gap(&s, json!(text), data.clone(), Duration::from_secs(300)).await;
+    let n1 = entries();
+    assert!(r1["cause"].is_null(), "{}", r1["verdict"]);
+    eprintln!("first job: {} simulations, {n1} cache entries", r1["simulations"]);
+    let sims = r1["simulations"].as_u64().expect("simulations") as usize;
+    assert!(n1 >= 1 && n1 <= sims, "{n1} cache entries for {sims} simulations");
+    let (_, r2) = run_gap(&s, json!(text), data, Duration::from_secs(300)).await;
+    assert_eq!(entries(), n1, "the second job simulated again");
+    assert_eq!(r1["discrepancy"], r2["discrepancy"]);
+    s.stop().await;
+}

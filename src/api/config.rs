@@ -34,6 +34,10 @@ pub struct ServerSection {
     /// How often the campaign driver looks at running campaigns without a wake-up.
     #[serde(default = "default_campaign_poll_ms")]
     pub campaign_poll_ms: u64,
+    /// Directory keeping every lab simulation a `gap` job finished, reused by later jobs
+    /// (`gap::sim_cache`); empty = no cache.
+    #[serde(default)]
+    pub sim_cache_dir: String,
 }
 
 fn default_campaign_poll_ms() -> u64 {

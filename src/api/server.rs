@@ -10,6 +10,7 @@ use tracing::info;
 
 use super::config::ServerConfig;
 use super::state::AppState;
+use crate::gap::SimCache;
 use crate::jobs::{Queue, QueueError, Registry};
 use crate::store::{Store, StoreError, StoreOptions};
 
@@ -26,6 +27,8 @@ pub enum ServerError {
     InsecureBind { addr: std::net::SocketAddr },
     #[error("I/O: {0}")]
     Io(#[from] std::io::Error),
+    #[error("server.sim_cache_dir: {0}")]
+    SimCache(String),
 }
 
 /// Serve with the standard job kinds.
@@ -34,7 +37,18 @@ pub async fn run(
     listener: TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServerError> {
-    run_with(config, Registry::standard(), listener, shutdown).await
+    let registry = standard_registry(&config)?;
+    run_with(config, registry, listener, shutdown).await
+}
+
+/// The standard job kinds, the `gap` kind keeping its lab simulations in
+/// `server.sim_cache_dir` when that is set (the directory is created if needed).
+pub fn standard_registry(config: &ServerConfig) -> Result<Registry, ServerError> {
+    let cache = match config.server.sim_cache_dir.trim() {
+        "" => None,
+        dir => Some(SimCache::open(dir).map_err(|e| ServerError::SimCache(e.to_string()))?),
+    };
+    Ok(Registry::standard_cached(cache))
 }
 
 /// Serve with a given registry of job kinds (tests add their own).

@@ -24,6 +24,9 @@ pub struct ServeArgs {
     /// A TOML file overlaying configs/default.toml (any subset of its keys).
     #[arg(long, env = "DEMCAL_CONFIG")]
     pub config: Option<PathBuf>,
+    /// Keep the lab simulations of `gap` jobs in this directory and reuse them in later jobs.
+    #[arg(long, env = "DEMCAL_SIM_CACHE")]
+    pub sim_cache: Option<String>,
     /// Log as JSON lines instead of text.
     #[arg(long, env = "DEMCAL_JSON_LOGS")]
     pub json_logs: bool,
@@ -45,6 +48,9 @@ pub fn resolve_config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
     }
     if let Some(db) = &args.db {
         config.server.database_url = db.clone();
+    }
+    if let Some(dir) = &args.sim_cache {
+        config.server.sim_cache_dir = dir.clone();
     }
     if let Some(w) = args.workers {
         config.queue.workers = w;

@@ -19,7 +19,9 @@ use std::time::Duration;
 use serde_json::{Value, json};
 
 use super::mechanism::Registry;
-use super::{GapError, LabSimulator, MeasurementsFile, Model, Simulator, analyze, svg};
+use super::{
+    GapError, LabSimulator, MeasurementsFile, Model, SimCache, Simulator, analyze, svg,
+};
 use crate::lab::{LabError, RunContext};
 use crate::store::{NewParameterSet, Store};
 
@@ -94,6 +96,24 @@ pub fn validate_job(spec: &Value) -> Result<(), LabError> {
 /// what [`plot_job`] needs to draw the SVG from the stored result alone.
 pub fn run_job(spec: &Value, ctx: &RunContext) -> Result<Value, LabError> {
     run_job_with(spec, ctx, None)
+}
+
+/// [`run_job`] with its lab simulations kept in `cache` when given (the server's
+/// `server.sim_cache_dir`): a rerun of an analysis with other options, or after a crash,
+/// simulates only the cases no earlier job finished.
+pub fn run_job_cached(
+    spec: &Value,
+    ctx: &RunContext,
+    cache: Option<SimCache>,
+) -> Result<Value, LabError> {
+    let (model, data) = parse_spec(spec)?;
+    let registry =
+        Registry::for_model(&model, &data.measurements).map_err(|e| to_lab(e, "model."))?;
+    let mut lab = LabSimulator::new(&model, &registry);
+    if let Some(c) = cache {
+        lab = lab.with_cache(c);
+    }
+    run_job_with(spec, ctx, Some(&lab))
 }
 
 /// [`run_job`] on a given simulator instead of the lab (`None`): the server's tests use a

@@ -18,6 +18,7 @@ use std::sync::Arc;
 
 use serde_json::Value;
 
+use crate::gap::SimCache;
 use crate::lab::{self, ExperimentKind, LabError, RunContext};
 
 pub type ValidateFn = dyn Fn(&Value) -> Result<(), LabError> + Send + Sync;
@@ -78,6 +79,12 @@ impl Registry {
 
     /// Every kind of this build: the lab experiments and `gap` (model-gap analysis, `src/gap/job.rs`).
     pub fn standard() -> Self {
+        Registry::standard_cached(None)
+    }
+
+    /// [`Registry::standard`] with the `gap` kind's lab simulations kept in `cache`
+    /// (`server.sim_cache_dir`; see [`crate::gap::sim_cache`]).
+    pub fn standard_cached(cache: Option<SimCache>) -> Self {
         let mut r = Registry::empty();
         for kind in ExperimentKind::ALL {
             r.register(JobKind::experiment(kind));
@@ -85,7 +92,7 @@ impl Registry {
         r.register(JobKind::new(
             "gap",
             crate::gap::job::validate_job,
-            crate::gap::job::run_job,
+            move |spec, ctx| crate::gap::job::run_job_cached(spec, ctx, cache.clone()),
             crate::gap::job::plot_job,
         ));
         r

@@ -406,9 +406,15 @@ async fn gap_jobs_reuse_the_server_simulation_cache() {
     let (_, r1) = run_gap(&s, json!(text), data.clone(), Duration::from_secs(300)).await;
     let n1 = entries();
     assert!(r1["cause"].is_null(), "{}", r1["verdict"]);
-    eprintln!("first job: {} simulations, {n1} cache entries", r1["simulations"]);
+    eprintln!(
+        "first job: {} simulations, {n1} cache entries",
+        r1["simulations"]
+    );
     let sims = r1["simulations"].as_u64().expect("simulations") as usize;
-    assert!(n1 >= 1 && n1 <= sims, "{n1} cache entries for {sims} simulations");
+    assert!(
+        n1 >= 1 && n1 <= sims,
+        "{n1} cache entries for {sims} simulations"
+    );
     let (_, r2) = run_gap(&s, json!(text), data, Duration::from_secs(300)).await;
     assert_eq!(entries(), n1, "the second job simulated again");
     assert_eq!(r1["discrepancy"], r2["discrepancy"]);

@@ -103,6 +103,14 @@ async fn submit_and_compare(
         "{kind}: input_hash"
     );
     assert_eq!(result["engine_version"], demcal::provenance::ENGINE_VERSION);
+    // The queue stamps the engine's source fingerprint on every stored result.
+    assert_eq!(
+        result
+            .as_object_mut()
+            .and_then(|o| o.remove("engine_source")),
+        Some(json!(demcal::provenance::ENGINE_SOURCE)),
+        "{kind}: engine_source"
+    );
     assert_eq!(result["seed"], spec["seed"]);
     for k in keys {
         assert!(

@@ -299,12 +299,13 @@ pub fn render(job_id: &str, r: &Value) -> String {
     );
     let _ = write!(
         out,
-        "<h1>Model-gap report: {}</h1><p>job {} · seed {} · input hash {} · {} · {} simulations</p>",
+        "<h1>Model-gap report: {}</h1><p>job {} · seed {} · input hash {} · {} (engine source {}) · {} simulations</p>",
         text(&r["model"]),
         escape(job_id),
         text(&r["seed"]),
         text(&r["input_hash"]),
         text(&r["engine_version"]),
+        text(&r["engine_source"]),
         text(&r["simulations"])
     );
     if let Some(v) = r["verdict"].as_str() {

@@ -34,6 +34,8 @@ pub struct Report {
     pub seed: u64,
     pub input_hash: String,
     pub engine_version: String,
+    /// Fingerprint of the engine sources (`provenance::ENGINE_SOURCE`).
+    pub engine_source: String,
     pub model: String,
     pub discrepancy: Discrepancy,
     pub candidates: Vec<Candidate>,
@@ -145,6 +147,7 @@ pub fn analyze(
         seed: model.seed0,
         input_hash,
         engine_version: crate::provenance::ENGINE_VERSION.to_string(),
+        engine_source: crate::provenance::ENGINE_SOURCE.to_string(),
         model: model.name.clone(),
         discrepancy: disc,
         candidates: Vec::new(),

@@ -19,9 +19,7 @@ use std::time::Duration;
 use serde_json::{Value, json};
 
 use super::mechanism::Registry;
-use super::{
-    GapError, LabSimulator, MeasurementsFile, Model, SimCache, Simulator, analyze, svg,
-};
+use super::{GapError, LabSimulator, MeasurementsFile, Model, SimCache, Simulator, analyze, svg};
 use crate::lab::{LabError, RunContext};
 use crate::store::{NewParameterSet, Store};
 

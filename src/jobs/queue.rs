@@ -338,6 +338,7 @@ impl Queue {
                     result,
                 )
                 .await;
+                let result = with_engine_source(result);
                 let stored = self
                     .write_with_retry(|| self.store.complete_job(&lease, &result, seconds))
                     .await;
@@ -481,4 +482,15 @@ impl Queue {
         }
         false
     }
+}
+
+/// Every stored result names the build that made it: `engine_version` names the release,
+/// `engine_source` (the fingerprint of `src/dem`, `src/lab` and `Cargo.lock`) the exact engine
+/// sources, so two builds of one version can be told apart when their numbers differ.
+fn with_engine_source(mut result: Value) -> Value {
+    if let Some(o) = result.as_object_mut() {
+        o.entry("engine_source")
+            .or_insert_with(|| Value::from(crate::provenance::ENGINE_SOURCE));
+    }
+    result
 }

@@ -10,7 +10,8 @@
 //! with `validate_job(&Value) -> Result<(), LabError>` (report bad input as
 //! `LabError::Invalid { field, message }`, `field` a dotted path inside the spec),
 //! `run_job(&Value, &RunContext) -> Result<Value, LabError>` (call `ctx.progress` and honour
-//! `ctx.cancelled()`; the result JSON carries `seed`, `input_hash`, `engine_version`) and
+//! `ctx.cancelled()`; the result JSON carries `seed`, `input_hash`, `engine_version`; the queue
+//! adds `engine_source`) and
 //! `plot_job(&Value) -> Option<String>` (an SVG of the result, if any).
 
 use std::collections::BTreeMap;

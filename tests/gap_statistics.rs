@@ -186,6 +186,54 @@ fn heldout_phase_runs_on_the_heldout_seeds() {
     assert_ne!(g4.heldout_rmse_after, g.heldout_rmse_after);
 }
 
+/// The expected held-out error of a correct model, against closed form: the toy mixture angle is
+/// linear in its two fitted variables, ∂/∂γ = 10 for every condition and ∂/∂θ = 0.2 f (1 − f/200)
+/// for f film pieces (0 for the soil heap), so each fold's prediction of its left-out condition
+/// h is `l · z_kept` with `l = g_h (JᵀJ)⁻¹Jᵀ` (rows in z units), and its expected squared residual
+/// is sd_h² (1 + |l|²) — the toy's seed noise is shared, so the held-out phase keeps the fitting
+/// seeds and each residual has unit variance in z units.
+#[test]
+fn expected_heldout_error_follows_the_folds_leverage() {
+    let base = toy_model("");
+    let d = data(
+        &truth_with(&base, "soil_film_adhesion", 0.5),
+        MIXTURE_PLAN,
+        "angle_deg=0.3",
+        3,
+    );
+    let r = analyze(&base, &d, &Toy, None, None).unwrap();
+    assert_eq!(
+        r.cause.as_ref().map(|c| c.mechanism.as_str()),
+        Some("soil_film_adhesion")
+    );
+    let sd: Vec<f64> = r
+        .discrepancy
+        .by_measurement
+        .iter()
+        .map(|m| m.responses[0].residual / m.responses[0].z)
+        .collect();
+    let films = [0.0, 10.0, 20.0, 40.0];
+    let g: Vec<[f64; 2]> = films
+        .iter()
+        .map(|&f: &f64| [10.0, 0.2 * f * (1.0 - f / 200.0)])
+        .collect();
+    let ho = &r.gain.as_ref().unwrap().heldout;
+    assert_eq!(ho.len(), 4);
+    for h in 0..4 {
+        let kept: Vec<usize> = (0..4).filter(|&k| k != h).collect();
+        let j = nalgebra::DMatrix::from_fn(3, 2, |a, c| g[kept[a]][c] / sd[kept[a]]);
+        let gh = nalgebra::RowDVector::from_fn(2, |_, c| g[h][c] / sd[h]);
+        let jtj = j.transpose() * &j;
+        let l = gh * jtj.try_inverse().unwrap() * j.transpose();
+        let want = sd[h] * (1.0 + l.norm_squared()).sqrt();
+        assert!(
+            (ho[h].expected_sd - want).abs() < 1e-6 * want,
+            "fold {h}: expected sd {} vs closed form {want}",
+            ho[h].expected_sd
+        );
+    }
+}
+
 #[test]
 fn moisture_cohesion_hidden_across_moistures_is_found() {
     let plan = r#"

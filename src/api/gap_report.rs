@@ -233,7 +233,8 @@ fn gain(out: &mut String, g: &Value) {
          <tr><td>RMSE held out ({} folds, {} seeds per prediction)</td><td>{}</td><td>{}</td></tr>\
          <tr><td>AIC</td><td>{}</td><td>{}</td></tr>\
          <tr><td>BIC</td><td>{}</td><td>{}</td></tr></table>\
-         <p>Recalibrated baseline RMSE {}; noise SD {}; nested-model test p = {}; \
+         <p>Recalibrated baseline RMSE {}; noise SD {}; held-out RMSE expected of a correct model \
+         on these folds {}; nested-model test p = {}; \
          seed noise shared between conditions: p = {}.</p>",
         num(&g["rmse_before"]),
         num(&g["rmse_after"]),
@@ -247,6 +248,7 @@ fn gain(out: &mut String, g: &Value) {
         num(&g["bic_after"]),
         num(&g["rmse_recalibrated"]),
         num(&g["noise_sd"]),
+        num(&g["heldout_expected_rmse"]),
         p(&g["p_value"]),
         p(&g["seed_noise_shared_p"])
     );

@@ -340,7 +340,7 @@ pub fn analyze(
         )
     };
     let ho_after = gain::heldout(&ph, &base, &best_h, &vars_best, exact)?;
-    let ho_before = gain::heldout(&ph, &base, &recal_h, &vars_recal, exact)?;
+    let ho_before = gain::heldout(&ph, &base, &recal_h, &vars_recal, exact)?.pred;
     let g = gain::measure(
         &p,
         GainInputs {
@@ -387,7 +387,7 @@ pub fn analyze(
             .ok_or_else(|| GapError::invalid("internal", "unknown mechanism"))?;
         let explanation = format!(
             "{}: {} = {:.4} {} (95 % interval {:.4} to {:.4}) explains {:.0} % of the misfit; held-out rmse {:.2} → {:.2} \
-             (noise {:.2}), nested test p = {:.1e}",
+             (noise {:.2}; {:.2} expected of a correct model on these folds), nested test p = {:.1e}",
             mech.physics,
             mech.parameter,
             bf.value,
@@ -398,6 +398,7 @@ pub fn analyze(
             g.heldout_rmse_before,
             g.heldout_rmse_after,
             g.noise_sd,
+            g.heldout_expected_rmse,
             g.p_value
         );
         report.cause = Some(Cause {

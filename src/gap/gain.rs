@@ -20,7 +20,7 @@ use serde::Serialize;
 use super::GapError;
 use super::discrepancy::rmse_in_noise_units;
 use super::params::Point;
-use super::problem::{Prediction, Problem};
+use super::problem::{EntryKind, Prediction, Problem};
 use super::refit::{FitResult, FitVars, Jacobian, paired_se, refit};
 use super::stats::{self, pinv_sym_scaled};
 
@@ -37,6 +37,10 @@ pub struct Gain {
     pub rmse_after_heldout_seeds: f64,
     pub heldout_rmse_before: f64,
     pub heldout_rmse_after: f64,
+    /// The held-out rmse (after) a correct model would be expected to show on these folds
+    /// (root mean of [`HeldOutPrediction::expected_var`], noise units): with few conditions a
+    /// fold extrapolates, and its leverage multiplies the kept conditions' noise.
+    pub heldout_expected_rmse: f64,
     pub noise_sd: f64,
     pub aic_before: f64,
     pub aic_after: f64,
@@ -62,6 +66,16 @@ pub struct HeldOut {
     pub measured: f64,
     pub before: f64,
     pub after: f64,
+    /// sd of `measured − after` expected of a correct model on this fold (response units).
+    pub expected_sd: f64,
+}
+
+/// Held-out predictions of every entry, each from the fold that left its measurement out.
+pub struct HeldOutPrediction {
+    pub pred: Prediction,
+    /// Variance of each entry's held-out residual that a correct model would show on these
+    /// folds ([`fold_variance`]), in the response's units squared.
+    pub expected_var: Vec<f64>,
 }
 
 /// Held-out seed-mean predictions of every entry (each from the fold that left it out), on
@@ -72,8 +86,9 @@ pub fn heldout(
     fit: &FitResult,
     vars: &FitVars,
     exact: bool,
-) -> Result<Prediction, GapError> {
+) -> Result<HeldOutPrediction, GapError> {
     let n_m = p.data.measurements.len();
+    let mut expected_var = vec![f64::NAN; p.entries.len()];
     let mut out = Prediction {
         mean: vec![f64::NAN; p.entries.len()],
         var: vec![f64::NAN; p.entries.len()],
@@ -114,6 +129,12 @@ pub fn heldout(
                 x[c] = x_start[c];
             }
         }
+        let cols: Vec<usize> = (0..vars.len()).filter(|&c| ident[c]).collect();
+        for (r, &i) in fit.rows.iter().enumerate() {
+            if p.entries[i].measurement == k {
+                expected_var[i] = fold_variance(p, &fit.jacobian.value, fit, &keep, &cols, r);
+            }
+        }
         let point = if exact {
             let others: Vec<usize> = (0..n_m).filter(|&m| m != k).collect();
             let sub = FitVars {
@@ -135,7 +156,6 @@ pub fn heldout(
             )?
             .point
         } else {
-            let cols: Vec<usize> = (0..vars.len()).filter(|&c| ident[c]).collect();
             if !cols.is_empty() && !keep.is_empty() {
                 let j = nalgebra::DMatrix::from_fn(keep.len(), cols.len(), |r, c| {
                     fit.jacobian.value[(keep[r], cols[c])]
@@ -160,7 +180,58 @@ pub fn heldout(
             }
         }
     }
-    Ok(out)
+    Ok(HeldOutPrediction {
+        pred: out,
+        expected_var,
+    })
+}
+
+/// Variance of the residual of entry `i`'s seed mean on `p`'s seeds, in z units (the fixed sd
+/// is measurement noise of the mean plus simulation noise of a mean over the fitting seeds; the
+/// simulation part scales with the number of seeds, a curve point's strip-to-strip part does not).
+fn residual_var_z(p: &Problem, i: usize) -> f64 {
+    let e = &p.entries[i];
+    let sd2 = p.sd[i] * p.sd[i];
+    match e.kind {
+        EntryKind::Response(_) => {
+            let meas = e.scale * e.scale / e.n as f64;
+            let sim = (sd2 - meas).max(0.0) * p.model.seeds as f64 / p.seeds().len() as f64;
+            (meas + sim) / sd2
+        }
+        EntryKind::CurvePoint { .. } => 1.0,
+    }
+}
+
+/// Expected squared held-out residual of fit row `r` (response units²) for a correct model: the
+/// residual's own variance plus the fold's prediction variance, `l Σ lᵀ` with `l = G_r,cols ·
+/// (JᵀJ)⁺Jᵀ` the linear leverage of the kept rows on the left-out prediction (the
+/// linearised fold itself; for exact folds its first-order approximation) and `Σ` the kept
+/// residuals' variances. A fold that extrapolates to a condition more sensitive to its
+/// parameters than the kept ones (leverage > 1) amplifies their measurement noise, so its
+/// held-out error is expected above the noise level even when the model is right.
+fn fold_variance(
+    p: &Problem,
+    g: &nalgebra::DMatrix<f64>,
+    fit: &FitResult,
+    keep: &[usize],
+    cols: &[usize],
+    r: usize,
+) -> f64 {
+    let i = fit.rows[r];
+    let own = residual_var_z(p, i);
+    let pred = if cols.is_empty() || keep.is_empty() {
+        0.0
+    } else {
+        let j = nalgebra::DMatrix::from_fn(keep.len(), cols.len(), |a, c| g[(keep[a], cols[c])]);
+        let a = pinv_sym_scaled(&(j.transpose() * &j), 1e-12) * j.transpose();
+        let gr = nalgebra::RowDVector::from_fn(cols.len(), |_, c| g[(r, cols[c])]);
+        let l = gr * a;
+        keep.iter()
+            .enumerate()
+            .map(|(q, &kr)| l[q] * l[q] * residual_var_z(p, fit.rows[kr]))
+            .sum()
+    };
+    (own + pred) * p.sd[i] * p.sd[i]
 }
 
 /// Level at which kept rows' slopes must stand out of their seed noise to inform a variable.
@@ -239,7 +310,7 @@ pub struct GainInputs<'a> {
     /// `extended` re-evaluated on the held-out seeds ([`super::refit::reevaluate`]).
     pub extended_reseeded: &'a FitResult,
     pub heldout_before: &'a Prediction,
-    pub heldout_after: &'a Prediction,
+    pub heldout_after: &'a HeldOutPrediction,
     pub exact: bool,
 }
 
@@ -255,7 +326,17 @@ pub fn measure(p: &Problem, g: GainInputs) -> Gain {
         rmse_after: rmse_in_noise_units(p, &g.extended.pred, |_| true).0,
         rmse_after_heldout_seeds: rmse_in_noise_units(p, &g.extended_reseeded.pred, |_| true).0,
         heldout_rmse_before: rmse_in_noise_units(p, g.heldout_before, |_| true).0,
-        heldout_rmse_after: rmse_in_noise_units(p, g.heldout_after, |_| true).0,
+        heldout_rmse_after: rmse_in_noise_units(p, &g.heldout_after.pred, |_| true).0,
+        heldout_expected_rmse: {
+            let v: Vec<f64> = p
+                .entries
+                .iter()
+                .zip(&g.heldout_after.expected_var)
+                .filter(|(_, v)| v.is_finite())
+                .map(|(e, v)| v / (e.scale * e.scale))
+                .collect();
+            (v.iter().sum::<f64>() / v.len().max(1) as f64).sqrt()
+        },
         noise_sd,
         aic_before: g.recalibrated.sse + 2.0 * k0,
         aic_after: g.extended.sse + 2.0 * k1,
@@ -278,7 +359,8 @@ pub fn measure(p: &Problem, g: GainInputs) -> Gain {
                 response: e.label(),
                 measured: e.y,
                 before: g.heldout_before.mean[i],
-                after: g.heldout_after.mean[i],
+                after: g.heldout_after.pred.mean[i],
+                expected_sd: g.heldout_after.expected_var[i].sqrt(),
             })
             .collect(),
     }

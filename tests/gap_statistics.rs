@@ -399,3 +399,79 @@ fn bad_inputs_name_the_field() {
     let e = analyze(&m, &d, &Toy, None, None).unwrap_err().to_string();
     assert!(e.contains("analysis.candidates"), "{e}");
 }
+
+/// A mixture heap whose adhesion response saturates: angle = 25 + 10 γ + 12 (1 − e^(−θ f / 8))
+/// for f film pieces, deterministic (the synthetic data carry the noise).
+struct Saturating;
+
+impl demcal::gap::Simulator for Saturating {
+    fn simulate(
+        &self,
+        case: &demcal::gap::SimCase,
+        _seed: u64,
+    ) -> Result<demcal::gap::SimOutput, demcal::gap::GapError> {
+        let gamma = case
+            .parameters
+            .get("surface_energy")
+            .copied()
+            .unwrap_or(1.0);
+        let theta = case
+            .mechanisms
+            .get("soil_film_adhesion")
+            .copied()
+            .unwrap_or(0.0);
+        let f = case
+            .conditions
+            .get("film_pieces")
+            .and_then(demcal::gap::measurements::numeric_covariate)
+            .unwrap_or(0.0);
+        let mut out = demcal::gap::SimOutput::default();
+        out.responses.insert(
+            "angle_deg".into(),
+            25.0 + 10.0 * gamma + 12.0 * (1.0 - (-theta * f / 8.0).exp()),
+        );
+        Ok(out)
+    }
+}
+
+/// On a saturating response one Gauss–Newton step from the full-data optimum misjudges a fold
+/// (the forward slope at the optimum is not the slope the fold moves along); with the chord
+/// iterations of `analysis.fold_iterations` every linearised fold's held-out prediction lies
+/// within 0.01° (1/30 of the replicate noise) of the exact fold's (a full Levenberg–Marquardt
+/// refit), while one step alone misses by more on the most extrapolating folds.
+#[test]
+fn chord_iterations_bring_linearised_folds_to_the_exact_ones() {
+    let base = toy_model("");
+    let d = data(
+        &truth_with(&base, "soil_film_adhesion", 0.5),
+        MIXTURE_PLAN,
+        "angle_deg=0.3",
+        3,
+    );
+    let run = |heldout: &str, iterations: usize| {
+        let mut m = base.clone();
+        m.analysis.heldout = heldout.into();
+        m.analysis.fold_iterations = iterations;
+        let r = analyze(&m, &d, &Saturating, None, None).unwrap();
+        assert_eq!(
+            r.cause.as_ref().map(|c| c.mechanism.as_str()),
+            Some("soil_film_adhesion"),
+            "{}",
+            r.verdict
+        );
+        r.gain.unwrap().heldout
+    };
+    let (one, chord, exact) = (run("linearised", 0), run("linearised", 4), run("exact", 0));
+    let miss = |f: &[demcal::gap::gain::HeldOut], h: usize| (f[h].after - exact[h].after).abs();
+    let one_missed = (0..exact.len()).filter(|&h| miss(&one, h) > 0.01).count();
+    for h in 0..exact.len() {
+        assert!(
+            miss(&chord, h) < 0.01,
+            "fold {h}: chord {} vs exact {} (one step {})",
+            chord[h].after,
+            exact[h].after,
+            one[h].after
+        );
+    }
+    assert!(one_missed >= 1, "one step {one:?}\nexact {exact:?}");
+}

@@ -160,15 +160,19 @@ pub fn heldout(
                 let j = nalgebra::DMatrix::from_fn(keep.len(), cols.len(), |r, c| {
                     fit.jacobian.value[(keep[r], cols[c])]
                 });
+                let solve = pinv_sym_scaled(&(j.transpose() * &j), 1e-12) * j.transpose();
+                let fold = Fold {
+                    vars,
+                    point: &fit.point,
+                    cols: &cols,
+                    kept_rows: keep.iter().map(|&r| fit.rows[r]).collect(),
+                    kept: measured.iter().copied().filter(|&m| m != k).collect(),
+                    solve,
+                    bounds: vars_bounds(p, vars),
+                };
                 let zr = DVector::from_iterator(keep.len(), keep.iter().map(|&r| z[fit.rows[r]]));
-                let step = pinv_sym_scaled(&(j.transpose() * &j), 1e-12) * (j.transpose() * zr);
-                for (c, &col) in cols.iter().enumerate() {
-                    x[col] += step[c];
-                }
-                let bounds = vars_bounds(p, vars);
-                for (c, v) in x.iter_mut().enumerate() {
-                    *v = v.clamp(bounds[c].0, bounds[c].1);
-                }
+                x = fold.step(&x, &zr, 1.0);
+                x = fold.chord(p, x, p.model.analysis.fold_iterations)?;
             }
             vars.set(&fit.point, &x)
         };
@@ -184,6 +188,71 @@ pub fn heldout(
         pred: out,
         expected_var,
     })
+}
+
+/// One linearised fold: the kept rows' least-squares solve `(JᵀJ)⁺Jᵀ` over the informed
+/// variables `cols`, frozen at the full-data optimum.
+struct Fold<'f> {
+    vars: &'f FitVars,
+    point: &'f Point,
+    cols: &'f [usize],
+    kept_rows: Vec<usize>,
+    kept: Vec<usize>,
+    solve: nalgebra::DMatrix<f64>,
+    bounds: Vec<(f64, f64)>,
+}
+
+impl Fold<'_> {
+    /// `x` moved by `scale` × the Gauss–Newton step for kept residuals `z`, within the bounds.
+    fn step(&self, x: &[f64], z: &DVector<f64>, scale: f64) -> Vec<f64> {
+        let step = &self.solve * z;
+        let mut x = x.to_vec();
+        for (c, &col) in self.cols.iter().enumerate() {
+            x[col] = (x[col] + scale * step[c]).clamp(self.bounds[col].0, self.bounds[col].1);
+        }
+        x
+    }
+
+    fn kept_z(&self, p: &Problem, x: &[f64]) -> Result<DVector<f64>, GapError> {
+        let pred = p.predict(&self.vars.set(self.point, x), &self.kept)?;
+        let z = p.z(&pred);
+        Ok(DVector::from_iterator(
+            self.kept_rows.len(),
+            self.kept_rows.iter().map(|&i| z[i]),
+        ))
+    }
+
+    /// Chord iterations: further steps with the same frozen solve from residuals simulated at
+    /// the current point, each accepted only if it lowers the kept rows' SSE (full, half or
+    /// quarter step). One Gauss–Newton step overshoots on a concave response: the forward
+    /// difference at the optimum is flatter than the response below it (the 12-piece mixture
+    /// heap between γ 0.25 and 0.54 J/m² rises 13°/(J/m²), above 0.54 it rises 8°/(J/m²)).
+    fn chord(&self, p: &Problem, mut x: Vec<f64>, iterations: usize) -> Result<Vec<f64>, GapError> {
+        if iterations == 0 {
+            return Ok(x);
+        }
+        let mut z = self.kept_z(p, &x)?;
+        let mut cur = z.norm_squared();
+        for _ in 0..iterations {
+            let mut accepted = false;
+            for scale in [1.0, 0.5, 0.25] {
+                let xt = self.step(&x, &z, scale);
+                if xt == x {
+                    break;
+                }
+                let zt = self.kept_z(p, &xt)?;
+                let c = zt.norm_squared();
+                if c < cur {
+                    (x, z, cur, accepted) = (xt, zt, c, true);
+                    break;
+                }
+            }
+            if !accepted {
+                break;
+            }
+        }
+        Ok(x)
+    }
 }
 
 /// Variance of the residual of entry `i`'s seed mean on `p`'s seeds, in z units (the fixed sd

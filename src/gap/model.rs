@@ -178,13 +178,15 @@ pub struct AnalysisOptions {
     pub probe_conditions: Vec<ProbeCondition>,
     /// Condition key → values to try when suggesting a discriminating measurement.
     pub design_space: BTreeMap<String, Vec<Value>>,
-    /// Leave-one-condition-out refits: `linearised` (one Gauss–Newton step from the full fit,
-    /// then a real simulation of the held-out condition) or `exact` (full refit per fold).
+    /// Leave-one-condition-out refits: `linearised` (a Gauss–Newton step from the full fit with
+    /// its Jacobian, then `fold_iterations` chord steps, then a real simulation of the held-out
+    /// condition) or `exact` (full refit per fold).
     pub heldout: String,
-    /// Seeds of each held-out prediction (default 4 × `seeds`): the prediction of a condition
-    /// no fold saw is compared with its measurement, so its own seed noise is kept well below
-    /// the measurement's (a 16-seed heap mean still scatters by ~1° on a tiny mixture heap).
+    /// Fresh seeds of the held-out phase (default: see `Problem::heldout_seeds`, 4 × `seeds`
+    /// where seed noise is independent between conditions, else the fitting seeds).
     pub heldout_seeds: Option<usize>,
+    /// Chord iterations of each linearised fold after its Gauss–Newton step (0 = the step only).
+    pub fold_iterations: usize,
     /// Mechanisms to consider (default: every registered one).
     pub candidates: Vec<String>,
     /// Experiments to analyse (default: all); measurements of other experiments are left out
@@ -205,6 +207,7 @@ impl Default for AnalysisOptions {
             design_space: BTreeMap::new(),
             heldout: "linearised".into(),
             heldout_seeds: None,
+            fold_iterations: 2,
             candidates: Vec::new(),
             experiments: Vec::new(),
         }
@@ -325,6 +328,12 @@ impl Model {
             return Err(GapError::invalid(
                 "analysis.heldout",
                 "must be \"linearised\" or \"exact\"",
+            ));
+        }
+        if a.fold_iterations > 20 {
+            return Err(GapError::invalid(
+                "analysis.fold_iterations",
+                format!("{} is not in 0..=20", a.fold_iterations),
             ));
         }
         if let Some(n) = a.heldout_seeds

@@ -286,34 +286,17 @@ responses = ["peak_force_n", "tensile_distance_mm"]
 /// 0.3 J/m²), so the response saturates above ~0.6 J/m² and scatters most in the transition;
 /// a few large pieces (the earlier 1 + 0 / 2 + 1 / 4 + 2 design) scatter more than many small ones.
 ///
-/// Measured result (2026-12-16 23:16 – 12-17 00:57 UTC, 6 351 simulations, 5 914 s on 2 cores shared
-/// with a benchmark helper): misfit significant (χ² = 210.9 over 3 residuals, p = 5e-17; trend
-/// "simulation increasingly too low as the pieces rise", p = 7e-22); `soil_film_adhesion` leads
-/// the score test with 98.7 % of the misfit, the other four candidates 0 %; refitted with the
-/// rolling friction it is named: **0.498 J/m² vs truth 0.5** (95 % interval 0.355–0.641), rolling
-/// friction 0.133 (calibrated 0.13), nested p = 3e-14, in-sample rmse 2.49 → 0.22 (noise 0.30, in
-/// replicate sd). The held-out criterion **fails**: leave-one-condition-out rmse 2.05 → 1.15
-/// against the required ≤ 1.5 × noise (0.45) and ≤ 50 % of the baseline's (1.03). The folds are
-/// linearised (one Gauss–Newton step from the full fit), which this saturating response does not
-/// suit (a fold without the 24-piece heap extrapolates the 12-piece slope); the exact folds
-/// (`analysis.heldout = "exact"`) were not run for lack of time.
-///
-/// Rerun after `9c21b3c` (held-out folds test the kept rows' slopes against seed noise): held-out
-/// rmse 2.07 → 2.26, no cause named — the film-24 fold had reset the adhesion.
-///
-/// Rerun after `4d18fb6` (the excursion from the start informs a fold too; 2026-12-17 05:12–06:04
-/// UTC, 5 616 simulations, 3 104 s on 2 idle cores, `GAP_CACHE` on): misfit significant (χ² 210.9,
-/// p 5e-17), `soil_film_adhesion` named with **0.539 J/m² vs truth 0.5** (+7.8 %; interval 0–1.30
-/// from the noisy local Jacobian), rolling friction 0.125, nested p 9.2e-15, in-sample rmse 2.49 →
-/// 0.16 (noise 0.30), held-out rmse 2.15 → **0.62**: ≤ 50 % of the baseline's holds, ≤ 1.5 × noise
-/// (0.45) **fails**. Per fold (°, measured / held-out prediction): film-0 32.71 / 33.32 (rolling
-/// friction reset, the film-free heap of the baseline), film-12 38.98 / 41.96 (γ 0.519), film-24
-/// 42.98 / 41.23 (γ 0.472). The film-12 fold decides it: its measured mean (the truth model's
-/// 16 synthetic replicates gave 38.77 at γ 0.5) lies ~1.8° below the model's mean there (16-seed
-/// means at γ 0.52–0.54 span 39.2–42.1), and each prediction is a fresh draw: a change of 1e-7
-/// in γ gives film-24 means of 43.41 / 41.21 / 43.34°, so the same seeds carry no common-random-
-/// number correlation, and the in-sample rmse below the noise is the optimiser keeping lucky draws.
-/// Replayed from its cache (`GAP_CACHE`) in 0.5 s with every number identical. Not in CI.
+/// Measured history (details in `docs/gap.md`, Tests): the cause and its value were found on every
+/// run since the design above (0.498, then 0.539 J/m² vs truth 0.5); the held-out clause was not.
+/// Latest run (2026-12-17 09:13–10:04 UTC at `07d81dd`, held-out phase on 64 fresh seeds with
+/// chord-iterated folds; the in-sample part replayed from `GAP_CACHE`, 10 064 simulations in all,
+/// 2 702 s on 2 shared cores): named **0.539 J/m²** (interval 0–1.30), nested p 9.2e-15, in-sample
+/// rmse 0.16 on the fitting seeds but 0.32 on fresh ones (noise 0.30: the optimiser had fitted seed
+/// noise), held-out rmse 2.44 → **1.18** against ≤ 0.45 required. A correct model would be expected
+/// to show 0.45 on these folds (`gain.heldout_expected_rmse`, 1.51 × noise): the fold predicting
+/// the 24-piece heap from the 12-piece one multiplies its noise ~3 × (expected sd 2.2° there vs
+/// 0.86–0.93° for the others), so this design cannot meet the ≤ 1.5 × noise clause even in
+/// expectation. Not in CI.
 #[test]
 #[ignore = "mixture_repose study: hundreds of mixture simulations; run with -- --ignored soil_film_adhesion"]
 fn soil_film_adhesion_hidden_in_real_mixture_angles_is_found() {

@@ -177,6 +177,14 @@ async fn assert_report_page(s: &TestServer, id: &str, r: &Value, eid: i64) {
         assert!(page.contains(&share), "share {share} of {name} missing");
     }
     assert!(page.contains(&format!("/api/v1/parameter-sets/{eid}")));
+    // The gain table shows the held-out phase's seeds and what a correct model would show.
+    let seeds = r["gain"]["heldout_seeds"].as_u64().expect("heldout_seeds");
+    assert!(
+        page.contains(&format!("{seeds} seeds per prediction"))
+            && page.contains("re-simulated on the held-out seeds")
+            && page.contains("expected of a correct model"),
+        "gain table incomplete"
+    );
     assert!(
         page.contains("<svg") && page.contains("</svg>"),
         "inline SVG missing"

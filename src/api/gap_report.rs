@@ -230,6 +230,7 @@ fn gain(out: &mut String, g: &Value) {
         out,
         "<table id=\"gain\"><tr><th></th><th>baseline</th><th>extended</th></tr>\
          <tr><td>RMSE (fitted data)</td><td>{}</td><td>{}</td></tr>\
+         <tr><td>RMSE (fitted data, re-simulated on the held-out seeds)</td><td>–</td><td>{}</td></tr>\
          <tr><td>RMSE held out ({} folds, {} seeds per prediction)</td><td>{}</td><td>{}</td></tr>\
          <tr><td>AIC</td><td>{}</td><td>{}</td></tr>\
          <tr><td>BIC</td><td>{}</td><td>{}</td></tr></table>\
@@ -238,6 +239,7 @@ fn gain(out: &mut String, g: &Value) {
          seed noise shared between conditions: p = {}.</p>",
         num(&g["rmse_before"]),
         num(&g["rmse_after"]),
+        num(&g["rmse_after_heldout_seeds"]),
         text(&g["heldout_method"]),
         text(&g["heldout_seeds"]),
         num(&g["heldout_rmse_before"]),

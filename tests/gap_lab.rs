@@ -22,7 +22,6 @@
 
 use std::time::Instant;
 
-use demcal::gap::measurements::Measurement;
 use demcal::gap::mechanism::Registry;
 use demcal::gap::synth::{Plan, parse_noise, synthesize};
 use demcal::gap::{LabSimulator, MeasurementsFile, Model, Report, SimCache, analyze};
@@ -60,17 +59,7 @@ fn synth_seed(default: u64) -> u64 {
 /// `demcal synth` in-process: the truth model simulated on the plan with the real lab.
 fn synth(truth: &Model, plan: &str, noise: &str, seed: u64) -> MeasurementsFile {
     let plan = Plan::parse(plan).expect("plan parses");
-    let items: Vec<Measurement> = plan
-        .measurements
-        .iter()
-        .map(|it| Measurement {
-            id: it.id.clone(),
-            experiment: it.experiment.clone(),
-            conditions: it.conditions.clone(),
-            responses: Default::default(),
-            curve: None,
-        })
-        .collect();
+    let items = plan.skeleton();
     let registry = Registry::for_model(truth, &items).expect("registry");
     let sim = cached(LabSimulator::new(truth, &registry));
     synthesize(
@@ -288,10 +277,10 @@ responses = ["peak_force_n", "tensile_distance_mm"]
 ///
 /// Measured history (details in `docs/gap.md`, Tests): the cause and its value were found on every
 /// run since the design above (0.498, then 0.539 J/m² vs truth 0.5); the held-out clause was not.
-/// Latest run (2026-12-17 09:13–10:04 UTC at `07d81dd`, held-out phase on 64 fresh seeds with
+/// Latest run (2026-12-17 09:13–10:04 UTC at `07d81dd`, held-out phase on 64 seeds (16 fitting + 48 new) with
 /// chord-iterated folds; the in-sample part replayed from `GAP_CACHE`, 10 064 simulations in all,
 /// 2 702 s on 2 shared cores): named **0.539 J/m²** (interval 0–1.30), nested p 9.2e-15, in-sample
-/// rmse 0.16 on the fitting seeds but 0.32 on fresh ones (noise 0.30: the optimiser had fitted seed
+/// rmse 0.16 on the fitting seeds but 0.32 on the 64 (noise 0.30: the optimiser had fitted seed
 /// noise), held-out rmse 2.44 → **1.18** against ≤ 0.45 required. A correct model would be expected
 /// to show 0.45 on these folds (`gain.heldout_expected_rmse`, 1.51 × noise): the fold predicting
 /// the 24-piece heap from the 12-piece one multiplies its noise ~3 × (expected sd 2.2° there vs

@@ -21,7 +21,6 @@ mod server_common;
 
 use std::time::Duration;
 
-use demcal::gap::measurements::Measurement;
 use demcal::gap::mechanism::Registry as Mechanisms;
 use demcal::gap::synth::{Plan, parse_noise, synthesize};
 use demcal::gap::{LabSimulator, Model, Simulator};
@@ -315,6 +314,21 @@ fn real_model_text() -> String {
     format!("{base}\n[analysis]\ncandidates = [\"bond_plasticity\"]\n")
 }
 
+/// Synthetic data from `truth` on the real lab simulator, plan `configs/gap_tensile_plan.toml`.
+fn real_lab_data(truth: &Model, seed: u64) -> Value {
+    let plan_text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/configs/gap_tensile_plan.toml"
+    ))
+    .expect("plan");
+    let items = Plan::parse(&plan_text).expect("plan").skeleton();
+    let sim = LabSimulator::new(
+        truth,
+        &Mechanisms::for_model(truth, &items).expect("registry"),
+    );
+    synth_json(truth, &plan_text, seed, &sim)
+}
+
 // Ignored: the real lab simulator on three tensile conditions is a few hundred strip simulations;
 // the CI test above covers the same server path on the closed-form simulator. Measured
 // 2026-12-16 18:05 UTC on main 17ecc52 (load average 4.7-6.2, 2 workers): passed in 80 s wall,
@@ -327,30 +341,9 @@ fn real_model_text() -> String {
 async fn real_lab_gap_job_names_plasticity_and_stores_the_extended_set() {
     let text = real_model_text();
     let model = Model::parse(&text).expect("model");
-    let plan_text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/configs/gap_tensile_plan.toml"
-    ))
-    .expect("plan");
     let truth_value = 0.3;
     let truth = with(&model, "bond_plasticity", truth_value);
-    let items: Vec<Measurement> = Plan::parse(&plan_text)
-        .expect("plan")
-        .measurements
-        .iter()
-        .map(|it| Measurement {
-            id: it.id.clone(),
-            experiment: it.experiment.clone(),
-            conditions: it.conditions.clone(),
-            responses: Default::default(),
-            curve: None,
-        })
-        .collect();
-    let sim = LabSimulator::new(
-        &truth,
-        &Mechanisms::for_model(&truth, &items).expect("registry"),
-    );
-    let data = synth_json(&truth, &plan_text, 5, &sim);
+    let data = real_lab_data(&truth, 5);
     let s = TestServer::start().await;
     let started = std::time::Instant::now();
     let (id, r) = run_gap(&s, json!(text), data, Duration::from_secs(1800)).await;
@@ -382,28 +375,7 @@ async fn real_lab_gap_job_names_plasticity_and_stores_the_extended_set() {
 async fn gap_jobs_reuse_the_server_simulation_cache() {
     let text = real_model_text();
     let model = Model::parse(&text).expect("model");
-    let plan_text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/configs/gap_tensile_plan.toml"
-    ))
-    .expect("plan");
-    let items: Vec<Measurement> = Plan::parse(&plan_text)
-        .expect("plan")
-        .measurements
-        .iter()
-        .map(|it| Measurement {
-            id: it.id.clone(),
-            experiment: it.experiment.clone(),
-            conditions: it.conditions.clone(),
-            responses: Default::default(),
-            curve: None,
-        })
-        .collect();
-    let sim = LabSimulator::new(
-        &model,
-        &Mechanisms::for_model(&model, &items).expect("registry"),
-    );
-    let data = synth_json(&model, &plan_text, 1, &sim);
+    let data = real_lab_data(&model, 1);
     let dir = tempfile::tempdir().expect("tempdir");
     let cache_dir = dir.path().join("simcache");
     let mut config = test_config(&dir.path().join("demcal.db"));

@@ -132,15 +132,20 @@ conditions = { film_pieces = 40 }
 responses = ["angle_deg"]
 "#;
 
-#[test]
-fn soil_film_adhesion_hidden_in_mixture_angles_is_found() {
-    let base = toy_model("");
-    let d = data(
-        &truth_with(&base, "soil_film_adhesion", 0.5),
+/// Soil–film adhesion 0.5 hidden in the mixture plan (synth seed 3, 0.3° replicate noise).
+fn hidden_adhesion(base: &Model) -> MeasurementsFile {
+    data(
+        &truth_with(base, "soil_film_adhesion", 0.5),
         MIXTURE_PLAN,
         "angle_deg=0.3",
         3,
-    );
+    )
+}
+
+#[test]
+fn soil_film_adhesion_hidden_in_mixture_angles_is_found() {
+    let base = toy_model("");
+    let d = hidden_adhesion(&base);
     let r = analyze(&base, &d, &Toy, None, None).unwrap();
     assert_found(&r, "soil_film_adhesion", 0.5);
 }
@@ -148,17 +153,12 @@ fn soil_film_adhesion_hidden_in_mixture_angles_is_found() {
 /// The toy's seed noise is one draw per seed shared by every condition, so the seed-effect test
 /// finds it and the held-out phase keeps the fitting seeds (the folds' parameters absorb the
 /// shared draw). `analysis.heldout_seeds` overrides that: the optimum is then simulated again
-/// on fresh seeds and every fold (before and after, one per measurement) simulates its
+/// on 12 seeds (the 3 fitting seeds and 9 more) and every fold (before and after, one per measurement) simulates its
 /// left-out condition on them, while nothing fitted changes.
 #[test]
 fn heldout_phase_runs_on_the_heldout_seeds() {
     let base = toy_model("");
-    let d = data(
-        &truth_with(&base, "soil_film_adhesion", 0.5),
-        MIXTURE_PLAN,
-        "angle_deg=0.3",
-        3,
-    );
+    let d = hidden_adhesion(&base);
     let r = analyze(&base, &d, &Toy, None, None).unwrap();
     let g = r.gain.as_ref().unwrap();
     assert!(g.seed_noise_shared_p.is_some_and(|p| p < 0.05), "{g:?}");
@@ -168,7 +168,7 @@ fn heldout_phase_runs_on_the_heldout_seeds() {
     more.analysis.heldout_seeds = Some(4 * base.seeds);
     let r4 = analyze(&more, &d, &Toy, None, None).unwrap();
     let folds = 2 * d.measurements.len();
-    // Each fold: 12 fresh-seed simulations instead of at most 3 on the fitting seeds.
+    // Each fold: 12 seeds' simulations instead of 3, at a fold point no fit simulated.
     assert!(
         r4.simulations >= r.simulations + folds * 9,
         "{} vs {}",
@@ -195,12 +195,7 @@ fn heldout_phase_runs_on_the_heldout_seeds() {
 #[test]
 fn expected_heldout_error_follows_the_folds_leverage() {
     let base = toy_model("");
-    let d = data(
-        &truth_with(&base, "soil_film_adhesion", 0.5),
-        MIXTURE_PLAN,
-        "angle_deg=0.3",
-        3,
-    );
+    let d = hidden_adhesion(&base);
     let r = analyze(&base, &d, &Toy, None, None).unwrap();
     assert_eq!(
         r.cause.as_ref().map(|c| c.mechanism.as_str()),
@@ -353,12 +348,7 @@ responses = ["angle_deg"]
 #[test]
 fn same_input_gives_the_same_report() {
     let base = toy_model("");
-    let d = data(
-        &truth_with(&base, "soil_film_adhesion", 0.5),
-        MIXTURE_PLAN,
-        "angle_deg=0.3",
-        3,
-    );
+    let d = hidden_adhesion(&base);
     let a = serde_json::to_string(&analyze(&base, &d, &Toy, None, None).unwrap()).unwrap();
     let b = serde_json::to_string(&analyze(&base, &d, &Toy, None, None).unwrap()).unwrap();
     assert_eq!(a, b);
@@ -442,12 +432,7 @@ impl demcal::gap::Simulator for Saturating {
 #[test]
 fn chord_iterations_bring_linearised_folds_to_the_exact_ones() {
     let base = toy_model("");
-    let d = data(
-        &truth_with(&base, "soil_film_adhesion", 0.5),
-        MIXTURE_PLAN,
-        "angle_deg=0.3",
-        3,
-    );
+    let d = hidden_adhesion(&base);
     let run = |heldout: &str, iterations: usize| {
         let mut m = base.clone();
         m.analysis.heldout = heldout.into();

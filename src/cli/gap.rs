@@ -118,17 +118,7 @@ pub fn synth(args: SynthArgs) -> anyhow::Result<()> {
     }
     let plan = Plan::parse(&read(&args.plan)?)?;
     let noise = parse_noise(&args.noise)?;
-    let items: Vec<crate::gap::measurements::Measurement> = plan
-        .measurements
-        .iter()
-        .map(|it| crate::gap::measurements::Measurement {
-            id: it.id.clone(),
-            experiment: it.experiment.clone(),
-            conditions: it.conditions.clone(),
-            responses: Default::default(),
-            curve: None,
-        })
-        .collect();
+    let items = plan.skeleton();
     let registry = Registry::for_model(&model, &items)?;
     let sim = LabSimulator::new(&model, &registry);
     let file = synthesize(&model, &plan, &noise, args.seed, &sim)?;

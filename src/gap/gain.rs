@@ -10,7 +10,7 @@
 //! ([`informed`]), so a slope that is only simulation noise does not count as information; or
 //! the variable's whole excursion from its start must ([`excursion_informs`]), so a saturated
 //! response whose local slope is flat still counts.
-//! The whole held-out phase runs on [`Problem::heldout_seeds`]: fresh seeds where the baseline's
+//! The whole held-out phase runs on [`Problem::heldout_seeds`]: 4 × as many seeds where the baseline's
 //! seed noise is independent between conditions, the fitting seeds where it is shared.
 //! AIC = χ² + 2k and BIC = χ² + k ln N for Gaussian residuals of known scale (constants dropped).
 
@@ -31,9 +31,10 @@ pub struct Gain {
     /// The baseline with its calibrated parameters refitted to these data.
     pub rmse_recalibrated: f64,
     pub rmse_after: f64,
-    /// `rmse_after` with the extended optimum simulated again on the held-out seeds: where
-    /// those are fresh, the optimiser did not select on their noise, so this is the in-sample
-    /// error without the winner's curse (equal to `rmse_after` on the fitting seeds).
+    /// `rmse_after` with the extended optimum simulated again on the held-out seeds: where those
+    /// are more than the fitting seeds, the optimiser selected on the noise of only a quarter of
+    /// them, so this is the in-sample error mostly without the winner's curse (equal to
+    /// `rmse_after` when the held-out phase keeps the fitting seeds).
     pub rmse_after_heldout_seeds: f64,
     pub heldout_rmse_before: f64,
     pub heldout_rmse_after: f64,

@@ -203,8 +203,8 @@ impl<'a> Problem<'a> {
         }
     }
 
-    /// Seeds of a held-out prediction: `analysis.heldout_seeds` when given; otherwise 4 × the
-    /// fitting seeds when the baseline's seed noise is independent between conditions, and the
+    /// Seeds of the held-out phase, `seed0, seed0 + 1, …` (the fitting seeds and more):
+    /// `analysis.heldout_seeds` when given; otherwise 4 × the fitting seeds when the baseline's seed noise is independent between conditions, and the
     /// fitting seeds themselves when it is shared (or cannot be tested).
     ///
     /// Why: a fold's parameters are fitted on the fitting seeds. Where a seed pushes every
@@ -222,11 +222,7 @@ impl<'a> Problem<'a> {
             None if independent => 4 * self.model.seeds,
             None => self.model.seeds,
         };
-        self.seed_run(n)
-    }
-
-    fn seed_run(&self, n: usize) -> Vec<u64> {
-        (0..n as u64).map(|k| self.model.seed0 + k).collect()
+        seed_run(self.model.seed0, n)
     }
 
     fn fixed_sd(&self, pred: &Prediction) -> Vec<f64> {

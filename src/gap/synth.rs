@@ -49,6 +49,26 @@ fn three() -> usize {
 }
 
 impl Plan {
+    /// The planned measurements without responses (ids default to `m0, m1, …`): what a mechanism
+    /// registry or a simulator needs before anything is measured.
+    pub fn skeleton(&self) -> Vec<Measurement> {
+        self.measurements
+            .iter()
+            .enumerate()
+            .map(|(i, it)| Measurement {
+                id: if it.id.is_empty() {
+                    format!("m{i}")
+                } else {
+                    it.id.clone()
+                },
+                experiment: it.experiment.clone(),
+                conditions: it.conditions.clone(),
+                responses: BTreeMap::new(),
+                curve: None,
+            })
+            .collect()
+    }
+
     pub fn parse(text: &str) -> Result<Plan, GapError> {
         let plan: Plan = if text.trim_start().starts_with('{') {
             serde_json::from_str(text)
@@ -122,22 +142,7 @@ pub fn synthesize(
     seed: u64,
     sim: &dyn Simulator,
 ) -> Result<MeasurementsFile, GapError> {
-    let items: Vec<Measurement> = plan
-        .measurements
-        .iter()
-        .enumerate()
-        .map(|(i, it)| Measurement {
-            id: if it.id.is_empty() {
-                format!("m{i}")
-            } else {
-                it.id.clone()
-            },
-            experiment: it.experiment.clone(),
-            conditions: it.conditions.clone(),
-            responses: BTreeMap::new(),
-            curve: None,
-        })
-        .collect();
+    let items = plan.skeleton();
     for it in &plan.measurements {
         for r in &it.responses {
             if !noise.contains_key(r) {

@@ -262,8 +262,8 @@ responses = ["peak_force_n", "tensile_distance_mm"]
 /// (10 × 20 mm) pieces in the one block of `configs/mixture_gap_tiny.toml`. The film-free heap is
 /// the control that pins the soil's own parameter (its rolling friction, recalibrated), so only
 /// an effect that grows with the film content is left to explain. Truth: soil–film JKR surface
-/// energy 0.5 J/m² (baseline none); response: the heap's geometric angle (see the config); 16
-/// analysis seeds and 16 measured replicates per condition.
+/// energy 0.5 J/m² (baseline none); response: the heap's geometric angle (see the config); 64
+/// measured replicates per condition, 8 analysis seeds, held-out phase on 64 seeds.
 /// Run: `GAP_DEBUG=1 cargo test --release --test gap_lab -- --ignored soil_film_adhesion --nocapture`
 /// (`GAP_CACHE=DIR` keeps and reuses the simulations, `GAP_SYNTH_SEED=N` draws other data).
 ///
@@ -275,17 +275,24 @@ responses = ["peak_force_n", "tensile_distance_mm"]
 /// 0.3 J/m²), so the response saturates above ~0.6 J/m² and scatters most in the transition;
 /// a few large pieces (the earlier 1 + 0 / 2 + 1 / 4 + 2 design) scatter more than many small ones.
 ///
-/// Measured history (details in `docs/gap.md`, Tests): the cause and its value were found on every
-/// run since the design above (0.498, then 0.539 J/m² vs truth 0.5); the held-out clause was not.
-/// Latest run (2026-12-17 09:13–10:04 UTC at `07d81dd`, held-out phase on 64 seeds (16 fitting + 48 new) with
-/// chord-iterated folds; the in-sample part replayed from `GAP_CACHE`, 10 064 simulations in all,
-/// 2 702 s on 2 shared cores): named **0.539 J/m²** (interval 0–1.30), nested p 9.2e-15, in-sample
-/// rmse 0.16 on the fitting seeds but 0.32 on the 64 (noise 0.30: the optimiser had fitted seed
-/// noise), held-out rmse 2.44 → **1.18** against ≤ 0.45 required. A correct model would be expected
-/// to show 0.45 on these folds (`gain.heldout_expected_rmse`, 1.51 × noise): the fold predicting
-/// the 24-piece heap from the 12-piece one multiplies its noise ~3 × (expected sd 2.2° there vs
-/// 0.86–0.93° for the others), so this design cannot meet the ≤ 1.5 × noise clause even in
-/// expectation. Not in CI.
+/// Why 64 replicates, 8 seeds and 64 held-out seeds: the fold that predicts the 24-piece heap from
+/// film-0 and film-12 extrapolates (the 24-piece heap responds ~3 × as steeply to the adhesion),
+/// so it multiplies the noise of the kept conditions' held-out residuals (measured mean − 64-seed
+/// simulated mean). A correct model's held-out rmse relative to the noise level (measured mean −
+/// fitting-seed mean) is ≈ √((M + S_h)/(M + S) · (1 + L̄)), M the measured mean's variance, S and
+/// S_h the simulated means' on the fitting and held-out seeds, L̄ ≈ 2.6 the folds' mean leverage.
+/// With 16 replicates and 16 seeds (M ≈ S) and 64 held-out seeds that is 1.51: the clause failed in
+/// expectation (last run of that design: held-out 2.44 → 1.18, expected 0.45 = 1.51 × noise). With
+/// 64 replicates and 8 seeds (M ≈ S/8; noise level 0.28 instead of 0.30, half the fitting cost) it is ≈ 1.1.
+///
+/// Latest run (2026-12-17 11:24–13:05 UTC, synth seed 3, 7 960 simulations, 5 569 s on 2 cores,
+/// cache empty at the start): misfit χ² 254 over 3 (p 9e-35), film-content trend p 1.4e-21,
+/// `soil_film_adhesion` 99.7 % of the misfit (others 0 %), named **0.512 J/m²** vs truth 0.5
+/// (interval 0.396–0.629), rolling friction 0.144, nested p 8.8e-25, in-sample rmse 2.55 → 0.10
+/// (0.22 on the 64 held-out seeds; noise 0.277); held-out rmse 2.47 → **0.435**, expected of a
+/// correct model 0.313 (1.13 × noise), required ≤ 0.416 (1.5 × noise): **fails by 5 %**. Per fold,
+/// measured / predicted (expected sd): film-0 33.16 / 32.96° (0.47), film-12 40.47 / 40.56°
+/// (0.50), film-24 43.03 / 45.36° (1.54: a 1.5-sd miss of the extrapolating fold). Not in CI.
 #[test]
 #[ignore = "mixture_repose study: hundreds of mixture simulations; run with -- --ignored soil_film_adhesion"]
 fn soil_film_adhesion_hidden_in_real_mixture_angles_is_found() {
@@ -294,7 +301,7 @@ fn soil_film_adhesion_hidden_in_real_mixture_angles_is_found() {
     let mut model = Model::parse(
         r#"
 name = "tiny mixture, no soil-film adhesion"
-seeds = 16
+seeds = 8
 [parameters.soil_rolling_friction]
 paths = ["layers[0].soil.rolling_friction"]
 value = 0.13
@@ -305,6 +312,8 @@ step = 0.02
 paths = ["interactions.soil_film.surface_energy_j_m2"]
 step = 0.25
 upper = 4.0
+[analysis]
+heldout_seeds = 64
 "#,
     )
     .expect("model parses");
@@ -314,9 +323,9 @@ upper = 4.0
     );
     let pieces = |s: u32, m: u32| serde_json::json!({"layers[0].pieces": {"small": s, "medium": m, "large": 0}});
     let plan = serde_json::json!({"measurements": [
-        {"id": "film-0", "experiment": "mixture_repose", "conditions": pieces(0, 0), "replicates": 16, "responses": ["geometric_angle_deg"]},
-        {"id": "film-12", "experiment": "mixture_repose", "conditions": pieces(12, 0), "replicates": 16, "responses": ["geometric_angle_deg"]},
-        {"id": "film-24", "experiment": "mixture_repose", "conditions": pieces(24, 0), "replicates": 16, "responses": ["geometric_angle_deg"]},
+        {"id": "film-0", "experiment": "mixture_repose", "conditions": pieces(0, 0), "replicates": 64, "responses": ["geometric_angle_deg"]},
+        {"id": "film-12", "experiment": "mixture_repose", "conditions": pieces(12, 0), "replicates": 64, "responses": ["geometric_angle_deg"]},
+        {"id": "film-24", "experiment": "mixture_repose", "conditions": pieces(24, 0), "replicates": 64, "responses": ["geometric_angle_deg"]},
     ]})
     .to_string();
     let truth = 0.5;

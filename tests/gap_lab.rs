@@ -281,9 +281,10 @@ responses = ["peak_force_n", "tensile_distance_mm"]
 /// simulated mean). A correct model's held-out rmse relative to the noise level (measured mean −
 /// fitting-seed mean) is ≈ √((M + S_h)/(M + S) · (1 + L̄)), M the measured mean's variance, S and
 /// S_h the simulated means' on the fitting and held-out seeds, L̄ ≈ 2.6 the folds' mean leverage.
-/// With 16 replicates and 16 seeds (M ≈ S) and 64 held-out seeds that is 1.51: the clause failed in
-/// expectation (last run of that design: held-out 2.44 → 1.18, expected 0.45 = 1.51 × noise). With
-/// 64 replicates and 8 seeds (M ≈ S/8; noise level 0.28 instead of 0.30, half the fitting cost) it is ≈ 1.1.
+/// With 16 replicates and 16 seeds (M ≈ S) and 64 held-out seeds that is 1.51: the clause failed
+/// in expectation (last run of that design: held-out 2.44 → 1.18, expected 0.45 = 1.51 × noise).
+/// With 64 replicates and 8 seeds (M ≈ S/8; noise level 0.28 instead of 0.30, half the fitting
+/// cost) it is ≈ 1.1.
 ///
 /// Latest run (2026-12-17 11:24–13:05 UTC, synth seed 3, 7 960 simulations, 5 569 s on 2 cores,
 /// cache empty at the start): misfit χ² 254 over 3 (p 9e-35), film-content trend p 1.4e-21,

@@ -153,8 +153,8 @@ fn soil_film_adhesion_hidden_in_mixture_angles_is_found() {
 /// The toy's seed noise is one draw per seed shared by every condition, so the seed-effect test
 /// finds it and the held-out phase keeps the fitting seeds (the folds' parameters absorb the
 /// shared draw). `analysis.heldout_seeds` overrides that: the optimum is then simulated again
-/// on 12 seeds (the 3 fitting seeds and 9 more) and every fold (before and after, one per measurement) simulates its
-/// left-out condition on them, while nothing fitted changes.
+/// on 12 seeds (the 3 fitting seeds and 9 more) and every fold (before and after, one per
+/// measurement) simulates its left-out condition on them, while nothing fitted changes.
 #[test]
 fn heldout_phase_runs_on_the_heldout_seeds() {
     let base = toy_model("");

@@ -10,8 +10,8 @@
 //! ([`informed`]), so a slope that is only simulation noise does not count as information; or
 //! the variable's whole excursion from its start must ([`excursion_informs`]), so a saturated
 //! response whose local slope is flat still counts.
-//! The whole held-out phase runs on [`Problem::heldout_seeds`]: 4 × as many seeds where the baseline's
-//! seed noise is independent between conditions, the fitting seeds where it is shared.
+//! The whole held-out phase runs on [`Problem::heldout_seeds`]: 4 × as many seeds where the
+//! baseline's seed noise is independent between conditions, the fitting seeds where it is shared.
 //! AIC = χ² + 2k and BIC = χ² + k ln N for Gaussian residuals of known scale (constants dropped).
 
 use nalgebra::DVector;

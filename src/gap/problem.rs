@@ -204,8 +204,9 @@ impl<'a> Problem<'a> {
     }
 
     /// Seeds of the held-out phase, `seed0, seed0 + 1, …` (the fitting seeds and more):
-    /// `analysis.heldout_seeds` when given; otherwise 4 × the fitting seeds when the baseline's seed noise is independent between conditions, and the
-    /// fitting seeds themselves when it is shared (or cannot be tested).
+    /// `analysis.heldout_seeds` when given; otherwise 4 × the fitting seeds when the baseline's
+    /// seed noise is independent between conditions, and the fitting seeds themselves when it is
+    /// shared (or cannot be tested).
     ///
     /// Why: a fold's parameters are fitted on the fitting seeds. Where a seed pushes every
     /// condition the same way (a strip's strength draw), the fit absorbs that push and the same

@@ -21,7 +21,6 @@ mod server_common;
 
 use std::time::Duration;
 
-use demcal::gap::mechanism::Registry as Mechanisms;
 use demcal::gap::synth::{Plan, parse_noise, synthesize};
 use demcal::gap::{LabSimulator, Model, Simulator};
 use demcal::jobs::JobKind;
@@ -321,11 +320,8 @@ fn real_lab_data(truth: &Model, seed: u64) -> Value {
         "/configs/gap_tensile_plan.toml"
     ))
     .expect("plan");
-    let items = Plan::parse(&plan_text).expect("plan").skeleton();
-    let sim = LabSimulator::new(
-        truth,
-        &Mechanisms::for_model(truth, &items).expect("registry"),
-    );
+    let plan = Plan::parse(&plan_text).expect("plan");
+    let sim = LabSimulator::for_plan(truth, &plan).expect("simulator for the plan");
     synth_json(truth, &plan_text, seed, &sim)
 }
 

@@ -118,9 +118,7 @@ pub fn synth(args: SynthArgs) -> anyhow::Result<()> {
     }
     let plan = Plan::parse(&read(&args.plan)?)?;
     let noise = parse_noise(&args.noise)?;
-    let items = plan.skeleton();
-    let registry = Registry::for_model(&model, &items)?;
-    let sim = LabSimulator::new(&model, &registry);
+    let sim = LabSimulator::for_plan(&model, &plan)?;
     let file = synthesize(&model, &plan, &noise, args.seed, &sim)?;
     write_or_print(&args.out, &serde_json::to_string_pretty(&file)?)
 }

@@ -12,6 +12,7 @@ use serde_json::{Map, Value};
 
 use super::mechanism::{Mapping, MechanismValues, Registry};
 use super::sim_cache::SimCache;
+use super::synth::Plan;
 use super::{GapError, Model, spec_path};
 use crate::lab::RunContext;
 
@@ -48,6 +49,13 @@ pub struct LabSimulator {
 }
 
 impl LabSimulator {
+    /// The simulator a plan runs on before anything is measured (`demcal synth`): the mechanism
+    /// registry built for the plan's measurement skeleton.
+    pub fn for_plan(model: &Model, plan: &Plan) -> Result<LabSimulator, GapError> {
+        let registry = Registry::for_model(model, &plan.skeleton())?;
+        Ok(LabSimulator::new(model, &registry))
+    }
+
     pub fn new(model: &Model, registry: &Registry) -> LabSimulator {
         LabSimulator {
             templates: model.templates.clone(),

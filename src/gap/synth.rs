@@ -44,6 +44,11 @@ pub struct PlanItem {
     pub curve_points: usize,
 }
 
+/// Most replicates one planned measurement may ask for. Planning a held-out check on few
+/// conditions can need hundreds (the mixture study in `tests/gap_lab.rs` uses 256 per film
+/// content); a thousand bounds a typo's cost.
+pub const MAX_REPLICATES: usize = 1000;
+
 fn three() -> usize {
     3
 }
@@ -91,10 +96,10 @@ impl Plan {
                     format!("{:?} is not a known experiment", m.experiment),
                 ));
             }
-            if !(1..=100).contains(&m.replicates) {
+            if !(1..=MAX_REPLICATES).contains(&m.replicates) {
                 return Err(GapError::invalid(
                     format!("{f}.replicates"),
-                    "must be in 1..=100",
+                    format!("{} is not in 1..={MAX_REPLICATES}", m.replicates),
                 ));
             }
             if m.responses.is_empty() && m.curve_points == 0 {
@@ -234,4 +239,31 @@ pub fn synthesize(
     };
     file.validate()?;
     Ok(file)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plan_with(replicates: usize) -> Result<Plan, GapError> {
+        Plan::parse(&format!(
+            r#"{{"measurements": [{{"experiment": "repose", "replicates": {replicates}, "responses": ["angle_deg"]}}]}}"#
+        ))
+    }
+
+    #[test]
+    fn replicates_are_bounded_naming_the_field_and_range() {
+        assert_eq!(
+            plan_with(MAX_REPLICATES)
+                .expect("at the limit")
+                .measurements[0]
+                .replicates,
+            1000
+        );
+        for bad in [0, MAX_REPLICATES + 1] {
+            let e = plan_with(bad).expect_err("outside the range").to_string();
+            assert!(e.contains("plan.measurements[0].replicates"), "{e}");
+            assert!(e.contains("1..=1000"), "{e}");
+        }
+    }
 }

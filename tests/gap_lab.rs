@@ -59,9 +59,7 @@ fn synth_seed(default: u64) -> u64 {
 /// `demcal synth` in-process: the truth model simulated on the plan with the real lab.
 fn synth(truth: &Model, plan: &str, noise: &str, seed: u64) -> MeasurementsFile {
     let plan = Plan::parse(plan).expect("plan parses");
-    let items = plan.skeleton();
-    let registry = Registry::for_model(truth, &items).expect("registry");
-    let sim = cached(LabSimulator::new(truth, &registry));
+    let sim = cached(LabSimulator::for_plan(truth, &plan).expect("simulator for the plan"));
     synthesize(
         truth,
         &plan,
@@ -262,38 +260,22 @@ responses = ["peak_force_n", "tensile_distance_mm"]
 /// (10 × 20 mm) pieces in the one block of `configs/mixture_gap_tiny.toml`. The film-free heap is
 /// the control that pins the soil's own parameter (its rolling friction, recalibrated), so only
 /// an effect that grows with the film content is left to explain. Truth: soil–film JKR surface
-/// energy 0.5 J/m² (baseline none); response: the heap's geometric angle (see the config); 64
-/// measured replicates per condition, 8 analysis seeds, held-out phase on 64 seeds.
+/// energy 0.5 J/m² (baseline none); response: the heap's geometric angle (see the config); 256
+/// measured replicates per condition, 8 analysis seeds, held-out phase on 128 seeds.
 /// Run: `GAP_DEBUG=1 cargo test --release --test gap_lab -- --ignored soil_film_adhesion --nocapture`
 /// (`GAP_CACHE=DIR` keeps and reuses the simulations, `GAP_SYNTH_SEED=N` draws other data).
 ///
-/// Why this design (measured 2026-12-16/17, 8 seeds per point, geometric angle mean ± sd): with
-/// 24 small pieces the angle is 31.4 ± 1.8° at 0, 36.1 ± 2.7 at 0.3, 40.8 ± 5.4 at 0.4,
-/// 42.3 ± 4.9 at 0.5, 46.4 ± 2.4 at 0.6, 48.3 ± 2.2 at 1.0 and 49.6 ± 2.8° at 1.5 J/m²; with 12
-/// pieces 32.6 → 40.2 → 43.9° (0, 0.5, 1.5); without film 33.3 ± 1.7° whatever the adhesion.
-/// Adhesion acts like a threshold (a JKR pull-off of 1.5πγR* comparable to a grain's weight near
-/// 0.3 J/m²), so the response saturates above ~0.6 J/m² and scatters most in the transition;
-/// a few large pieces (the earlier 1 + 0 / 2 + 1 / 4 + 2 design) scatter more than many small ones.
+/// Why this size: the fold that predicts the 24-piece heap from film-0 and film-12 extrapolates
+/// (the 24-piece heap responds ~3 × as steeply to the adhesion), so it multiplies the noise of
+/// the kept conditions' held-out residuals. A correct model's held-out rmse over the noise level
+/// is ≈ √((M + S_h)/(M + S) · (1 + L̄)) (M the measured mean's variance, S and S_h the simulated
+/// means' on the fitting and held-out seeds, L̄ the folds' mean leverage); a Monte Carlo of the
+/// folds' expected errors puts a correct model's chance of failing the 1.5 × noise clause at 17 %
+/// with 64 replicates and 64 held-out seeds (the previous design, which failed it by 5 % on this
+/// data seed), 2.6 % with 256 and 128. `docs/gap.md` (Tests) has the response curves and every
+/// earlier design's result.
 ///
-/// Why 64 replicates, 8 seeds and 64 held-out seeds: the fold that predicts the 24-piece heap from
-/// film-0 and film-12 extrapolates (the 24-piece heap responds ~3 × as steeply to the adhesion),
-/// so it multiplies the noise of the kept conditions' held-out residuals (measured mean − 64-seed
-/// simulated mean). A correct model's held-out rmse relative to the noise level (measured mean −
-/// fitting-seed mean) is ≈ √((M + S_h)/(M + S) · (1 + L̄)), M the measured mean's variance, S and
-/// S_h the simulated means' on the fitting and held-out seeds, L̄ ≈ 2.6 the folds' mean leverage.
-/// With 16 replicates and 16 seeds (M ≈ S) and 64 held-out seeds that is 1.51: the clause failed
-/// in expectation (last run of that design: held-out 2.44 → 1.18, expected 0.45 = 1.51 × noise).
-/// With 64 replicates and 8 seeds (M ≈ S/8; noise level 0.28 instead of 0.30, half the fitting
-/// cost) it is ≈ 1.1.
-///
-/// Latest run (2026-12-17 11:24–13:05 UTC, synth seed 3, 7 960 simulations, 5 569 s on 2 cores,
-/// cache empty at the start): misfit χ² 254 over 3 (p 9e-35), film-content trend p 1.4e-21,
-/// `soil_film_adhesion` 99.7 % of the misfit (others 0 %), named **0.512 J/m²** vs truth 0.5
-/// (interval 0.396–0.629), rolling friction 0.144, nested p 8.8e-25, in-sample rmse 2.55 → 0.10
-/// (0.22 on the 64 held-out seeds; noise 0.277); held-out rmse 2.47 → **0.435**, expected of a
-/// correct model 0.313 (1.13 × noise), required ≤ 0.416 (1.5 × noise): **fails by 5 %**. Per fold,
-/// measured / predicted (expected sd): film-0 33.16 / 32.96° (0.47), film-12 40.47 / 40.56°
-/// (0.50), film-24 43.03 / 45.36° (1.54: a 1.5-sd miss of the extrapolating fold). Not in CI.
+/// Latest run: see `docs/gap.md` (Tests), which gives the run of this design and of every earlier one.
 #[test]
 #[ignore = "mixture_repose study: hundreds of mixture simulations; run with -- --ignored soil_film_adhesion"]
 fn soil_film_adhesion_hidden_in_real_mixture_angles_is_found() {
@@ -314,7 +296,7 @@ paths = ["interactions.soil_film.surface_energy_j_m2"]
 step = 0.25
 upper = 4.0
 [analysis]
-heldout_seeds = 64
+heldout_seeds = 128
 "#,
     )
     .expect("model parses");
@@ -324,9 +306,9 @@ heldout_seeds = 64
     );
     let pieces = |s: u32, m: u32| serde_json::json!({"layers[0].pieces": {"small": s, "medium": m, "large": 0}});
     let plan = serde_json::json!({"measurements": [
-        {"id": "film-0", "experiment": "mixture_repose", "conditions": pieces(0, 0), "replicates": 64, "responses": ["geometric_angle_deg"]},
-        {"id": "film-12", "experiment": "mixture_repose", "conditions": pieces(12, 0), "replicates": 64, "responses": ["geometric_angle_deg"]},
-        {"id": "film-24", "experiment": "mixture_repose", "conditions": pieces(24, 0), "replicates": 64, "responses": ["geometric_angle_deg"]},
+        {"id": "film-0", "experiment": "mixture_repose", "conditions": pieces(0, 0), "replicates": 256, "responses": ["geometric_angle_deg"]},
+        {"id": "film-12", "experiment": "mixture_repose", "conditions": pieces(12, 0), "replicates": 256, "responses": ["geometric_angle_deg"]},
+        {"id": "film-24", "experiment": "mixture_repose", "conditions": pieces(24, 0), "replicates": 256, "responses": ["geometric_angle_deg"]},
     ]})
     .to_string();
     let truth = 0.5;

@@ -7,7 +7,7 @@
 //! model (no extra terms are added, not even zeros that could change rounding).
 
 use super::bond::BondParams;
-use super::material::{CdtForm, FrictionCap, Interaction, Material, RollingModel};
+use super::material::{AdhesiveLoad, CdtForm, FrictionCap, Interaction, Material, RollingModel};
 use super::{Vec3, jkr};
 
 /// Effective, precomputed parameters of one material pair (§1.1, §1.2).
@@ -26,6 +26,8 @@ pub struct PairLaw {
     pub gamma: f64,
     pub limit_force: bool,
     pub friction_cap: FrictionCap,
+    /// Under JKR: which load the Coulomb cap and the rolling law see (§3.1).
+    pub adhesive_load: AdhesiveLoad,
     pub rescale: bool,
     pub bond: Option<BondParams>,
     /// `√(S_t/S_n) = √(4G*/E*)`, so `√(S_t m*) = √(S_t/S_n)·√(S_n m*)` costs no extra root.
@@ -33,6 +35,8 @@ pub struct PairLaw {
     /// JKR: `√(πγ/E*)` (the root's `c = 2R*·this`) and `4√(πγE*)` (the attractive coefficient).
     pub jkr_c_per_r: f64,
     pub jkr_attract: f64,
+    /// `2F_c/R* = 6πγ` of the Thornton load `|F_JKR + 2F_c|` (§3.1).
+    pub jkr_two_fc_per_r: f64,
 }
 
 impl PairLaw {
@@ -56,11 +60,13 @@ impl PairLaw {
             gamma: it.surface_energy_j_m2,
             limit_force: it.limit_force,
             friction_cap: it.friction_cap,
+            adhesive_load: it.adhesive_load,
             rescale: it.tangential_rescale,
             bond: it.bond.clone(),
             sqrt_t_over_n: (4.0 * g_star / e_star).sqrt(),
             jkr_c_per_r: 2.0 * (std::f64::consts::PI * it.surface_energy_j_m2 / e_star).sqrt(),
             jkr_attract: 4.0 * (std::f64::consts::PI * it.surface_energy_j_m2 * e_star).sqrt(),
+            jkr_two_fc_per_r: 6.0 * std::f64::consts::PI * it.surface_energy_j_m2,
         }
     }
 
@@ -160,10 +166,11 @@ pub fn evaluate(
     inv_dt: f64,
 ) -> Option<ContactForce> {
     let delta = g.delta;
-    // Normal elastic part (§1.2 Hertz or §3.1 JKR V1), the Hertzian part `4E*a³/(3R*)` of JKR
-    // (for the Coulomb cap, computed once) and √(R*δ) (for the stiffnesses S_n, S_t). The root
-    // is taken in each branch: a shared `if` after them was compiled into two roots and a select.
-    let (f_e, jkr_hertz, sqrt_rd) = if law.gamma > 0.0 {
+    // Normal elastic part (§1.2 Hertz or §3.1 JKR V1), the load the Coulomb cap and the rolling
+    // law see under JKR (`adhesive`, §3.1: never the net F_JKR), and √(R*δ) (for the stiffnesses
+    // S_n, S_t). The root is taken in each branch: a shared `if` after them was compiled into two
+    // roots and a select.
+    let (f_e, adhesive, sqrt_rd) = if law.gamma > 0.0 {
         if delta < 0.0 && delta < jkr::cutoff_overlap(law.gamma, law.e_star, g.r_star) {
             h.end();
             return None;
@@ -173,9 +180,16 @@ pub fn evaluate(
         let a = x * x;
         // F_JKR = 4E*a³/(3R*) − 4√(πγE*) a^{3/2}, with a^{3/2} = x³.
         let f_hertz = 4.0 * law.e_star * a * a * a / (3.0 * g.r_star);
+        let f_jkr = f_hertz - law.jkr_attract * a * x;
+        let load = match law.adhesive_load {
+            AdhesiveLoad::Repulsive => f_hertz,
+            AdhesiveLoad::Thornton => (f_jkr + law.jkr_two_fc_per_r * g.r_star).abs(),
+        };
+        // EPSD's secant k_n of the Hertz part, (4/3)E*·a: positive whenever a > 0, in the gap too.
+        let k_n = 4.0 / 3.0 * law.e_star * a;
         // NaN in the attractive gap (δ < 0), where it is not used.
         let srd = (g.r_star * delta).sqrt();
-        (f_hertz - law.jkr_attract * a * x, f_hertz, srd)
+        (f_jkr, AdhesiveContact { load, k_n }, srd)
     } else {
         if delta <= 0.0 {
             h.end();
@@ -183,17 +197,24 @@ pub fn evaluate(
         }
         // F = 4/3 E* √R* δ^{3/2} = (2/3)·S_n·δ with S_n = 2E*√(R*δ): one root, shared below.
         let srd = (g.r_star * delta).sqrt();
-        (2.0 / 3.0 * (2.0 * law.e_star * srd) * delta, 0.0, srd)
+        let f_e = 2.0 / 3.0 * (2.0 * law.e_star * srd) * delta;
+        (f_e, AdhesiveContact::default(), srd)
     };
     h.active = true;
     if delta <= 0.0 {
-        // JKR in the gap: no dashpot, no tangential spring (§3.1, UNVERIFIED choice).
+        // JKR in the gap: no dashpot, no tangential spring (§3.1, UNVERIFIED choice), but the
+        // rolling law still sees the repulsive load (§3.1, §8 B12).
         h.xi = Vec3::zeros();
-        h.roll = Vec3::zeros();
-        return Some(ContactForce {
+        let mut out = ContactForce {
             force: f_e * g.n,
             ..Default::default()
-        });
+        };
+        if law.rolling != RollingModel::None && adhesive.load > 0.0 {
+            rolling(law, g, h, adhesive.load, adhesive.k_n, dt, inv_dt, &mut out);
+        } else {
+            h.roll = Vec3::zeros();
+        }
+        return Some(out);
     }
     let n = g.n;
     let v_c = g.v_rel - (g.l_i * g.omega_i + g.l_j * g.omega_j).cross(&n);
@@ -220,7 +241,7 @@ pub fn evaluate(
     xi += v_t * dt;
     let f_te = -s_t * xi;
     let cap_normal = if law.gamma > 0.0 {
-        jkr_hertz
+        adhesive.load
     } else {
         match law.friction_cap {
             FrictionCap::PositiveNormal => f_n.max(0.0),
@@ -246,22 +267,38 @@ pub fn evaluate(
         torque_j: -g.l_j * nxft,
         couple_i: Vec3::zeros(),
     };
-    if law.rolling != RollingModel::None && f_e > 0.0 {
-        rolling(law, g, h, f_e, delta, dt, inv_dt, &mut out);
+    if law.rolling != RollingModel::None {
+        if law.gamma > 0.0 {
+            if adhesive.load > 0.0 {
+                rolling(law, g, h, adhesive.load, adhesive.k_n, dt, inv_dt, &mut out);
+            }
+        } else if f_e > 0.0 {
+            rolling(law, g, h, f_e, f_e / delta, dt, inv_dt, &mut out);
+        }
     }
     Some(out)
 }
 
-/// Rolling resistance (§2.1 CDT, §2.2 EPSD); adds couples to `out`. Inlined: a call here made
-/// the contact's output round-trip through memory (a profile showed ~7 % of the step there).
+/// The load and the EPSD normal stiffness a JKR contact hands to the Coulomb cap and the rolling
+/// law (§3.1); unused (zero) for Hertz contacts.
+#[derive(Debug, Clone, Copy, Default)]
+struct AdhesiveContact {
+    load: f64,
+    k_n: f64,
+}
+
+/// Rolling resistance (§2.1 CDT, §2.2 EPSD) under the normal load `f_roll` (the elastic Hertz
+/// force, or under JKR the load of §3.1) with EPSD secant stiffness `k_n`; adds couples to `out`.
+/// Inlined: a call here made the contact's output round-trip through memory (a profile showed
+/// ~7 % of the step there).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn rolling(
     law: &PairLaw,
     g: &Geometry,
     h: &mut ContactHistory,
-    f_e: f64,
-    delta: f64,
+    f_roll: f64,
+    k_n: f64,
     dt: f64,
     inv_dt: f64,
     out: &mut ContactForce,
@@ -272,8 +309,8 @@ fn rolling(
         RollingModel::Cdt => match law.cdt_form {
             CdtForm::Edem => {
                 // τ_i = −μ_r F_n^e l_i ω̂_i, limited so it cannot reverse the spin in one step.
-                let ci = cdt_couple(law.mu_r * f_e * g.l_i, g.omega_i, g.inertia_i, inv_dt);
-                let cj = cdt_couple(law.mu_r * f_e * g.l_j, g.omega_j, g.inertia_j, inv_dt);
+                let ci = cdt_couple(law.mu_r * f_roll * g.l_i, g.omega_i, g.inertia_i, inv_dt);
+                let cj = cdt_couple(law.mu_r * f_roll * g.l_j, g.omega_j, g.inertia_j, inv_dt);
                 out.torque_i += ci;
                 out.torque_j += cj;
                 out.couple_i += ci;
@@ -281,7 +318,7 @@ fn rolling(
             CdtForm::Relative => {
                 let w = g.omega_i - g.omega_j;
                 let w_t = w - w.dot(&n) * n;
-                let c = cdt_couple(law.mu_r * f_e * g.r_star, w_t, g.inertia_roll(), inv_dt);
+                let c = cdt_couple(law.mu_r * f_roll * g.r_star, w_t, g.inertia_roll(), inv_dt);
                 out.torque_i += c;
                 out.torque_j -= c;
                 out.couple_i += c;
@@ -290,7 +327,6 @@ fn rolling(
         RollingModel::Epsd => {
             let w = g.omega_i - g.omega_j;
             let w_t = w - w.dot(&n) * n;
-            let k_n = f_e / delta;
             let k_r = 2.25 * k_n * law.mu_r * law.mu_r * g.r_star * g.r_star;
             // rot⊥: project the stored torque on the new plane, keep its magnitude.
             let old = h.roll;
@@ -300,7 +336,7 @@ fn rolling(
                 m_k *= old.norm() / m_new;
             }
             m_k += k_r * dt * w_t;
-            let m_m = law.mu_r * g.r_star * f_e;
+            let m_m = law.mu_r * g.r_star * f_roll;
             let m_k2 = m_k.norm_squared();
             let m_d = if m_k2 > m_m * m_m {
                 m_k *= m_m / m_k2.sqrt();

@@ -78,6 +78,21 @@ pub enum FrictionCap {
     AbsNormal,
 }
 
+/// Which normal load the Coulomb cap and the rolling law see under JKR cohesion (physics.md §3.1).
+///
+/// Why it matters: the net JKR force is ≈ 0 at rest and < 0 in tension, so a law fed with it lets
+/// adhesive grains roll and slide as if they had no adhesion (§8 B12). Without cohesion both
+/// forms reduce to the elastic normal force.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AdhesiveLoad {
+    /// The repulsive Hertz part `4E*a³/(3R*)` (EDEM: "the positive repulsive part"; default).
+    #[default]
+    Repulsive,
+    /// LAMMPS / Thornton: `|F_JKR + 2F_c|`, `F_c = 3πγR*` (LAMMPS `get_fncrit`).
+    Thornton,
+}
+
 /// The contact parameters of one material pair. Wall–particle pairs use the same table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -106,6 +121,10 @@ pub struct Interaction {
     pub limit_force: bool,
     #[serde(default)]
     pub friction_cap: FrictionCap,
+    /// Under JKR: the load of the Coulomb cap and of rolling resistance (`friction_cap` applies
+    /// to Hertz contacts only).
+    #[serde(default)]
+    pub adhesive_load: AdhesiveLoad,
     /// Keep the magnitude of the tangential spring when projecting it onto the new contact plane
     /// (Luding 2008 eq. 17, LAMMPS; §1.3 step 1 option "rescale").
     #[serde(default)]
@@ -127,6 +146,7 @@ impl Default for Interaction {
             surface_energy_j_m2: 0.0,
             limit_force: false,
             friction_cap: FrictionCap::PositiveNormal,
+            adhesive_load: AdhesiveLoad::Repulsive,
             tangential_rescale: false,
             bond: None,
         }

@@ -61,7 +61,9 @@ pub mod world;
 pub type Vec3 = nalgebra::Vector3<f64>;
 
 pub use error::DemError;
-pub use material::{CdtForm, FrictionCap, Interaction, InteractionTable, Material, RollingModel};
+pub use material::{
+    AdhesiveLoad, CdtForm, FrictionCap, Interaction, InteractionTable, Material, RollingModel,
+};
 pub use wall::{Wall, WallShape};
 pub use world::{
     Control, MAX_TIME_STEP_FRACTION, ParticleInit, StopReason, TimeStepRule, World, WorldConfig,

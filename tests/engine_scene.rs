@@ -42,7 +42,7 @@ fn invalid_scenes_name_the_field() {
     s["particles"][1]["material"] = json!("b");
     assert_eq!(field_of(&s), "particles[1].material");
     let mut s = base();
-    s["particles"][1]["position_m"] = json!([0.0, 0.0, 0.00295]);
+    s["particles"][1]["position_m"] = json!([0.0, 0.0, 0.0028]);
     assert_eq!(field_of(&s), "particles[0]");
     let mut s = base();
     s["materials"]["b"] =
@@ -125,4 +125,103 @@ fn a_wall_probe_reports_the_weight_of_a_resting_sphere() {
         "particle {particle:?}"
     );
     assert!(wall[0].abs() < 1e-9 && wall[1].abs() < 1e-9);
+}
+
+/// Spheres of the LAMMPS-settled bed (`tests/data/lammps_settled_bottom.csv`) as explicit scene
+/// particles, in the bench box.
+fn settled_bed_scene() -> (Value, f64) {
+    let text = include_str!("data/lammps_settled_bottom.csv");
+    let grains: Vec<[f64; 4]> = text
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with('x'))
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|x| x.parse().expect("number")).collect();
+            [v[0], v[1], v[2], v[3]]
+        })
+        .collect();
+    let mut worst: f64 = 0.0;
+    for (a, p) in grains.iter().enumerate() {
+        for q in &grains[a + 1..] {
+            let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+            worst = worst.max((p[3] + q[3] - d) / p[3].min(q[3]));
+        }
+    }
+    let particles: Vec<Value> = grains
+        .iter()
+        .map(|g| json!({ "material": "soil", "radius_m": g[3], "position_m": [g[0], g[1], g[2]] }))
+        .collect();
+    let wall = |p: [f64; 3], n: [f64; 3]| json!({ "shape": "plane", "material": "soil", "point_m": p, "normal": n });
+    let spec = json!({
+        "experiment": "scene",
+        "duration_s": 0.002,
+        "time_step_s": 2e-5,
+        "materials": { "soil": { "density_kg_m3": 2600.0, "shear_modulus_pa": 1e7, "poisson": 0.3 } },
+        "interactions": [ { "pair": ["soil", "soil"], "restitution": 0.4, "static_friction": 0.5 } ],
+        "particles": particles,
+        "walls": [
+            wall([0.0, 0.0, 0.0], [0.0, 0.0, 1.0]),
+            wall([0.0, 0.0, 0.0], [1.0, 0.0, 0.0]),
+            wall([0.08, 0.0, 0.0], [-1.0, 0.0, 0.0]),
+            wall([0.0, 0.0, 0.0], [0.0, 1.0, 0.0]),
+            wall([0.0, 0.08, 0.0], [0.0, -1.0, 0.0]),
+        ],
+    });
+    (spec, worst)
+}
+
+/// A packing settled in another code carries its equilibrium overlaps (here up to 1.9 % of a
+/// radius, 121 contacts above 1 %; the old fixed limit of 1 % refused it): it is accepted under the
+/// default limit and runs.
+#[test]
+fn a_packing_settled_in_lammps_is_accepted_with_its_equilibrium_overlaps() {
+    let (spec, worst) = settled_bed_scene();
+    assert!(
+        worst > 0.01 && worst < lab::scene::DEFAULT_MAX_INITIAL_OVERLAP,
+        "the bed's largest overlap is {worst}"
+    );
+    let out = lab::run_experiment(&spec, &RunContext::serial()).expect("the settled bed runs");
+    // The bed was cut from under 8 800 more grains, so it springs back a little; it must not
+    // explode (a 20 % overlap would launch grains at metres per second).
+    let top = out["particles"]
+        .as_array()
+        .expect("particles")
+        .iter()
+        .map(|p| p["position_m"][2].as_f64().expect("z"))
+        .fold(0.0, f64::max);
+    assert!(
+        top < 0.0125,
+        "the bed stays a bed: highest centre at z = {top} m (was 0.0118)"
+    );
+}
+
+/// The limit is configurable within its documented range, and a stricter one refuses the bed
+/// naming a particle.
+#[test]
+fn the_initial_overlap_limit_is_configurable_and_range_checked() {
+    let (mut spec, _) = settled_bed_scene();
+    spec["max_initial_overlap"] = json!(0.01);
+    assert!(field_of(&spec).starts_with("particles["));
+    spec["max_initial_overlap"] = json!(0.2);
+    assert_eq!(field_of(&spec), "max_initial_overlap");
+    spec["max_initial_overlap"] = json!(-0.01);
+    assert_eq!(field_of(&spec), "max_initial_overlap");
+}
+
+/// A particle placed inside another (20 % of its radius) is refused under any allowed limit,
+/// with both particles named.
+#[test]
+fn a_twenty_percent_overlap_is_refused_naming_the_particles() {
+    let mut s = base();
+    s["particles"][1]["position_m"] = json!([0.0, 0.0, 0.0028]);
+    s["max_initial_overlap"] = json!(lab::scene::MAX_INITIAL_OVERLAP_RANGE.end());
+    match lab::validate_spec(&s) {
+        Err(LabError::Invalid { field, message }) => {
+            assert_eq!(field, "particles[0]");
+            assert!(
+                message.contains("particles[1]") && message.contains("20.000 %"),
+                "{message}"
+            );
+        }
+        other => panic!("expected a refusal, got {other:?}"),
+    }
 }

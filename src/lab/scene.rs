@@ -20,10 +20,18 @@ use crate::dem::{
 };
 use crate::provenance;
 
-/// Explicit particles may overlap by at most this fraction of the smaller radius.
-pub const MAX_INITIAL_OVERLAP: f64 = 0.01;
+/// Default largest initial overlap of two particles, as a fraction of the smaller radius
+/// (`max_initial_overlap`). Why 5 %: a packing settled under gravity in another code carries its
+/// equilibrium overlaps — the LAMMPS bench column (G 10 MPa, radii 1.8–2.2 mm, 80 mm deep) has
+/// contacts at up to 1.8 %, and softer or deeper beds more — while a broken input (a particle
+/// placed inside another) overlaps by tens of percent.
+pub const DEFAULT_MAX_INITIAL_OVERLAP: f64 = 0.05;
 
-const TOP_LEVEL: [&str; 15] = [
+/// Range a scene may set `max_initial_overlap` to: above 15 % the stored elastic energy of one
+/// contact launches its particles, so the input is refused whatever the setting.
+pub const MAX_INITIAL_OVERLAP_RANGE: std::ops::RangeInclusive<f64> = 0.0..=0.15;
+
+const TOP_LEVEL: [&str; 16] = [
     "experiment",
     "seed",
     "duration_s",
@@ -39,6 +47,7 @@ const TOP_LEVEL: [&str; 15] = [
     "walls",
     "probes",
     "threads",
+    "max_initial_overlap",
 ];
 
 #[derive(Debug, Clone, Deserialize)]
@@ -143,6 +152,18 @@ pub fn build(spec: &Value, threads: usize) -> Result<Scene, LabError> {
         return Err(LabError::invalid(
             "duration_s",
             format!("must be > 0, got {duration_s}"),
+        ));
+    }
+    let max_initial_overlap =
+        finite_number(obj, "max_initial_overlap")?.unwrap_or(DEFAULT_MAX_INITIAL_OVERLAP);
+    if !MAX_INITIAL_OVERLAP_RANGE.contains(&max_initial_overlap) {
+        return Err(LabError::invalid(
+            "max_initial_overlap",
+            format!(
+                "{max_initial_overlap} outside [{}, {}] (a fraction of the smaller radius)",
+                MAX_INITIAL_OVERLAP_RANGE.start(),
+                MAX_INITIAL_OVERLAP_RANGE.end()
+            ),
         ));
     }
     let gravity: [f64; 3] = match obj.get("gravity_m_s2") {
@@ -365,7 +386,7 @@ pub fn build(spec: &Value, threads: usize) -> Result<Scene, LabError> {
         probes.push((p, every));
     }
     world
-        .check_overlaps(MAX_INITIAL_OVERLAP, |id| {
+        .check_overlaps(max_initial_overlap, |id| {
             if id < explicit {
                 format!("particles[{id}]")
             } else {

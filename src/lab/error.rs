@@ -13,6 +13,11 @@ pub enum LabError {
     Engine(#[from] crate::dem::DemError),
     #[error("cancelled")]
     Cancelled,
+    /// The run finished but no cone formed (`super::heap`): a failed measurement, never an angle.
+    #[error(
+        "no heap formed (seed {seed}): {causes}; this run is a failed measurement, not an angle"
+    )]
+    NoHeap { seed: u64, causes: String },
     #[error("{0}")]
     Other(String),
 }

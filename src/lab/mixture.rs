@@ -47,6 +47,7 @@ use serde_json::{Value, json};
 use super::angle::{AngleFit, AngleSettings, extract, profile_chart};
 use super::film::{PieceClass, piece};
 use super::generate::{RadiusDistribution, Region, fill};
+use super::heap::{HeapCriteria, HeapVerdict};
 use super::replicates::{run_seeds, summarize};
 use super::repose::{
     RestSpec, WallsSpec, Watch, covariates, integer, number, reject_unknown, run_until, section,
@@ -259,7 +260,7 @@ impl Default for LiftSpec {
     }
 }
 
-const TOP_LEVEL: [&str; 19] = [
+const TOP_LEVEL: [&str; 20] = [
     "experiment",
     "seed",
     "replicates",
@@ -275,6 +276,7 @@ const TOP_LEVEL: [&str; 19] = [
     "walls",
     "rest",
     "angle",
+    "heap",
     "time_step_fraction",
     "threads",
     "cache_dir",
@@ -305,6 +307,8 @@ pub struct MixtureConfig {
     pub walls: WallsSpec,
     pub rest: RestSpec,
     pub angle: AngleSettings,
+    /// When a heap counts as a cone (`super::heap`).
+    pub heap: HeapCriteria,
     pub time_step_fraction: f64,
     pub threads: Option<usize>,
     pub cache_dir: Option<PathBuf>,
@@ -428,6 +432,8 @@ impl MixtureConfig {
         )?;
         let angle: AngleSettings = section(spec, "angle")?;
         angle.validate("angle")?;
+        let heap: HeapCriteria = section(spec, "heap")?;
+        heap.validate("heap")?;
         let time_step_fraction = number(
             spec,
             "time_step_fraction",
@@ -463,6 +469,7 @@ impl MixtureConfig {
             walls,
             rest,
             angle,
+            heap,
             time_step_fraction,
             threads,
             cache_dir,
@@ -1079,6 +1086,8 @@ fn write_block(dir: &Path, path: &Path, b: &Block) -> Result<(), LabError> {
 pub struct MixtureRun {
     pub seed: u64,
     pub fit: AngleFit,
+    /// The cone verdict (always `formed`: a run without a heap is an error).
+    pub heap: HeapVerdict,
     pub blocks: Vec<(Block, BlockSource)>,
     pub particles: usize,
     pub soil_particles: usize,
@@ -1236,10 +1245,13 @@ pub fn run_seed(
     let positions: Vec<[f64; 3]> = world.positions().iter().map(|p| [p.x, p.y, p.z]).collect();
     let radii = world.radii();
     let fit = extract(&positions, &radii, 0.0, None, &cfg.angle)?;
+    let wall_radius_m = Some(0.5 * cfg.block.diameter_mm * 1e-3);
+    let heap = HeapVerdict::judge(&fit, wall_radius_m, &cfg.heap).into_result(seed)?;
     ctx.progress(1.0);
     Ok(MixtureRun {
         seed,
         fit,
+        heap,
         particles: positions.len(),
         soil_particles: soil_n,
         film_particles: film_n,
@@ -1288,6 +1300,7 @@ pub fn run_json(cfg: &MixtureConfig, run: &MixtureRun) -> Value {
         "angle_sd_deg": run.fit.angle_sd_deg,
         "mean_r2": run.fit.mean_r2,
         "geometric_angle_deg": run.fit.geometric_angle_deg,
+        "heap": run.heap,
         "heap_height_mm": run.fit.heap_height_m * 1e3,
         "base_radius_mm": run.fit.base_radius_m * 1e3,
         "particles": run.particles,

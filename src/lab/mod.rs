@@ -17,6 +17,7 @@ pub mod context;
 pub mod error;
 pub mod film;
 pub mod generate;
+pub mod heap;
 pub mod mixture;
 pub mod replicates;
 pub mod repose;

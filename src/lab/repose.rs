@@ -25,6 +25,7 @@ use serde_json::{Value, json};
 
 use super::angle::{AngleFit, AngleSettings, extract, profile_chart};
 use super::generate::{RadiusDistribution, Region, fill};
+use super::heap::{HeapCriteria, HeapVerdict};
 use super::replicates::{run_seeds, summarize};
 use super::soil::{SoilLayer, SoilSpec};
 use super::{LabError, RunContext};
@@ -42,6 +43,43 @@ pub enum Method {
     #[default]
     Funnel,
     Cylinder,
+    /// A slow pour onto the apex from a release point that rises with the heap ([`PourSpec`]).
+    Pour,
+}
+
+/// The rising pour: grains are released in small batches from a column of `stream_diameter_mm`
+/// whose bottom stays `drop_height_d` mean diameters above the current heap top, one batch once
+/// the previous one has fallen clear.
+///
+/// Why: the paper's funnel test pours real soil, whose aggregates are hundreds of times smaller
+/// than the outlet, slowly down the funnel wall onto a heap just below it, so the heap forms
+/// quasi-statically. At model scale (8 mm grains at h = 2) a funnel outlet is ~10 grains wide:
+/// cohesive samples arch over it, and a wide one dumps the whole sample at once from a fixed
+/// height, whose impact flattens the heap (docs/repose.md, "Protocol": the outlet height alone
+/// moved the cohesionless angle from 26° to 34°). The rising pour keeps the deposition gentle and
+/// cannot jam; it is what a funnel whose outlet follows the apex does.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PourSpec {
+    /// Diameter of the release column (the stream), mm.
+    pub stream_diameter_mm: f64,
+    /// Gap between the heap top and the bottom of the release column, in mean diameters.
+    pub drop_height_d: f64,
+    /// Height of the release column, in mean diameters.
+    pub batch_height_d: f64,
+    /// Solid fraction of one batch in the release column.
+    pub batch_packing: f64,
+}
+
+impl Default for PourSpec {
+    fn default() -> Self {
+        PourSpec {
+            stream_diameter_mm: 48.0,
+            drop_height_d: 2.0,
+            batch_height_d: 10.0,
+            batch_packing: 0.15,
+        }
+    }
 }
 
 /// How the sample enters the funnel.
@@ -257,9 +295,12 @@ pub struct ReposeConfig {
     pub particles: usize,
     pub funnel: FunnelSpec,
     pub cylinder: CylinderSpec,
+    pub pour: PourSpec,
     pub walls: WallsSpec,
     pub rest: RestSpec,
     pub angle: AngleSettings,
+    /// When a heap counts as a cone (`super::heap`).
+    pub heap: HeapCriteria,
     pub time_step_fraction: f64,
     pub threads: Option<usize>,
     /// Covariates carried through to the result (`layer`, `moisture`, anything under `covariates`).
@@ -268,7 +309,7 @@ pub struct ReposeConfig {
     pub input_hash: String,
 }
 
-const TOP_LEVEL: [&str; 18] = [
+const TOP_LEVEL: [&str; 20] = [
     "experiment",
     "seed",
     "replicates",
@@ -282,9 +323,11 @@ const TOP_LEVEL: [&str; 18] = [
     "particles",
     "funnel",
     "cylinder",
+    "pour",
     "walls",
     "rest",
     "angle",
+    "heap",
     "time_step_fraction",
     "threads",
 ];
@@ -423,7 +466,7 @@ impl ReposeConfig {
             Some(v) => serde_json::from_value(v.clone()).map_err(|_| {
                 LabError::invalid(
                     "method",
-                    format!("{v} is not one of \"funnel\", \"cylinder\""),
+                    format!("{v} is not one of \"funnel\", \"cylinder\", \"pour\""),
                 )
             })?,
         };
@@ -442,12 +485,15 @@ impl ReposeConfig {
         };
         let funnel: FunnelSpec = section(spec, "funnel")?;
         let cylinder: CylinderSpec = section(spec, "cylinder")?;
+        let pour: PourSpec = section(spec, "pour")?;
         let walls: WallsSpec = section(spec, "walls")?;
         walls.funnel.validate("walls.funnel")?;
         walls.base.validate("walls.base")?;
         let rest: RestSpec = section(spec, "rest")?;
         let angle: AngleSettings = section(spec, "angle")?;
         angle.validate("angle")?;
+        let heap: HeapCriteria = section(spec, "heap")?;
+        heap.validate("heap")?;
         let time_step_fraction = number(
             spec,
             "time_step_fraction",
@@ -466,9 +512,11 @@ impl ReposeConfig {
             particles,
             funnel,
             cylinder,
+            pour,
             walls,
             rest,
             angle,
+            heap,
             time_step_fraction,
             threads,
             covariates,
@@ -523,9 +571,35 @@ impl ReposeConfig {
                 "must be at least 4 particle diameters",
             ));
         }
+        let p = &self.pour;
+        for (field, v, lo, hi) in [
+            ("pour.drop_height_d", p.drop_height_d, 0.0, 100.0),
+            ("pour.batch_height_d", p.batch_height_d, 1.0, 100.0),
+        ] {
+            if !(v.is_finite() && v >= lo && v <= hi) {
+                return Err(LabError::invalid(
+                    field,
+                    format!("{v} outside [{lo}, {hi}]"),
+                ));
+            }
+        }
+        if !(p.stream_diameter_mm.is_finite()
+            && p.stream_diameter_mm * 1e-3 >= 2.0 * d_max
+            && p.stream_diameter_mm <= 1e4)
+        {
+            return Err(LabError::invalid(
+                "pour.stream_diameter_mm",
+                format!(
+                    "{} outside [{:.2}, 10000] mm (at least 2 particle diameters)",
+                    p.stream_diameter_mm,
+                    2e3 * d_max
+                ),
+            ));
+        }
         for (field, v) in [
             ("funnel.fill_packing", f.fill_packing),
             ("cylinder.fill_packing", c.fill_packing),
+            ("pour.batch_packing", p.batch_packing),
         ] {
             if !(v.is_finite() && v > 0.01 && v <= 0.4) {
                 return Err(LabError::invalid(
@@ -724,11 +798,95 @@ pub(crate) fn run_until(
     Ok(false)
 }
 
+/// Release the sample in batches above the rising heap top ([`PourSpec`]); returns once the last
+/// batch has fallen clear of its release column.
+fn pour(
+    world: &mut World,
+    cfg: &ReposeConfig,
+    seed: u64,
+    ctx: &RunContext,
+) -> Result<(), LabError> {
+    let p = &cfg.pour;
+    let d = cfg.mean_diameter_m();
+    let r_max = cfg.soil.model_radius_range_m(cfg.scaling_factor)[1];
+    let radius = 0.5 * p.stream_diameter_mm * 1e-3 - r_max;
+    let height = p.batch_height_d * d;
+    let mean_volume = cfg.soil.mean_particle_mass_kg(cfg.scaling_factor) / cfg.soil.density_kg_m3;
+    let per_batch = ((p.batch_packing * std::f64::consts::PI * radius * radius * height
+        / mean_volume)
+        .floor() as usize)
+        .max(1);
+    // A batch released at rest clears its column (and the gap below it) in this time.
+    let g = 9.81;
+    let interval_s = (2.0 * (height + p.drop_height_d * d + d) / g).sqrt();
+    let mut released = 0;
+    let mut batch = 0u64;
+    while released < cfg.particles {
+        let count = per_batch.min(cfg.particles - released);
+        let pos = world.positions();
+        let vel = world.velocities();
+        let rad = world.radii();
+        // The heap top: the highest grain that has landed (slower than one diameter per 0.1 s).
+        let top = pos
+            .iter()
+            .zip(&vel)
+            .zip(&rad)
+            .filter(|((_, v), _)| v.norm() < 10.0 * d)
+            .map(|((x, _), r)| x.z + r)
+            .fold(0.0, f64::max);
+        let bottom = top + p.drop_height_d * d;
+        let region = Region::Cylinder {
+            center_m: [0.0, 0.0, bottom + r_max],
+            radius_m: radius,
+            height_m: height,
+        };
+        let near: Vec<(Vec3, f64)> = pos
+            .iter()
+            .zip(&rad)
+            .filter(|(x, _)| x.z > bottom - 2.0 * r_max)
+            .map(|(x, r)| (*x, *r))
+            .collect();
+        let grains = fill(
+            &region,
+            &cfg.radii(),
+            count,
+            seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(batch),
+            &near,
+            "pour",
+        )
+        .map_err(|e| match e {
+            LabError::Invalid { message, .. } => LabError::invalid(
+                "pour.batch_packing",
+                format!("{message}; lower pour.batch_packing"),
+            ),
+            other => other,
+        })?;
+        add_grains(world, &grains)?;
+        released += count;
+        batch += 1;
+        let share = released as f64 / cfg.particles as f64;
+        run_until(
+            world,
+            interval_s,
+            cfg.rest.check_every_s,
+            ctx,
+            (
+                0.8 * (share - count as f64 / cfg.particles as f64),
+                0.8 * share,
+            ),
+            |_| false,
+        )?;
+    }
+    Ok(())
+}
+
 /// One seed's outcome.
 #[derive(Debug, Clone)]
 pub struct ReposeRun {
     pub seed: u64,
     pub fit: AngleFit,
+    /// The cone verdict (always `formed`: a run without a heap is an error).
+    pub heap: HeapVerdict,
     pub particles: usize,
     pub particles_in_heap: usize,
     pub particles_retained: usize,
@@ -882,6 +1040,10 @@ pub fn run_seed(
             world.remove_wall(cyl);
             (world.time_s(), f64::INFINITY)
         }
+        Method::Pour => {
+            pour(&mut world, cfg, seed, ctx)?;
+            (world.time_s(), f64::INFINITY)
+        }
     };
     let mut watch = Watch {
         ke_threshold_j: cfg.rest.ke_ratio * mean_mass * g * d,
@@ -891,12 +1053,17 @@ pub fn run_seed(
         height_at_calm: 0.0,
     };
     let hold = cfg.rest.hold_s;
+    let rest_progress = if cfg.method == Method::Pour {
+        (0.8, 1.0)
+    } else {
+        (0.2, 1.0)
+    };
     let at_rest = run_until(
         &mut world,
         cfg.rest.max_time_s,
         cfg.rest.check_every_s,
         ctx,
-        (0.2, 1.0),
+        rest_progress,
         |w| watch.at_rest(w, hold),
     )?;
     let end_t = world.time_s();
@@ -934,6 +1101,11 @@ pub fn run_seed(
         ));
     }
     let fit = extract(&heap_p, &heap_r, 0.0, None, &cfg.angle)?;
+    let wall_radius_m = match cfg.method {
+        Method::Cylinder => Some(0.5 * cfg.cylinder.diameter_mm * 1e-3),
+        Method::Funnel | Method::Pour => None,
+    };
+    let heap = HeapVerdict::judge(&fit, wall_radius_m, &cfg.heap).into_result(seed)?;
     if cfg.method == Method::Funnel && fit.heap_height_m > below_z - 2.0 * d {
         warnings
             .push("the heap reaches the funnel outlet: raise funnel.outlet_height_mm".to_string());
@@ -953,6 +1125,7 @@ pub fn run_seed(
         steps: world.step_count(),
         wall_time_s: start.elapsed().as_secs_f64(),
         fit,
+        heap,
         warnings,
     })
 }
@@ -967,6 +1140,7 @@ pub fn run_json(cfg: &ReposeConfig, run: &ReposeRun) -> Value {
         "angle_sd_deg": run.fit.angle_sd_deg,
         "mean_r2": run.fit.mean_r2,
         "geometric_angle_deg": run.fit.geometric_angle_deg,
+        "heap": run.heap,
         "heap_height_mm": run.fit.heap_height_m * 1e3,
         "base_radius_mm": run.fit.base_radius_m * 1e3,
         "particles": run.particles,

@@ -67,9 +67,9 @@ fn bad_input_names_the_field() {
         ("soil", json!({"restitution": 1.5}), "soil.restitution"),
         ("soil", json!({"layer": "0-40"}), "soil.layer"),
         (
-            "cylinder",
-            json!({"diameter_mm": 10.0}),
-            "cylinder.diameter_mm",
+            "pour",
+            json!({"stream_diameter_mm": 5.0}),
+            "pour.stream_diameter_mm",
         ),
         ("angle", json!({"sectors": 4}), "angle.sectors"),
         ("sample_mass_g", json!(-1.0), "sample_mass_g"),
@@ -87,4 +87,25 @@ fn bad_input_names_the_field() {
         );
     }
     assert!(validate_spec(&tiny()).is_ok());
+}
+
+/// A cohesionless run gives exactly the numbers it gave before the rolling law learned about
+/// adhesion (main at 2f0bf7a, measured 2026-12-21): the JKR fix must not touch the Hertz path.
+/// Lifted cylinder, 50 g of 5 mm grains, γ = 0, one thread, EPSD and CDT.
+#[test]
+fn cohesionless_heaps_are_bit_identical_to_the_reference_commit() {
+    for (model, reference_deg) in [("epsd", 25.874507317717658), ("cdt", 29.415686146189074)] {
+        let mut spec = tiny();
+        spec["method"] = json!("cylinder");
+        spec["threads"] = json!(1);
+        spec["soil"]["surface_energy_j_m2"] = json!(0.0);
+        spec["soil"]["rolling_model"] = json!(model);
+        let out = run_experiment(&spec, &RunContext::serial()).expect("runs");
+        let angle = out["angle_deg"].as_f64().expect("angle");
+        assert_eq!(
+            angle.to_bits(),
+            f64::to_bits(reference_deg),
+            "{model}: {angle} vs the reference {reference_deg}"
+        );
+    }
 }

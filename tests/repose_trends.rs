@@ -1,7 +1,7 @@
 //! Repose test on the tiny configuration (configs/repose_tiny.toml): the angle must rise with the
 //! JKR surface energy and with the rolling friction, over three levels each, by more than the
 //! replicate spread (issue #4). Each level runs 3 seeds in parallel. Surface energy: the tiny
-//! sample poured through a small funnel. Rolling friction and the cohesionless literature check:
+//! sample's rising pour. Rolling friction and the cohesionless literature check (Type C rolling):
 //! the lifted-cylinder protocol on a 150 g sample (see [`rolling_levels`] for why the tiny pile
 //! is too small for that trend). Run: `cargo test --release --test repose_trends`.
 
@@ -19,14 +19,10 @@ fn tiny() -> Value {
     serde_json::to_value(t).expect("json")
 }
 
-/// The tiny pile poured through a small funnel instead of the lifted cylinder: a cohesive sample
-/// in a cylinder this small stands as a column when the cylinder is lifted, so cohesion is tested
-/// with the paper's funnel protocol.
-fn tiny_funnel() -> Value {
-    let mut spec = tiny();
-    spec["method"] = json!("funnel");
-    spec["funnel"] = json!({"top_diameter_mm": 80.0, "outlet_diameter_mm": 35.0, "height_mm": 40.0, "outlet_height_mm": 45.0});
-    spec
+/// The tiny pile of `configs/repose_tiny.toml` (rising pour): a cohesive sample in a cylinder this
+/// small stands as a column when the cylinder is lifted, and a funnel this small jams.
+fn tiny_pour() -> Value {
+    tiny()
 }
 
 fn angles_of(mut spec: Value, soil: &[(&str, Value)]) -> (f64, f64, Vec<f64>) {
@@ -64,10 +60,13 @@ fn assert_rising(name: &str, levels: &[f64], results: &[(f64, f64, Vec<f64>)]) {
 
 #[test]
 fn angle_rises_with_surface_energy() {
-    let levels = [0.0, 0.4, 0.8];
+    // Measured 2026-12-21: 21.81 ± 2.37°, 30.16 ± 2.43°, 35.55 ± 0.92° (3 seeds each). Before the
+    // rolling law saw the adhesive load, 0 / 0.4 / 0.8 J/m² through a tiny funnel gave only
+    // 12.3 / 15.1 / 20.1°, and 0.855 made a plug.
+    let levels = [0.0, 0.1, 0.2];
     let results: Vec<_> = levels
         .iter()
-        .map(|&g| angles_of(tiny_funnel(), &[("surface_energy_j_m2", json!(g))]))
+        .map(|&g| angles_of(tiny_pour(), &[("surface_energy_j_m2", json!(g))]))
         .collect();
     eprintln!(
         "surface energy {levels:?} → {:?}",
@@ -97,8 +96,10 @@ fn rolling_levels() -> &'static [(f64, LevelResult)] {
             .iter()
             .map(|&m| {
                 let mut spec = tiny();
+                spec["method"] = json!("cylinder");
                 spec["sample_mass_g"] = json!(150.0);
                 spec["cylinder"]["diameter_mm"] = json!(60.0);
+                spec["soil"]["rolling_model"] = json!("epsd");
                 (
                     m,
                     angles_of(

@@ -234,10 +234,16 @@ async fn cancelling_real_simulations_queued_and_running() {
 }
 
 /// `configs/mixture_tiny.toml` cut to its first layer block (25 g of 5 mm grains with two small
-/// and one medium film piece, ~210 particles, ~4 s of wall time per run on one core).
+/// film pieces, ~4 s of wall time per run on one core), with
+/// cohesionless soil in a 40 mm cylinder: one block this small in the 60 mm cylinder is a layer
+/// three grains deep that spreads only 2.6 mm past the wall when lifted, which is no heap
+/// (docs/repose.md, "Heaps that did not form").
 fn mixture_one_layer() -> Value {
     let mut spec = config("mixture_tiny.toml");
-    let first = spec["layers"][0].clone();
+    let mut first = spec["layers"][0].clone();
+    first["soil"]["surface_energy_j_m2"] = json!(0.0);
+    first["pieces"]["medium"] = json!(0);
+    spec["block"]["diameter_mm"] = json!(40.0);
     spec["layers"] = json!([first]);
     spec
 }

@@ -6,10 +6,12 @@
 //! 10–25° for a body whose flanks stand at 50°+. Such a number is not an angle of repose, and a
 //! campaign, a fit or a gap analysis that took it as one would calibrate against an artefact.
 //!
-//! The criteria were read off measured plugs and cones (docs/repose.md, table "Plugs and cones"):
-//! plugs had sector spread 8–12°, mean R² 0.18–0.47, sector angle 25–46° below the geometric
-//! angle atan(H/r_base) and their edge at the cylinder wall; cones had spread 1–4°, R² ≥ 0.85,
-//! sector angle within −6…+5° of the geometric one and their edge ≥ 1.4 d̄ outside the wall.
+//! The criteria were read off measured plugs and cones (docs/repose.md, "Heaps that did not
+//! form"): plugs had mean R² 0.18–0.47, sector angle 25–46° below the geometric angle
+//! atan(H/r_base), sector spread 8–12° and their edge at the cylinder wall; cones (cohesionless
+//! to γ = 3 J/m²) had R² ≥ 0.62, sector angle at most 6.8° below the geometric one and spread
+//! 1–12°. So R², the flat top and the wall separate them; the spread alone does not, and its
+//! limit only catches a heap with no common slope at all.
 //!
 //! Invariant: the verdict is a pure function of the fit, the container and the criteria, and
 //! every threshold it used is echoed in it.
@@ -38,8 +40,8 @@ pub struct HeapCriteria {
 impl Default for HeapCriteria {
     fn default() -> Self {
         HeapCriteria {
-            min_mean_r2: 0.7,
-            max_sector_sd_deg: 6.0,
+            min_mean_r2: 0.6,
+            max_sector_sd_deg: 15.0,
             max_flat_top_deg: 10.0,
             wall_margin_d: 1.0,
         }
@@ -213,14 +215,14 @@ mod tests {
         }
     }
 
-    /// The measured plug of docs/repose.md (tiny cylinder, γ 0.855, seed 1) fails on all four
-    /// counts; the measured cone (γ 0, seed 1) passes.
+    /// The measured plug of docs/repose.md (tiny cylinder, γ 0.855, seed 1) fails on the wall,
+    /// the flat top and the fits; the measured cone (γ 0, seed 1) passes.
     #[test]
     fn a_measured_plug_fails_on_every_count_and_a_measured_cone_passes() {
         let c = HeapCriteria::default();
         let plug = HeapVerdict::judge(&fit(11.1, 51.8, 12.0, 0.37, 25.0), Some(0.025), &c);
         assert!(!plug.formed);
-        assert_eq!(plug.defects.len(), 4, "{:?}", plug.defects);
+        assert_eq!(plug.defects.len(), 3, "{:?}", plug.defects);
         let cone = HeapVerdict::judge(&fit(25.9, 29.2, 4.0, 0.87, 37.0), Some(0.025), &c);
         assert!(cone.formed, "{:?}", cone.defects);
         let err = plug.into_result(7).unwrap_err().to_string();
@@ -237,8 +239,10 @@ mod tests {
         let ok = |f: AngleFit, wall| HeapVerdict::judge(&f, wall, &c).formed;
         assert!(ok(fit(30.0, 39.9, 1.0, 0.9, 30.1), Some(0.025)));
         assert!(!ok(fit(30.0, 40.1, 1.0, 0.9, 40.0), None));
-        assert!(!ok(fit(30.0, 30.0, 1.0, 0.69, 40.0), None));
-        assert!(!ok(fit(30.0, 30.0, 6.1, 0.9, 40.0), None));
+        assert!(!ok(fit(30.0, 30.0, 1.0, 0.59, 40.0), None));
+        assert!(ok(fit(30.0, 30.0, 1.0, 0.61, 40.0), None));
+        assert!(!ok(fit(30.0, 30.0, 15.1, 0.9, 40.0), None));
+        assert!(ok(fit(30.0, 30.0, 14.9, 0.9, 40.0), None));
         assert!(!ok(fit(30.0, 30.0, 1.0, 0.9, 29.9), Some(0.025)));
         assert!(ok(fit(30.0, 30.0, 1.0, 0.9, 29.9), None));
     }

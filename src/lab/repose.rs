@@ -40,10 +40,12 @@ use crate::provenance;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
-    #[default]
+    /// A cone-frustum funnel whose outlet is opened under the settled sample ([`FunnelSpec`]).
     Funnel,
     Cylinder,
-    /// A slow pour onto the apex from a release point that rises with the heap ([`PourSpec`]).
+    /// A slow pour onto the apex from a release point that rises with the heap ([`PourSpec`]);
+    /// the default: the protocol demcal's soil model was chosen on (docs/repose.md).
+    #[default]
     Pour,
 }
 
@@ -462,7 +464,7 @@ impl ReposeConfig {
         let seed = integer(spec, "seed", 0, u64::MAX)?.unwrap_or(0);
         let replicates = integer(spec, "replicates", 1, 1000)?.unwrap_or(1) as usize;
         let method: Method = match spec.get("method") {
-            None => Method::Funnel,
+            None => Method::Pour,
             Some(v) => serde_json::from_value(v.clone()).map_err(|_| {
                 LabError::invalid(
                     "method",
@@ -821,18 +823,17 @@ fn pour(
     let interval_s = (2.0 * (height + p.drop_height_d * d + d) / g).sqrt();
     let mut released = 0;
     let mut batch = 0u64;
+    let mut waits = 0;
     while released < cfg.particles {
         let count = per_batch.min(cfg.particles - released);
         let pos = world.positions();
-        let vel = world.velocities();
         let rad = world.radii();
-        // The heap top: the highest grain that has landed (slower than one diameter per 0.1 s).
+        // Above every grain: after `interval_s` the previous batch, if still falling, is below its
+        // own release column, so this is the heap top or at most the last release height.
         let top = pos
             .iter()
-            .zip(&vel)
             .zip(&rad)
-            .filter(|((_, v), _)| v.norm() < 10.0 * d)
-            .map(|((x, _), r)| x.z + r)
+            .map(|(x, r)| x.z + r)
             .fold(0.0, f64::max);
         let bottom = top + p.drop_height_d * d;
         let region = Region::Cylinder {
@@ -840,27 +841,30 @@ fn pour(
             radius_m: radius,
             height_m: height,
         };
-        let near: Vec<(Vec3, f64)> = pos
-            .iter()
-            .zip(&rad)
-            .filter(|(x, _)| x.z > bottom - 2.0 * r_max)
-            .map(|(x, r)| (*x, *r))
-            .collect();
-        let grains = fill(
+        let placed = fill(
             &region,
             &cfg.radii(),
             count,
             seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(batch),
-            &near,
+            &[],
             "pour",
-        )
-        .map_err(|e| match e {
-            LabError::Invalid { message, .. } => LabError::invalid(
-                "pour.batch_packing",
-                format!("{message}; lower pour.batch_packing"),
-            ),
-            other => other,
-        })?;
+        );
+        let grains = match placed {
+            Ok(g) => g,
+            // A dense batch of large radii can fail to insert at random; wait and draw again.
+            Err(LabError::Invalid { message, .. }) => {
+                waits += 1;
+                batch += 1;
+                if waits > 20 {
+                    return Err(LabError::invalid(
+                        "pour.batch_packing",
+                        format!("{message}; lower pour.batch_packing"),
+                    ));
+                }
+                continue;
+            }
+            Err(other) => return Err(other),
+        };
         add_grains(world, &grains)?;
         released += count;
         batch += 1;
@@ -1185,24 +1189,72 @@ pub fn run_config(cfg: &ReposeConfig, ctx: &RunContext) -> Result<Value, LabErro
         let r = run_seed(cfg, cfg.seed, cfg.threads.unwrap_or(ctx.threads), ctx)?;
         return Ok(run_json(cfg, &r));
     }
-    let runs = run_seeds(cfg.replicates, cfg.seed, ctx, |seed, sub| {
-        run_seed(cfg, seed, cfg.threads.unwrap_or(1), sub)
+    let outcomes = run_seeds(cfg.replicates, cfg.seed, ctx, |seed, sub| {
+        match run_seed(cfg, seed, cfg.threads.unwrap_or(1), sub) {
+            Ok(run) => Ok(Ok(run)),
+            Err(LabError::NoHeap { seed, causes }) => Ok(Err((seed, causes))),
+            Err(other) => Err(other),
+        }
     })?;
-    Ok(replicates_json(cfg, &runs, start.elapsed().as_secs_f64()))
+    let (runs, failed) = split_failed(outcomes)?;
+    Ok(replicates_json(
+        cfg,
+        &runs,
+        &failed,
+        start.elapsed().as_secs_f64(),
+    ))
 }
 
-fn replicates_json(cfg: &ReposeConfig, runs: &[ReposeRun], wall_time_s: f64) -> Value {
+/// Seeds whose heap did not form are failed measurements: they are listed, never averaged. The
+/// replicate set stands only while at least half of its seeds formed a cone.
+pub(crate) fn split_failed<T>(
+    outcomes: Vec<Result<T, (u64, String)>>,
+) -> Result<(Vec<T>, Vec<(u64, String)>), LabError> {
+    let n = outcomes.len();
+    let (mut runs, mut failed) = (Vec::new(), Vec::new());
+    for o in outcomes {
+        match o {
+            Ok(r) => runs.push(r),
+            Err(f) => failed.push(f),
+        }
+    }
+    if runs.is_empty() || 2 * failed.len() > n {
+        let causes: Vec<String> = failed
+            .iter()
+            .map(|(seed, c)| format!("seed {seed}: {c}"))
+            .collect();
+        return Err(LabError::NoHeap {
+            seed: failed.first().map_or(0, |f| f.0),
+            causes: format!(
+                "{} of {n} seeds formed no heap ({})",
+                failed.len(),
+                causes.join("; ")
+            ),
+        });
+    }
+    Ok((runs, failed))
+}
+
+fn replicates_json(
+    cfg: &ReposeConfig,
+    runs: &[ReposeRun],
+    failed: &[(u64, String)],
+    wall_time_s: f64,
+) -> Value {
     let angles: Vec<f64> = runs.iter().map(|r| r.fit.angle_deg).collect();
     let summary = summarize(&angles);
     let settle = summarize(&runs.iter().map(|r| r.settle_time_s).collect::<Vec<_>>());
-    let warnings: Vec<String> = runs
-        .iter()
-        .flat_map(|r| {
-            r.warnings
-                .iter()
-                .map(move |w| format!("seed {}: {w}", r.seed))
-        })
-        .collect();
+    let warnings: Vec<String> =
+        runs.iter()
+            .flat_map(|r| {
+                r.warnings
+                    .iter()
+                    .map(move |w| format!("seed {}: {w}", r.seed))
+            })
+            .chain(failed.iter().map(|(seed, c)| {
+                format!("seed {seed}: no heap formed ({c}); left out of the summary")
+            }))
+            .collect();
     json!({
         "experiment": "repose",
         "method": cfg.method,
@@ -1211,6 +1263,7 @@ fn replicates_json(cfg: &ReposeConfig, runs: &[ReposeRun], wall_time_s: f64) -> 
         "angle_sd_deg": summary.sd,
         "angles_deg": angles,
         "summary": { "angle_deg": summary, "settle_time_s": settle },
+        "heaps_not_formed": failed.iter().map(|(seed, c)| json!({"seed": seed, "causes": c})).collect::<Vec<_>>(),
         "particles": runs[0].particles,
         "settle_time_s": settle.mean,
         "at_rest": runs.iter().all(|r| r.at_rest),

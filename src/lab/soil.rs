@@ -14,7 +14,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::LabError;
-use crate::dem::{Interaction, Material, RollingModel};
+use crate::dem::{AdhesiveLoad, CdtForm, Interaction, Material, RollingModel};
 
 /// The paper's four plough layers (depth range in mm, as `korla_2024.toml` keys them).
 pub const KORLA_LAYERS: [&str; 4] = ["0-50", "50-100", "100-150", "150-200"];
@@ -53,8 +53,14 @@ pub struct SoilLayer {
     /// Soil–soil rolling friction, the paper's X3 ("kinetic friction", physics.md §0.1).
     pub rolling_friction: f64,
     pub rolling_model: RollingModel,
+    /// Which constant-torque form when `rolling_model = cdt` (physics.md §2.1).
+    #[serde(default)]
+    pub cdt_form: CdtForm,
     /// EPSD rolling damping ratio η_r (physics.md §2.2).
     pub rolling_damping_ratio: f64,
+    /// Load of the Coulomb cap and of rolling resistance under JKR (physics.md §3.1).
+    #[serde(default)]
+    pub adhesive_load: AdhesiveLoad,
     /// Mean particle radius at the reference size (m); model particles are `h ×` this.
     pub radius_m: f64,
     /// Radii are uniform in `radius_m · [1 − spread, 1 + spread]`.
@@ -92,8 +98,10 @@ impl SoilLayer {
             restitution: e,
             static_friction: DEFAULT_STATIC_FRICTION,
             rolling_friction: mu_r,
-            rolling_model: RollingModel::Epsd,
+            rolling_model: RollingModel::Cdt,
+            cdt_form: CdtForm::Edem,
             rolling_damping_ratio: DEFAULT_ROLLING_DAMPING_RATIO,
+            adhesive_load: AdhesiveLoad::Repulsive,
             radius_m: DEFAULT_RADIUS_M,
             radius_spread: DEFAULT_RADIUS_SPREAD,
         })
@@ -169,8 +177,10 @@ impl SoilLayer {
             static_friction: self.static_friction,
             rolling_friction: self.rolling_friction,
             rolling_model: self.rolling_model,
+            cdt_form: self.cdt_form,
             rolling_damping_ratio: self.rolling_damping_ratio,
             surface_energy_j_m2: self.surface_energy_j_m2 * scaling_factor,
+            adhesive_load: self.adhesive_load,
             ..Default::default()
         }
     }
@@ -217,7 +227,9 @@ pub struct SoilSpec {
     pub static_friction: Option<f64>,
     pub rolling_friction: Option<f64>,
     pub rolling_model: Option<RollingModel>,
+    pub cdt_form: Option<CdtForm>,
     pub rolling_damping_ratio: Option<f64>,
+    pub adhesive_load: Option<AdhesiveLoad>,
     pub radius_m: Option<f64>,
     pub radius_spread: Option<f64>,
     /// Moisture cohesion law (gap-analysis mechanism `moisture_cohesion`): with a `moisture`
@@ -267,6 +279,12 @@ impl SoilSpec {
         set(&mut s.radius_spread, self.radius_spread);
         if let Some(m) = self.rolling_model {
             s.rolling_model = m;
+        }
+        if let Some(f) = self.cdt_form {
+            s.cdt_form = f;
+        }
+        if let Some(l) = self.adhesive_load {
+            s.adhesive_load = l;
         }
         let slope = self.surface_energy_moisture_slope_j_m2.unwrap_or(0.0);
         if !slope.is_finite() {

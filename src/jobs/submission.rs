@@ -5,8 +5,8 @@
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
-use super::registry::Registry;
-use crate::lab::LabError;
+use super::registry::{JobKind, Registry};
+use crate::lab::{Budget, LabError};
 
 /// One problem with a submission.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -28,8 +28,13 @@ impl FieldError {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Limits {
-    /// Largest particle count a single job may ask for (sum over generators, fills and lists).
+    /// Largest particle count a single job may hold at once, as its kind states it
+    /// ([`Budget::particles`]: all replicates, every generator, fill and list, saturating).
     pub max_particles: u64,
+    /// Longest simulated time of one run (s), as its kind states it ([`Budget::simulated_s`]).
+    pub max_simulated_s: f64,
+    /// Most time steps of one run where the spec fixes the step (a scene's `time_step_s`).
+    pub max_steps: u64,
     /// Largest `replicates` of one job.
     pub max_replicates: u64,
     /// Largest request body in bytes (larger bodies get 413).
@@ -44,6 +49,8 @@ impl Default for Limits {
     fn default() -> Self {
         Limits {
             max_particles: 200_000,
+            max_simulated_s: 600.0,
+            max_steps: 100_000_000,
             max_replicates: 32,
             max_body_bytes: 1 << 20,
             max_page_size: 500,
@@ -152,13 +159,11 @@ pub fn check_job(
             )),
         }
     }
-    check_limits(&spec, limits, "spec", &mut errors);
     if !errors.is_empty() {
         return Err(errors);
     }
     let spec = Value::Object(spec);
-    (kind.validate)(&spec).map_err(|e| vec![lab_field_error("spec", e)])?;
-    check_implied_particles(&kind.name, &spec, limits, "spec").map_err(|e| vec![e])?;
+    check_spec(kind, &spec, limits, "spec")?;
     let input_hash = crate::provenance::input_hash(&spec);
     let request_hash = crate::provenance::input_hash(&serde_json::json!({
         "kind": kind.name, "spec": spec, "priority": priority,
@@ -185,8 +190,30 @@ pub fn lab_field_error(prefix: &str, e: LabError) -> FieldError {
     }
 }
 
-/// Particle-count and replicate limits of the server, checked on the raw spec.
-pub fn check_limits(
+/// Check a spec of `kind` completely, in the order that keeps the server safe: the replicate
+/// limit on the raw spec, then the kind's own [`Budget`] against the server limits, and only then
+/// the kind's validation — which may build the experiment (a scene's spheres), so it must never
+/// see a spec whose size was not checked first. Field names are prefixed with `prefix`.
+pub fn check_spec(
+    kind: &JobKind,
+    spec: &Value,
+    limits: &Limits,
+    prefix: &str,
+) -> Result<(), Vec<FieldError>> {
+    if let Some(obj) = spec.as_object() {
+        let mut errors = Vec::new();
+        check_replicates(obj, limits, prefix, &mut errors);
+        if !errors.is_empty() {
+            return Err(errors);
+        }
+    }
+    let budget = (kind.budget)(spec).map_err(|e| vec![lab_field_error(prefix, e)])?;
+    check_budget(&budget, limits, prefix).map_err(|e| vec![e])?;
+    (kind.validate)(spec).map_err(|e| vec![lab_field_error(prefix, e)])
+}
+
+/// The server's `max_replicates`, on the raw spec (every lab kind reads `replicates` the same way).
+fn check_replicates(
     spec: &Map<String, Value>,
     limits: &Limits,
     prefix: &str,
@@ -204,103 +231,96 @@ pub fn check_limits(
             )),
         }
     }
-    let mut found = Vec::new();
-    count_particles(&Value::Object(spec.clone()), prefix, &mut found);
-    let total: u64 = found.iter().map(|(_, n)| n).sum();
-    if total > limits.max_particles {
-        let worst = found
-            .iter()
-            .max_by_key(|(_, n)| *n)
-            .map(|(p, _)| p.clone())
-            .unwrap_or_else(|| prefix.to_string());
-        errors.push(FieldError::new(
-            worst,
+}
+
+/// A kind's [`Budget`] against `limits.max_particles`, `max_simulated_s` and `max_steps`,
+/// naming the field that sets the exceeded quantity.
+pub fn check_budget(b: &Budget, limits: &Limits, prefix: &str) -> Result<(), FieldError> {
+    let field = |f: &str| {
+        if f.is_empty() {
+            prefix.to_string()
+        } else {
+            format!("{prefix}.{f}")
+        }
+    };
+    if b.particles > limits.max_particles {
+        return Err(FieldError::new(
+            field(&b.particles_field),
             format!(
-                "asks for {total} particles in total; this server allows at most {}",
-                limits.max_particles
+                "implies {} particles (all replicates, which run side by side); this server allows at most {} (limits.max_particles)",
+                b.particles, limits.max_particles
             ),
         ));
     }
-}
-
-/// The particle count a valid lab spec implies without stating it (a repose sample mass, a film
-/// strip at resolution `h`), checked against the server limit: `(field, count)`. `None` for
-/// kinds whose size is stated explicitly (and caught by [`check_limits`]).
-pub fn implied_particles(kind: &str, spec: &Value) -> Option<(&'static str, u64)> {
-    match kind {
-        "repose" => crate::lab::repose::ReposeConfig::from_spec(spec)
-            .ok()
-            .map(|c| {
-                let per_seed = c.particles as u64;
-                let field = if spec.get("particles").is_some() {
-                    "particles"
-                } else {
-                    "sample_mass_g"
-                };
-                (field, per_seed.saturating_mul(c.replicates.max(1) as u64))
-            }),
-        "tensile" => {
-            let c = crate::lab::tensile::parse_spec(spec).ok()?;
-            let sheet = c.sheet_spec(c.seed).ok()?;
-            let n: u64 = sheet.counts().iter().map(|&k| k as u64).product();
-            Some(("h", n.saturating_mul(c.replicates.max(1) as u64)))
-        }
-        _ => None,
-    }
-}
-
-/// [`implied_particles`] against `limits.max_particles` (replicates run side by side, so they count).
-pub fn check_implied_particles(
-    kind: &str,
-    spec: &Value,
-    limits: &Limits,
-    prefix: &str,
-) -> Result<(), FieldError> {
-    match implied_particles(kind, spec) {
-        Some((field, n)) if n > limits.max_particles => Err(FieldError::new(
-            format!("{prefix}.{field}"),
+    if !(b.simulated_s.is_finite() && b.simulated_s <= limits.max_simulated_s) {
+        return Err(FieldError::new(
+            field(&b.simulated_field),
             format!(
-                "implies {n} particles (all replicates); this server allows at most {}",
-                limits.max_particles
+                "implies up to {} s of simulated time per run; this server allows at most {} s (limits.max_simulated_s)",
+                b.simulated_s, limits.max_simulated_s
             ),
-        )),
-        _ => Ok(()),
+        ));
     }
+    if let Some(steps) = b.steps
+        && steps > limits.max_steps
+    {
+        return Err(FieldError::new(
+            field("time_step_s"),
+            format!(
+                "implies {steps} time steps per run; this server allows at most {} (limits.max_steps)",
+                limits.max_steps
+            ),
+        ));
+    }
+    Ok(())
 }
 
-/// Keys whose value is a particle count (a number) or a particle list (an array).
-const PARTICLE_KEYS: [&str; 4] = ["particles", "particle_count", "n_particles", "count"];
-
-fn count_particles(v: &Value, path: &str, out: &mut Vec<(String, u64)>) {
-    match v {
-        Value::Object(m) => {
-            for (k, child) in m {
-                let p = format!("{path}.{k}");
-                if PARTICLE_KEYS.contains(&k.as_str()) {
-                    match child {
-                        Value::Number(n) => {
-                            out.push((
-                                p,
-                                n.as_f64()
-                                    .filter(|x| *x > 0.0)
-                                    .map_or(0, |x| x.min(u64::MAX as f64) as u64),
-                            ));
-                            continue;
-                        }
-                        Value::Array(a) if k == "particles" => {
-                            out.push((p.clone(), a.len() as u64))
-                        }
-                        _ => {}
-                    }
-                }
-                count_particles(child, &p, out);
-            }
-        }
-        Value::Array(a) => {
-            for (i, child) in a.iter().enumerate() {
-                count_particles(child, &format!("{path}[{i}]"), out);
-            }
-        }
-        _ => {}
+/// A typed-body error as a field error: the dotted path from [`serde_path_to_error`]
+/// (`verification.replicates`, `items[2].sd`) under `prefix`, with the missing or unknown key
+/// appended where serde names one, and serde's type message made plain.
+pub fn serde_field_error(e: &serde_path_to_error::Error<serde_json::Error>, prefix: &str) -> FieldError {
+    let msg = e.inner().to_string();
+    let mut path = e.path().to_string();
+    if path == "." {
+        path.clear();
     }
+    let named = ["missing field `", "unknown field `"]
+        .iter()
+        .find_map(|p| msg.strip_prefix(p))
+        .and_then(|rest| rest.split('`').next());
+    if let Some(key) = named
+        && !path.ends_with(key)
+    {
+        path = if path.is_empty() {
+            key.to_string()
+        } else {
+            format!("{path}.{key}")
+        };
+    }
+    let field = match (prefix.is_empty(), path.is_empty()) {
+        (true, true) => "body".to_string(),
+        (true, false) => path,
+        (false, true) => prefix.to_string(),
+        (false, false) => format!("{prefix}.{path}"),
+    };
+    FieldError::new(field, plain_serde_message(&msg))
+}
+
+/// serde's "invalid type: string \"wide\", expected f64" in the API's words.
+fn plain_serde_message(msg: &str) -> String {
+    let Some((got, expected)) = msg.split_once(", expected ") else {
+        return msg.to_string();
+    };
+    let want = match expected.trim() {
+        "u8" | "u16" | "u32" | "u64" | "usize" => "a non-negative integer",
+        "i8" | "i16" | "i32" | "i64" | "isize" => "an integer",
+        "f32" | "f64" => "a number",
+        "a string" => "a string",
+        "a boolean" => "true or false",
+        other => return format!("must be {other} ({got})"),
+    };
+    let got = got
+        .trim_start_matches("invalid type: ")
+        .trim_start_matches("invalid value: ");
+    format!("must be {want}, got {got}")
 }

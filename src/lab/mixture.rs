@@ -181,8 +181,11 @@ impl PieceCounts {
             PieceClass::Large => self.large,
         }
     }
+    /// Saturating: counts come from input, and a wrapped sum would pass the 500-piece limit.
     pub fn total(&self) -> usize {
-        self.small + self.medium + self.large
+        self.small
+            .saturating_add(self.medium)
+            .saturating_add(self.large)
     }
 }
 
@@ -1377,4 +1380,56 @@ pub fn run(spec: &Value, ctx: &RunContext) -> Result<Value, LabError> {
 pub fn plot_svg(result: &Value) -> Option<String> {
     let fit: AngleFit = serde_json::from_value(result.get("profile")?.clone()).ok()?;
     Some(profile_chart(&fit).to_svg())
+}
+
+impl MixtureConfig {
+    /// What this test costs ([`super::budget`]): the stacked model's soil grains and film spheres
+    /// (every layer, every replicate — replicates run side by side) and the simulated time of
+    /// one run: each block's settling, the stack's settling, the lift of the cylinder past the
+    /// stack (its height estimated at the loose fill packing, an upper bound) and the rest phase.
+    pub fn budget(&self) -> super::budget::Budget {
+        let spheres = |class: PieceClass| -> u64 {
+            let (w, l) = class.size_m();
+            super::film::SheetSpec {
+                length_m: l,
+                width_m: w,
+                thickness_m: self.film.thickness_mm * 1e-3,
+                radius_m: self.film_radius_m(),
+                ..super::film::SheetSpec::paper_strip()
+            }
+            .counts()
+            .iter()
+            .fold(1u64, |n, &k| n.saturating_mul(k as u64))
+        };
+        let per_class: Vec<(PieceClass, u64)> =
+            PieceClass::ALL.into_iter().map(|c| (c, spheres(c))).collect();
+        let mut total = 0u64;
+        let (mut worst, mut worst_n) = (0usize, 0u64);
+        for (i, l) in self.layers.iter().enumerate() {
+            let film = per_class.iter().fold(0u64, |n, &(c, k)| {
+                n.saturating_add(k.saturating_mul(l.pieces.of(c) as u64))
+            });
+            let n = (l.soil_particles as u64).saturating_add(film);
+            if n > worst_n {
+                (worst, worst_n) = (i, n);
+            }
+            total = total.saturating_add(n);
+        }
+        let r_block = 0.5 * self.block.diameter_mm * 1e-3;
+        let soil_volume: f64 = self
+            .layers
+            .iter()
+            .map(|l| l.soil_mass_g * 1e-3 / l.soil.density_kg_m3)
+            .sum();
+        let stack_h =
+            soil_volume / (self.block.fill_packing * std::f64::consts::PI * r_block * r_block);
+        let settle = self.block.settle_max_s * (self.layers.len() as f64 + 1.0);
+        super::budget::Budget {
+            particles: total.saturating_mul(self.replicates.max(1) as u64),
+            particles_field: format!("layers[{worst}].soil_mass_g"),
+            simulated_s: settle + stack_h / self.cylinder.lift_speed_m_s + self.rest.max_time_s,
+            simulated_field: "rest.max_time_s".into(),
+            steps: None,
+        }
+    }
 }

@@ -13,6 +13,7 @@
 //! | `mixture_repose` | layered soil–film mixture, then a repose test |
 
 pub mod angle;
+pub mod budget;
 pub mod context;
 pub mod error;
 pub mod film;
@@ -26,6 +27,7 @@ pub mod soil;
 pub mod spec;
 pub mod tensile;
 
+pub use budget::{Budget, spec_budget};
 pub use context::RunContext;
 pub use error::LabError;
 pub use spec::{ExperimentKind, plot_svg, run_experiment, validate_spec};

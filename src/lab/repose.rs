@@ -1065,3 +1065,48 @@ pub fn plot_svg(result: &Value) -> Option<String> {
     let fit: AngleFit = serde_json::from_value(result.get("profile")?.clone()).ok()?;
     Some(profile_chart(&fit).to_svg())
 }
+
+impl ReposeConfig {
+    /// What this test costs ([`super::budget`]): every replicate's grains (they run side by side)
+    /// and the simulated time of one run — settling (at least the fall through the fill
+    /// column), the cylinder's lift, and the rest phase up to `rest.max_time_s`.
+    pub fn budget(&self) -> super::budget::Budget {
+        let implied = self
+            .soil
+            .particle_count(self.sample_mass_g * 1e-3, self.scaling_factor);
+        let particles_field = if self.particles == implied {
+            "sample_mass_g"
+        } else {
+            "particles"
+        };
+        let r_max = self.soil.model_radius_range_m(self.scaling_factor)[1];
+        let d = self.mean_diameter_m();
+        let fall = |h: f64| (2.0 * h.max(0.0) / 9.81).sqrt();
+        let before_rest = match self.method {
+            Method::Funnel => {
+                let f = &self.funnel;
+                let col_r = 0.5 * f.top_diameter_mm * 1e-3 - r_max;
+                let col_h = column_height_m(self, self.particles, col_r, f.fill_packing);
+                match f.fill {
+                    FunnelFill::SettleThenOpen => {
+                        f.settle_max_s.max(fall(col_h + f.height_mm * 1e-3))
+                    }
+                    FunnelFill::Pour => 0.0,
+                }
+            }
+            Method::Cylinder => {
+                let c = &self.cylinder;
+                let rc = 0.5 * c.diameter_mm * 1e-3;
+                let col_h = column_height_m(self, self.particles, rc - r_max, c.fill_packing);
+                c.settle_max_s.max(fall(col_h)) + (col_h + 2.0 * d) / c.lift_speed_m_s
+            }
+        };
+        super::budget::Budget {
+            particles: (self.particles as u64).saturating_mul(self.replicates.max(1) as u64),
+            particles_field: particles_field.into(),
+            simulated_s: before_rest + self.rest.max_time_s,
+            simulated_field: "rest.max_time_s".into(),
+            steps: None,
+        }
+    }
+}

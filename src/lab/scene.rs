@@ -525,3 +525,51 @@ pub fn run(spec: &Value, ctx: &RunContext) -> Result<Value, LabError> {
 pub fn plot_svg(_result: &Value) -> Option<String> {
     None
 }
+
+/// What a scene costs ([`super::budget`]), read from the spec without building anything (building
+/// is where a scene's memory goes): its explicit particles plus every generator's `count`
+/// (saturating), `duration_s`, and with a fixed `time_step_s` the steps. Fields that do not
+/// parse count as zero here; [`validate`] rejects them with their own message.
+pub fn budget(spec: &Value) -> Result<super::budget::Budget, LabError> {
+    use super::budget::saturating_count;
+    let obj = spec
+        .as_object()
+        .ok_or_else(|| LabError::invalid("", "a scene must be an object"))?;
+    let count = |v: Option<&Value>| -> u64 {
+        match v {
+            Some(Value::Number(n)) => n
+                .as_u64()
+                .unwrap_or_else(|| saturating_count(n.as_f64().unwrap_or(0.0))),
+            _ => 0,
+        }
+    };
+    let mut parts: Vec<(String, u64)> = Vec::new();
+    if let Some(Value::Array(a)) = obj.get("particles") {
+        parts.push(("particles".into(), a.len() as u64));
+    }
+    if let Some(Value::Array(gens)) = obj.get("generators") {
+        for (k, g) in gens.iter().enumerate() {
+            parts.push((format!("generators[{k}].count"), count(g.get("count"))));
+        }
+    }
+    let particles = parts.iter().fold(0u64, |n, (_, k)| n.saturating_add(*k));
+    let particles_field = parts
+        .iter()
+        .max_by_key(|(_, k)| *k)
+        .map(|(f, _)| f.clone())
+        .unwrap_or_else(|| "particles".into());
+    let positive = |key: &str| {
+        obj.get(key)
+            .and_then(Value::as_f64)
+            .filter(|x| x.is_finite() && *x > 0.0)
+    };
+    let simulated_s = positive("duration_s").unwrap_or(0.0);
+    let steps = positive("time_step_s").map(|dt| saturating_count(simulated_s / dt));
+    Ok(super::budget::Budget {
+        particles,
+        particles_field,
+        simulated_s,
+        simulated_field: "duration_s".into(),
+        steps,
+    })
+}

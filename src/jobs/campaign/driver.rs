@@ -82,7 +82,7 @@ fn make_runs(
 type DesignFactorRow = (String, Vec<f64>, Vec<f64>);
 
 /// Box–Behnken runs around `centre` with `half` ranges, labelled `edge` / `centre`.
-fn box_behnken_points(
+pub(crate) fn box_behnken_points(
     plan: &CampaignPlan,
     centre: &[f64],
     half: &[f64],
@@ -428,6 +428,14 @@ fn next_step(
                 .collect();
             state["optimum"] = serde_json::to_value(&optimum).unwrap_or(Value::Null);
             state["target_set"] = target_spread(plan, &fits).unwrap_or(Value::Null);
+            // The optimum is a point no earlier stage ran: it passes the same checks (budget
+            // first, then the experiment's validation) before any job is made for it.
+            if let Err(e) = check(&plan.spec_at(&optimum.actual, plan.seed)) {
+                return Some(fail(format!(
+                    "verification: the optimum ({}) cannot run: {e}",
+                    fmt_point(&optimum.actual)
+                )));
+            }
             let n = plan.verification.replicates;
             let points: Vec<_> = (0..n)
                 .map(|i| {
@@ -530,9 +538,13 @@ pub async fn advance(queue: &Queue, id: &str, limits: &Limits) -> Result<bool, C
         let Some(kind) = &kind else {
             return Err(format!("kind {:?} is not registered", plan.kind()));
         };
-        (kind.validate)(spec).map_err(|e| e.to_string())?;
-        crate::jobs::submission::check_implied_particles(&kind.name, spec, limits, "template")
-            .map_err(|e| format!("{}: {}", e.field, e.message))
+        crate::jobs::submission::check_spec(kind, spec, limits, "template").map_err(|errors| {
+            errors
+                .iter()
+                .map(|e| format!("{}: {}", e.field, e.message))
+                .collect::<Vec<_>>()
+                .join("; ")
+        })
     };
     let Some(mut step) = next_step(&c, &plan, &runs, &check) else {
         return Ok(false);

@@ -11,9 +11,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use crate::jobs::registry::Registry;
-use crate::jobs::submission::{
-    FieldError, Limits, check_implied_particles, check_limits, lab_field_error,
-};
+use crate::jobs::submission::{FieldError, Limits, check_budget, check_spec, serde_field_error};
 
 /// Offsets added to the campaign seed per stage, so every run of a campaign has a distinct seed.
 pub const SEED_STRIDE: u64 = 1_000;
@@ -177,10 +175,17 @@ impl CampaignPlan {
     }
 
     /// Total runs the plan will create.
+    /// Saturating, so that an unchecked plan can never wrap around to a small count.
     pub fn run_count(&self) -> usize {
         let k = self.factors.len();
-        let bbd = 2 * k * (k - 1) + self.box_behnken.centre_points;
-        self.steepest.as_ref().map_or(0, |s| s.points) + bbd + self.verification.replicates
+        let bbd = (2 * k)
+            .saturating_mul(k.saturating_sub(1))
+            .saturating_add(self.box_behnken.centre_points);
+        self.steepest
+            .as_ref()
+            .map_or(0, |s| s.points)
+            .saturating_add(bbd)
+            .saturating_add(self.verification.replicates)
     }
 }
 
@@ -191,7 +196,7 @@ pub fn check_plan(
     limits: &Limits,
 ) -> Result<CampaignPlan, Vec<FieldError>> {
     let plan: CampaignPlan =
-        serde_json::from_value(body.clone()).map_err(|e| vec![serde_field_error(&e)])?;
+        serde_path_to_error::deserialize(body).map_err(|e| vec![serde_field_error(&e, "")])?;
     let mut errors = Vec::new();
     let err =
         |errors: &mut Vec<FieldError>, f: String, m: String| errors.push(FieldError::new(f, m));
@@ -202,12 +207,12 @@ pub fn check_plan(
             "must be a non-empty string of at most 200 characters".into(),
         );
     }
-    let Some(template) = plan.template.as_object() else {
+    if !plan.template.is_object() {
         return Err(vec![FieldError::new(
             "template",
             "must be an experiment object (as `demcal run` reads)",
         )]);
-    };
+    }
     let kind = plan.kind().to_string();
     match registry.get(&kind) {
         Some(k) if k.experiment_field => {}
@@ -217,7 +222,6 @@ pub fn check_plan(
             format!("{kind:?} is not an experiment this server runs"),
         ),
     }
-    check_limits(template, limits, "template", &mut errors);
     let k = plan.factors.len();
     if !(3..=7).contains(&k) {
         err(
@@ -240,6 +244,25 @@ pub fn check_plan(
                 format!("factors[{i}].name"),
                 format!("{:?} is used twice", f.name),
             );
+        }
+        if f.path == "/seed" {
+            err(
+                &mut errors,
+                format!("factors[{i}].path"),
+                "/seed cannot be a factor: every run's seed is set from the plan's seed (seed + stage·1000 + run order)".into(),
+            );
+            continue;
+        }
+        if let Some(j) = plan.factors[..i].iter().position(|g| g.path == f.path) {
+            err(
+                &mut errors,
+                format!("factors[{i}].path"),
+                format!(
+                    "{:?} is already factors[{j}].path: two factors on one field would overwrite each other in every run",
+                    f.path
+                ),
+            );
+            continue;
         }
         match plan.template.pointer(&f.path) {
             Some(v) if v.is_number() => {}
@@ -404,10 +427,18 @@ pub fn check_plan(
             ),
         )]);
     }
-    let validate = &registry.get(&kind).expect("checked above").validate;
-    let mut points: Vec<(String, Vec<f64>)> = Vec::new();
+    let Some(job_kind) = registry.get(&kind) else {
+        return Err(vec![FieldError::new(
+            "template.experiment",
+            format!("{kind:?} is not an experiment this server runs"),
+        )]);
+    };
+    // The points every run of the first stage uses (the path, or without one the design's
+    // levels and centre) must pass the full check: budget first, then the experiment's own
+    // validation.
+    let mut certain: Vec<(String, Vec<f64>)> = Vec::new();
     match plan.path() {
-        Some(path) => points.extend(
+        Some(path) => certain.extend(
             path.into_iter()
                 .enumerate()
                 .map(|(i, p)| (format!("steepest point {}", i + 1), p)),
@@ -421,29 +452,89 @@ pub fn check_plan(
                 for sign in [-1.0, 1.0] {
                     let mut p = c.clone();
                     p[j] += sign * h[j];
-                    points.push((
+                    certain.push((
                         format!("box_behnken level {sign:+} of {}", plan.factors[j].name),
                         p,
                     ));
                 }
             }
-            points.push(("box_behnken centre".into(), c));
+            certain.push(("box_behnken centre".into(), c));
         }
     }
-    for (label, p) in points {
-        let spec = plan.spec_at(&p, plan.seed);
-        if let Err(e) = validate(&spec) {
-            let fe = lab_field_error("template", e);
-            return Err(vec![FieldError::new(
-                fe.field,
-                format!("at {label} ({}): {}", fmt_point(&p), fe.message),
-            )]);
+    for (label, p) in &certain {
+        let spec = plan.spec_at(p, plan.seed);
+        if let Err(errors) = check_spec(job_kind, &spec, limits, "template") {
+            return Err(errors
+                .into_iter()
+                .map(|fe| {
+                    FieldError::new(fe.field, format!("at {label} ({}): {}", fmt_point(p), fe.message))
+                })
+                .collect());
         }
-        if let Err(fe) = check_implied_particles(&kind, &spec, limits, "template") {
-            return Err(vec![fe]);
+    }
+    // Every point a later stage may run — the Box–Behnken design around any path point the
+    // driver may choose, and the corners of that design's box, which hold the verification
+    // optimum and bound any size that grows or shrinks with a factor — must fit the budget. A
+    // point whose spec does not parse is left to the driver, which checks every point again
+    // before making its job and passes over a path point whose design cannot run.
+    for (centre_label, centre, half) in design_boxes(&plan) {
+        let mut points: Vec<(String, Vec<f64>)> =
+            match super::driver::box_behnken_points(&plan, &centre, &half) {
+                Ok((_, pts)) => pts
+                    .into_iter()
+                    .map(|(_, coded, a)| (format!("box_behnken point {coded:?}"), a))
+                    .collect(),
+                Err(_) => Vec::new(),
+            };
+        for mask in 0..(1u32 << k) {
+            let corner: Vec<f64> = (0..k)
+                .map(|j| {
+                    let s = if mask & (1 << j) == 0 { -1.0 } else { 1.0 };
+                    centre[j] + s * half[j].abs()
+                })
+                .collect();
+            points.push(("corner of the design box".into(), corner));
+        }
+        for (label, p) in points {
+            let spec = plan.spec_at(&p, plan.seed);
+            let Ok(budget) = (job_kind.budget)(&spec) else {
+                continue;
+            };
+            if let Err(fe) = check_budget(&budget, limits, "template") {
+                return Err(vec![FieldError::new(
+                    fe.field,
+                    format!(
+                        "at {label} around {centre_label} ({}): {}",
+                        fmt_point(&p),
+                        fe.message
+                    ),
+                )]);
+            }
         }
     }
     Ok(plan)
+}
+
+/// The Box–Behnken boxes a checked plan may run: `(label, centre, half range)` around every
+/// steepest-path point (any may turn out closest to the target), or the one stated box.
+fn design_boxes(plan: &CampaignPlan) -> Vec<(String, Vec<f64>, Vec<f64>)> {
+    match (plan.path(), &plan.steepest) {
+        (Some(path), Some(s)) => {
+            let half = plan
+                .box_behnken
+                .half_range
+                .clone()
+                .unwrap_or_else(|| s.step.iter().map(|d| d.abs()).collect());
+            path.into_iter()
+                .enumerate()
+                .map(|(i, p)| (format!("steepest point {}", i + 1), p, half.clone()))
+                .collect()
+        }
+        _ => match (&plan.box_behnken.centre, &plan.box_behnken.half_range) {
+            (Some(c), Some(h)) => vec![("the design centre".into(), c.clone(), h.clone())],
+            _ => Vec::new(),
+        },
+    }
 }
 
 pub fn fmt_point(p: &[f64]) -> String {
@@ -451,16 +542,4 @@ pub fn fmt_point(p: &[f64]) -> String {
         .map(|x| format!("{x:.6}"))
         .collect::<Vec<_>>()
         .join(", ")
-}
-
-/// A serde error as a field error (serde names the field in its message; the path is the root).
-fn serde_field_error(e: &serde_json::Error) -> FieldError {
-    let msg = e.to_string();
-    let field = msg
-        .split('`')
-        .nth(1)
-        .filter(|_| msg.starts_with("missing field") || msg.starts_with("unknown field"))
-        .unwrap_or("body")
-        .to_string();
-    FieldError::new(field, msg)
 }

@@ -4,13 +4,15 @@
 use axum::Json;
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
-use axum::extract::{Path, Query, State};
+use axum::extract::State;
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{Html, IntoResponse, Response};
 use serde_json::{Value, json};
 
 use super::error::ApiError;
-use super::extract::{Page, idempotency_key, opt_timestamp, submission_body, timestamp};
+use super::extract::{
+    ApiPath, ApiQuery, Page, idempotency_key, opt_timestamp, submission_body, timestamp,
+};
 use super::state::AppState;
 use crate::jobs::campaign::{check_plan, new_campaign};
 use crate::store::{CampaignRow, DoeRunRow, JobStatus};
@@ -36,7 +38,16 @@ async fn create(
     key: Option<String>,
     plan_body: &Value,
 ) -> Result<Response, ApiError> {
-    let plan = check_plan(plan_body, &state.queue.registry, &state.config.limits)
+    // Off the runtime's threads (every design point's spec is checked), and a panic in the
+    // check is this request's 500.
+    let (registry, limits, body) = (
+        state.queue.registry.clone(),
+        state.config.limits.clone(),
+        plan_body.clone(),
+    );
+    let plan = tokio::task::spawn_blocking(move || check_plan(&body, &registry, &limits))
+        .await
+        .map_err(|e| ApiError::Internal(format!("checking a plan failed: {e}")))?
         .map_err(ApiError::Invalid)?;
     let request_hash =
         crate::provenance::input_hash(&serde_json::to_value(&plan).unwrap_or(Value::Null));
@@ -102,7 +113,7 @@ pub async fn create_from_job_body(
 
 pub async fn list(
     State(state): State<AppState>,
-    Query(page): Query<Page>,
+    ApiQuery(page): ApiQuery<Page>,
 ) -> Result<Json<Value>, ApiError> {
     let (limit, offset) = page.checked(state.config.limits.max_page_size)?;
     let (rows, total) = state.store().list_campaigns(limit, offset).await?;
@@ -128,7 +139,7 @@ pub async fn detail(
 
 pub async fn get(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Json<Value>, ApiError> {
     let (c, runs, fits) = detail(&state, &id).await?;
     let mut v = summary(&c);
@@ -150,7 +161,7 @@ pub async fn get(
 
 pub async fn cancel(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Response, ApiError> {
     let Some(c) = state.store().campaign(&id).await? else {
         return Err(ApiError::NotFound(format!("campaign {id}")));
@@ -172,7 +183,7 @@ pub async fn cancel(
 
 pub async fn report(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Html<String>, ApiError> {
     let (c, runs, fits) = detail(&state, &id).await?;
     Ok(Html(super::report::render(&c, &runs, &fits)))

@@ -23,6 +23,13 @@ pub enum ApiError {
     BadParameter { field: String, message: String },
     #[error("{0} not found")]
     NotFound(String),
+    /// The path exists but not with this method (405); `allow` lists the methods it has.
+    #[error("method {method} is not allowed on {path}; allowed: {allow}")]
+    MethodNotAllowed {
+        method: String,
+        path: String,
+        allow: String,
+    },
     /// The request conflicts with the resource's state (409).
     #[error("{0}")]
     Conflict(String),
@@ -61,6 +68,7 @@ impl ApiError {
             ApiError::MalformedJson(_) | ApiError::BadParameter { .. } => StatusCode::BAD_REQUEST,
             ApiError::Invalid(_) => StatusCode::UNPROCESSABLE_ENTITY,
             ApiError::NotFound(_) => StatusCode::NOT_FOUND,
+            ApiError::MethodNotAllowed { .. } => StatusCode::METHOD_NOT_ALLOWED,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::PayloadTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
@@ -75,6 +83,7 @@ impl ApiError {
             ApiError::Invalid(_) => "invalid",
             ApiError::BadParameter { .. } => "bad_parameter",
             ApiError::NotFound(_) => "not_found",
+            ApiError::MethodNotAllowed { .. } => "method_not_allowed",
             ApiError::Conflict(_) => "conflict",
             ApiError::PayloadTooLarge { .. } => "payload_too_large",
             ApiError::Unauthorized => "unauthorized",
@@ -121,6 +130,23 @@ impl IntoResponse for ApiError {
                 axum::http::HeaderValue::from_static("Bearer"),
             );
         }
+        if let ApiError::MethodNotAllowed { allow, .. } = &self
+            && let Ok(v) = axum::http::HeaderValue::from_str(allow)
+        {
+            resp.headers_mut().insert(axum::http::header::ALLOW, v);
+        }
         resp
     }
+}
+
+/// The answer to a panic in a handler (tower-http's `CatchPanicLayer`): 500 in the one error
+/// shape, the panic message logged with the reference and never sent. The process and every
+/// other request carry on.
+pub fn panic_response(payload: Box<dyn std::any::Any + Send + 'static>) -> Response {
+    let detail = payload
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic payload".into());
+    ApiError::Internal(format!("handler panicked: {detail}")).into_response()
 }

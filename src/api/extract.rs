@@ -3,12 +3,16 @@
 //! header, paging parameters and timestamp formatting.
 
 use axum::body::Bytes;
-use axum::extract::rejection::BytesRejection;
+use axum::extract::rejection::{BytesRejection, PathRejection};
+use axum::extract::{FromRequestParts, Path};
+use axum::http::request::Parts;
 use axum::http::{HeaderMap, StatusCode};
 use serde::Deserialize;
+use serde::de::DeserializeOwned;
 use serde_json::Value;
 
 use super::error::ApiError;
+use crate::jobs::FieldError;
 
 /// The body as JSON. `limit` is the configured body limit, named in the 413 message.
 pub fn json_body(body: Result<Bytes, BytesRejection>, limit: usize) -> Result<Value, ApiError> {
@@ -53,7 +57,124 @@ pub fn submission_body(
         .map_err(|e| ApiError::MalformedJson(format!("TOML body is not UTF-8: {e}")))?;
     let table: toml::Table = toml::from_str(text)
         .map_err(|e| ApiError::MalformedJson(format!("malformed TOML: {e}")))?;
+    let mut bad = Vec::new();
+    non_finite(&toml::Value::Table(table.clone()), "", &mut bad);
+    if !bad.is_empty() {
+        return Err(ApiError::Invalid(bad));
+    }
     serde_json::to_value(table).map_err(|e| ApiError::MalformedJson(format!("TOML body: {e}")))
+}
+
+/// Every `nan` / `inf` in a TOML document, by dotted path. TOML has them and JSON does not:
+/// converted, they would become `null` and the experiment would silently run its default.
+fn non_finite(v: &toml::Value, path: &str, out: &mut Vec<FieldError>) {
+    match v {
+        toml::Value::Float(x) if !x.is_finite() => out.push(FieldError::new(
+            if path.is_empty() { "body" } else { path },
+            format!("must be a finite number, got {x}"),
+        )),
+        toml::Value::Table(t) => {
+            for (k, child) in t {
+                let p = if path.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{path}.{k}")
+                };
+                non_finite(child, &p, out);
+            }
+        }
+        toml::Value::Array(a) => {
+            for (i, child) in a.iter().enumerate() {
+                non_finite(child, &format!("{path}[{i}]"), out);
+            }
+        }
+        _ => {}
+    }
+}
+
+/// Query parameters deserialised into `T`; a rejection is a 400 in the API's error shape
+/// naming the parameter (axum's own `Query` answers text/plain).
+pub struct ApiQuery<T>(pub T);
+
+impl<T: DeserializeOwned, S: Send + Sync> FromRequestParts<S> for ApiQuery<T> {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(parts: &mut Parts, _: &S) -> Result<Self, ApiError> {
+        let query = parts.uri.query().unwrap_or("");
+        let de = serde_urlencoded::Deserializer::new(form_urlencoded::parse(query.as_bytes()));
+        serde_path_to_error::deserialize(de)
+            .map(ApiQuery)
+            .map_err(|e| {
+                let msg = e.inner().to_string();
+                let mut field = e.path().to_string();
+                if field == "." {
+                    field = msg
+                        .split('`')
+                        .nth(1)
+                        .unwrap_or("query")
+                        .to_string();
+                }
+                ApiError::BadParameter {
+                    field,
+                    message: msg,
+                }
+            })
+    }
+}
+
+/// Path parameters deserialised into `T`; a rejection (a non-numeric id, invalid UTF-8) is a
+/// 400 in the API's error shape naming the parameter.
+pub struct ApiPath<T>(pub T);
+
+impl<T: DeserializeOwned + Send, S: Send + Sync> FromRequestParts<S> for ApiPath<T> {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, ApiError> {
+        use axum::extract::path::ErrorKind;
+        match Path::<T>::from_request_parts(parts, state).await {
+            Ok(Path(v)) => Ok(ApiPath(v)),
+            Err(PathRejection::FailedToDeserializePathParams(e)) => {
+                let (field, message) = match e.kind() {
+                    ErrorKind::ParseErrorAtKey {
+                        key,
+                        value,
+                        expected_type,
+                    } => (
+                        key.clone(),
+                        format!("must be {}, got {value:?}", plain_type(expected_type)),
+                    ),
+                    ErrorKind::ParseError {
+                        value,
+                        expected_type,
+                    }
+                    | ErrorKind::ParseErrorAtIndex {
+                        value,
+                        expected_type,
+                        ..
+                    } => (
+                        "id".to_string(),
+                        format!("must be {}, got {value:?}", plain_type(expected_type)),
+                    ),
+                    ErrorKind::InvalidUtf8InPathParam { key } => {
+                        (key.clone(), "is not valid UTF-8".to_string())
+                    }
+                    _ => ("path".to_string(), e.body_text()),
+                };
+                Err(ApiError::BadParameter { field, message })
+            }
+            Err(other) => Err(ApiError::BadParameter {
+                field: "path".into(),
+                message: other.body_text(),
+            }),
+        }
+    }
+}
+
+fn plain_type(rust: &str) -> &'static str {
+    match rust {
+        "i64" | "i32" | "u64" | "u32" | "usize" => "an integer id",
+        _ => "a valid id",
+    }
 }
 
 /// The optional `Idempotency-Key` header: 1–200 visible ASCII characters.
@@ -72,29 +193,41 @@ pub fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, ApiError> 
     Ok(Some(s.to_string()))
 }
 
+/// `limit` and `offset` as given (strings, so that `limit=abc` or `limit=1.5` gets a message
+/// stating the range rather than a parser's).
 #[derive(Debug, Deserialize)]
 pub struct Page {
-    pub limit: Option<i64>,
-    pub offset: Option<i64>,
+    pub limit: Option<String>,
+    pub offset: Option<String>,
 }
 
 impl Page {
     /// `(limit, offset)` checked against the configured largest page.
     pub fn checked(&self, max: i64) -> Result<(i64, i64), ApiError> {
-        let limit = self.limit.unwrap_or(50.min(max));
-        if !(1..=max).contains(&limit) {
-            return Err(ApiError::BadParameter {
-                field: "limit".into(),
-                message: format!("must be in [1, {max}]"),
-            });
-        }
-        let offset = self.offset.unwrap_or(0);
-        if offset < 0 {
-            return Err(ApiError::BadParameter {
-                field: "offset".into(),
-                message: "must be ≥ 0".into(),
-            });
-        }
+        let limit = match self.limit.as_deref() {
+            None => 50.min(max),
+            Some(v) => match v.trim().parse::<i64>() {
+                Ok(n) if (1..=max).contains(&n) => n,
+                _ => {
+                    return Err(ApiError::BadParameter {
+                        field: "limit".into(),
+                        message: format!("must be an integer in [1, {max}], got {v:?}"),
+                    });
+                }
+            },
+        };
+        let offset = match self.offset.as_deref() {
+            None => 0,
+            Some(v) => match v.trim().parse::<i64>() {
+                Ok(n) if n >= 0 => n,
+                _ => {
+                    return Err(ApiError::BadParameter {
+                        field: "offset".into(),
+                        message: format!("must be an integer ≥ 0, got {v:?}"),
+                    });
+                }
+            },
+        };
         Ok((limit, offset))
     }
 }

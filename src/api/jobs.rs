@@ -3,14 +3,16 @@
 use axum::Json;
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
-use axum::extract::{Path, Query, State};
+use axum::extract::State;
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{Html, IntoResponse, Response};
 use serde::Deserialize;
 use serde_json::{Value, json};
 
 use super::error::ApiError;
-use super::extract::{Page, idempotency_key, opt_timestamp, submission_body, timestamp};
+use super::extract::{
+    ApiPath, ApiQuery, Page, idempotency_key, opt_timestamp, submission_body, timestamp,
+};
 use super::state::AppState;
 use crate::jobs::check_job;
 use crate::store::{CancelOutcome, JobFilter, JobRow, JobStatus, RunRow};
@@ -52,7 +54,7 @@ pub async fn submit(
     if body.get("kind").and_then(Value::as_str) == Some("campaign") {
         return super::campaigns::create_from_job_body(&state, key, &body).await;
     }
-    let checked = match check_job(&body, &state.queue.registry, &state.config.limits) {
+    let checked = match checked_off_runtime(&state, body).await? {
         Ok(c) => c,
         Err(fields) => {
             state.queue.metrics.count_submission(false);
@@ -74,18 +76,32 @@ pub async fn submit(
         .into_response())
 }
 
+/// [`check_job`] on a blocking thread: validation may build an experiment (a scene's spheres,
+/// bounded by the budget), which must not hold up the runtime's threads that answer requests.
+/// A panic in it is this request's 500, nothing more.
+async fn checked_off_runtime(
+    state: &AppState,
+    body: Value,
+) -> Result<Result<crate::jobs::CheckedJob, Vec<crate::jobs::FieldError>>, ApiError> {
+    let registry = state.queue.registry.clone();
+    let limits = state.config.limits.clone();
+    tokio::task::spawn_blocking(move || check_job(&body, &registry, &limits))
+        .await
+        .map_err(|e| ApiError::Internal(format!("checking a job failed: {e}")))
+}
+
 #[derive(Debug, Deserialize)]
 pub struct ListQuery {
     status: Option<String>,
     kind: Option<String>,
     campaign_id: Option<String>,
-    limit: Option<i64>,
-    offset: Option<i64>,
+    limit: Option<String>,
+    offset: Option<String>,
 }
 
 pub async fn list(
     State(state): State<AppState>,
-    Query(q): Query<ListQuery>,
+    ApiQuery(q): ApiQuery<ListQuery>,
 ) -> Result<Json<Value>, ApiError> {
     let (limit, offset) = Page {
         limit: q.limit,
@@ -144,14 +160,14 @@ async fn succeeded_run(
 
 pub async fn get(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Json<Value>, ApiError> {
     Ok(Json(job_view(&find(&state, &id).await?, true)))
 }
 
 pub async fn cancel(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Response, ApiError> {
     match state.queue.cancel(&id).await? {
         None => Err(ApiError::NotFound(format!("job {id}"))),
@@ -171,7 +187,7 @@ pub async fn cancel(
 /// The stored result of a succeeded job, exactly as `demcal run` prints it.
 pub async fn result(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Json<Value>, ApiError> {
     let job = find(&state, &id).await?;
     let why = job
@@ -185,7 +201,7 @@ pub async fn result(
 
 pub async fn plot(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Response, ApiError> {
     let job = find(&state, &id).await?;
     let run = succeeded_run(&state, &id, &job, "nothing to plot yet").await?;
@@ -203,7 +219,7 @@ pub async fn plot(
 /// (404), a gap job that has not succeeded has none yet (409).
 pub async fn report(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Html<String>, ApiError> {
     let job = find(&state, &id).await?;
     if job.kind != "gap" {

@@ -84,15 +84,44 @@ fn handler(method: &str, path: &str) -> MethodRouter<AppState> {
 }
 
 /// The router with all routes, auth on `/api`, the body limit and request tracing.
+///
+/// Every answer the router gives itself uses the one error shape too: an unknown path is a 404
+/// from the fallback, a known path with another method a 405 naming the allowed ones (each
+/// path's method router gets that fallback once, after its methods are merged — axum refuses to
+/// merge two method routers that both have one), and a panic in a handler a 500
+/// ([`error::panic_response`]) that leaves the process and every other request alone.
 pub fn app(state: AppState) -> Router {
-    let mut api = Router::new();
-    let mut open = Router::new();
+    let mut by_path: std::collections::BTreeMap<&str, MethodRouter<AppState>> =
+        std::collections::BTreeMap::new();
     for (method, path) in ROUTES {
         debug_assert!(method.parse::<Method>().is_ok());
+        let h = handler(method, path);
+        let merged = match by_path.remove(path) {
+            Some(r) => r.merge(h),
+            None => h,
+        };
+        by_path.insert(path, merged);
+    }
+    let mut api = Router::new();
+    let mut open = Router::new();
+    for (path, methods) in by_path {
+        let allow = ROUTES
+            .iter()
+            .filter(|(_, p)| *p == path)
+            .map(|(m, _)| *m)
+            .collect::<Vec<_>>()
+            .join(", ");
+        let methods = methods.fallback(move |method: Method, uri: axum::http::Uri| async move {
+            ApiError::MethodNotAllowed {
+                method: method.to_string(),
+                path: uri.path().to_string(),
+                allow,
+            }
+        });
         if path.starts_with("/api/") {
-            api = api.route(path, handler(method, path));
+            api = api.route(path, methods);
         } else {
-            open = open.route(path, handler(method, path));
+            open = open.route(path, methods);
         }
     }
     let api = api.route_layer(axum::middleware::from_fn_with_state(
@@ -104,6 +133,9 @@ pub fn app(state: AppState) -> Router {
             ApiError::NotFound(format!("route {}", uri.path()))
         })
         .layer(DefaultBodyLimit::max(state.config.limits.max_body_bytes))
+        .layer(tower_http::catch_panic::CatchPanicLayer::custom(
+            error::panic_response,
+        ))
         .layer(tower_http::trace::TraceLayer::new_for_http())
         .with_state(state)
 }

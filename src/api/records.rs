@@ -5,48 +5,48 @@
 use axum::Json;
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
-use axum::extract::{Path, Query, State};
+use axum::extract::State;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
+use serde::de::DeserializeOwned;
 use serde_json::{Value, json};
 
 use super::error::ApiError;
-use super::extract::json_body;
+use super::extract::{ApiPath, ApiQuery, json_body};
 use super::state::AppState;
 use crate::jobs::FieldError;
+use crate::jobs::submission::serde_field_error;
 use crate::store::{NewMeasurement, NewParameterSet, Role};
 
-fn allowed_keys(
-    obj: &serde_json::Map<String, Value>,
-    allowed: &[&str],
-    prefix: &str,
-    errors: &mut Vec<FieldError>,
-) {
-    for k in obj.keys().filter(|k| !allowed.contains(&k.as_str())) {
+/// `body` as `T`, every type error a 422 naming its field as a dotted path (`items[0].sd`).
+fn typed<T: DeserializeOwned>(body: &Value) -> Result<T, ApiError> {
+    serde_path_to_error::deserialize(body).map_err(|e| ApiError::Invalid(vec![serde_field_error(&e, "")]))
+}
+
+/// A name-like string: non-empty, at most 200 characters.
+fn check_name(v: &str, field: String, errors: &mut Vec<FieldError>) {
+    if v.trim().is_empty() || v.chars().count() > 200 {
         errors.push(FieldError::new(
-            format!("{prefix}{k}"),
-            format!("unknown field; allowed: {}", allowed.join(", ")),
+            field,
+            "must be a non-empty string of at most 200 characters",
         ));
     }
 }
 
-fn name_field(
-    obj: &serde_json::Map<String, Value>,
-    key: &str,
-    field: String,
-    errors: &mut Vec<FieldError>,
-) -> Option<String> {
-    match obj.get(key).and_then(Value::as_str) {
-        Some(s) if !s.trim().is_empty() && s.len() <= 200 => Some(s.to_string()),
-        _ => {
-            errors.push(FieldError::new(
-                field,
-                "required: a non-empty string of at most 200 characters",
-            ));
-            None
-        }
-    }
+/// `POST /parameter-sets`. Typed, so a mistyped field (`"source": 42`) is a 422 and never a
+/// silently stored default.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ParameterSetBody {
+    name: String,
+    params: serde_json::Map<String, Value>,
+    #[serde(default)]
+    parent_id: Option<i64>,
+    #[serde(default)]
+    source: Option<String>,
+    #[serde(default)]
+    note: Option<String>,
 }
 
 pub async fn create_parameter_set(
@@ -54,61 +54,35 @@ pub async fn create_parameter_set(
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
     let body = json_body(body, state.config.limits.max_body_bytes)?;
-    let obj = body
-        .as_object()
-        .ok_or_else(|| ApiError::invalid("body", "must be a JSON object"))?;
+    let b: ParameterSetBody = typed(&body)?;
     let mut errors = Vec::new();
-    allowed_keys(
-        obj,
-        &["name", "params", "parent_id", "source", "note"],
-        "",
-        &mut errors,
-    );
-    let name = name_field(obj, "name", "name".into(), &mut errors);
-    let params = match obj.get("params") {
-        Some(p @ Value::Object(_)) => Some(p.clone()),
-        _ => {
-            errors.push(FieldError::new("params", "required: a JSON object"));
-            None
-        }
-    };
-    let parent_id = match obj.get("parent_id") {
-        None | Some(Value::Null) => None,
-        Some(v) => match v.as_i64() {
-            Some(id) => match state.store().parameter_set(id).await? {
-                Some(_) => Some(id),
-                None => {
-                    errors.push(FieldError::new(
-                        "parent_id",
-                        format!("no parameter set with id {id}"),
-                    ));
-                    None
-                }
-            },
-            None => {
-                errors.push(FieldError::new("parent_id", "must be an integer id"));
-                None
-            }
-        },
-    };
-    let source = obj
-        .get("source")
-        .and_then(Value::as_str)
-        .unwrap_or("manual")
-        .to_string();
-    let note = obj.get("note").and_then(Value::as_str).map(str::to_string);
-    let (Some(name), Some(params), true) = (name, params, errors.is_empty()) else {
+    check_name(&b.name, "name".into(), &mut errors);
+    if let Some(src) = &b.source {
+        check_name(src, "source".into(), &mut errors);
+    }
+    if b.note.as_ref().is_some_and(|n| n.chars().count() > 10_000) {
+        errors.push(FieldError::new("note", "must be at most 10000 characters"));
+    }
+    if let Some(id) = b.parent_id
+        && state.store().parameter_set(id).await?.is_none()
+    {
+        errors.push(FieldError::new(
+            "parent_id",
+            format!("no parameter set with id {id}"),
+        ));
+    }
+    if !errors.is_empty() {
         return Err(ApiError::Invalid(errors));
-    };
+    }
     let row = state
         .store()
         .insert_parameter_set(&NewParameterSet {
-            name,
-            parent_id,
-            source,
+            name: b.name,
+            parent_id: b.parent_id,
+            source: b.source.unwrap_or_else(|| "manual".into()),
             campaign_id: None,
-            params,
-            note,
+            params: Value::Object(b.params),
+            note: b.note,
         })
         .await?;
     Ok((StatusCode::CREATED, Json(json!(row))).into_response())
@@ -121,7 +95,7 @@ pub struct NameQuery {
 
 pub async fn list_parameter_sets(
     State(state): State<AppState>,
-    Query(q): Query<NameQuery>,
+    ApiQuery(q): ApiQuery<NameQuery>,
 ) -> Result<Json<Value>, ApiError> {
     Ok(Json(
         json!({ "items": state.store().list_parameter_sets(q.name.as_deref()).await? }),
@@ -130,7 +104,7 @@ pub async fn list_parameter_sets(
 
 pub async fn get_parameter_set(
     State(state): State<AppState>,
-    Path(id): Path<i64>,
+    ApiPath(id): ApiPath<i64>,
 ) -> Result<Json<Value>, ApiError> {
     let set = state
         .store()
@@ -149,98 +123,81 @@ pub async fn get_parameter_set(
     Ok(Json(v))
 }
 
+/// `POST /measurements`: `{"items": [...]}`, each item typed (a mistyped `sd`, `n` or `source`
+/// is a 422 naming `items[i].<field>`).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MeasurementsBody {
+    items: Vec<MeasurementBody>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MeasurementBody {
+    experiment: String,
+    quantity: String,
+    value: f64,
+    unit: String,
+    #[serde(default)]
+    sd: Option<f64>,
+    #[serde(default)]
+    n: Option<i64>,
+    #[serde(default)]
+    condition: Option<serde_json::Map<String, Value>>,
+    #[serde(default)]
+    source: Option<String>,
+}
+
 pub async fn create_measurements(
     State(state): State<AppState>,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
     let body = json_body(body, state.config.limits.max_body_bytes)?;
-    let items = body
-        .get("items")
-        .and_then(Value::as_array)
-        .filter(|a| !a.is_empty())
-        .ok_or_else(|| ApiError::invalid("items", "required: a non-empty array of measurements"))?;
+    let b: MeasurementsBody = typed(&body)?;
+    if b.items.is_empty() {
+        return Err(ApiError::invalid(
+            "items",
+            "required: a non-empty array of measurements",
+        ));
+    }
     let mut errors = Vec::new();
-    let mut ms = Vec::new();
-    for (i, item) in items.iter().enumerate() {
+    let mut ms = Vec::with_capacity(b.items.len());
+    for (i, m) in b.items.into_iter().enumerate() {
         let p = format!("items[{i}].");
-        let Some(obj) = item.as_object() else {
-            errors.push(FieldError::new(format!("items[{i}]"), "must be an object"));
-            continue;
-        };
-        allowed_keys(
-            obj,
-            &[
-                "experiment",
-                "quantity",
-                "value",
-                "unit",
-                "sd",
-                "n",
-                "condition",
-                "source",
-            ],
-            &p,
-            &mut errors,
-        );
-        let experiment = name_field(obj, "experiment", format!("{p}experiment"), &mut errors);
-        let quantity = name_field(obj, "quantity", format!("{p}quantity"), &mut errors);
-        let unit = name_field(obj, "unit", format!("{p}unit"), &mut errors);
-        let value = obj
-            .get("value")
-            .and_then(Value::as_f64)
-            .filter(|v| v.is_finite());
-        if value.is_none() {
-            errors.push(FieldError::new(
-                format!("{p}value"),
-                "required: a finite number",
-            ));
+        check_name(&m.experiment, format!("{p}experiment"), &mut errors);
+        check_name(&m.quantity, format!("{p}quantity"), &mut errors);
+        check_name(&m.unit, format!("{p}unit"), &mut errors);
+        if let Some(src) = &m.source {
+            check_name(src, format!("{p}source"), &mut errors);
         }
-        let sd = obj.get("sd").and_then(Value::as_f64);
-        if sd.is_some_and(|s| !(s >= 0.0 && s.is_finite())) {
+        if !m.value.is_finite() {
+            errors.push(FieldError::new(format!("{p}value"), "must be a finite number"));
+        }
+        if m.sd.is_some_and(|s| !(s >= 0.0 && s.is_finite())) {
             errors.push(FieldError::new(
                 format!("{p}sd"),
                 "must be a finite number ≥ 0",
             ));
         }
-        let n = obj.get("n").and_then(Value::as_i64);
-        if n.is_some_and(|n| n < 1) {
+        if m.n.is_some_and(|n| n < 1) {
             errors.push(FieldError::new(format!("{p}n"), "must be an integer ≥ 1"));
         }
-        let condition = obj.get("condition").cloned().unwrap_or_else(|| json!({}));
-        if !condition.is_object() {
-            errors.push(FieldError::new(
-                format!("{p}condition"),
-                "must be an object",
-            ));
-        }
-        if let (Some(experiment), Some(quantity), Some(unit), Some(value)) =
-            (experiment, quantity, unit, value)
-        {
-            let source = obj
-                .get("source")
-                .and_then(Value::as_str)
-                .map(str::to_string);
-            ms.push(NewMeasurement {
-                experiment,
-                quantity,
-                value,
-                unit,
-                sd,
-                n,
-                condition,
-                source,
-            });
-        }
+        ms.push(NewMeasurement {
+            experiment: m.experiment,
+            quantity: m.quantity,
+            value: m.value,
+            unit: m.unit,
+            sd: m.sd,
+            n: m.n,
+            condition: Value::Object(m.condition.unwrap_or_default()),
+            source: m.source,
+        });
     }
     if !errors.is_empty() {
         return Err(ApiError::Invalid(errors));
     }
     let ids = state.store().insert_measurements(&ms).await?;
-    Ok((
-        StatusCode::CREATED,
-        Json(json!({ "ids": ids })).into_response(),
-    )
-        .into_response())
+    Ok((StatusCode::CREATED, Json(json!({ "ids": ids }))).into_response())
 }
 
 #[derive(Debug, Deserialize)]
@@ -251,11 +208,18 @@ pub struct MeasurementQuery {
 
 pub async fn list_measurements(
     State(state): State<AppState>,
-    Query(q): Query<MeasurementQuery>,
+    ApiQuery(q): ApiQuery<MeasurementQuery>,
 ) -> Result<Json<Value>, ApiError> {
     Ok(Json(
         json!({ "items": state.store().list_measurements(q.experiment.as_deref(), q.quantity.as_deref()).await? }),
     ))
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TokenBody {
+    name: String,
+    role: String,
 }
 
 pub async fn create_token(
@@ -263,26 +227,17 @@ pub async fn create_token(
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
     let body = json_body(body, state.config.limits.max_body_bytes)?;
-    let obj = body
-        .as_object()
-        .ok_or_else(|| ApiError::invalid("body", "must be a JSON object"))?;
+    let b: TokenBody = typed(&body)?;
     let mut errors = Vec::new();
-    allowed_keys(obj, &["name", "role"], "", &mut errors);
-    let name = name_field(obj, "name", "name".into(), &mut errors);
-    let role = obj
-        .get("role")
-        .and_then(Value::as_str)
-        .and_then(Role::parse);
+    check_name(&b.name, "name".into(), &mut errors);
+    let role = Role::parse(&b.role);
     if role.is_none() {
-        errors.push(FieldError::new(
-            "role",
-            "required: one of read, submit, admin",
-        ));
+        errors.push(FieldError::new("role", "must be one of read, submit, admin"));
     }
-    let (Some(name), Some(role), true) = (name, role, errors.is_empty()) else {
+    let (Some(role), true) = (role, errors.is_empty()) else {
         return Err(ApiError::Invalid(errors));
     };
-    let (token, row) = state.store().create_token(&name, role).await?;
+    let (token, row) = state.store().create_token(&b.name, role).await?;
     Ok((
         StatusCode::CREATED,
         Json(json!({ "token": token, "id": row.id, "name": row.name, "role": row.role })),
@@ -296,7 +251,7 @@ pub async fn list_tokens(State(state): State<AppState>) -> Result<Json<Value>, A
 
 pub async fn revoke_token(
     State(state): State<AppState>,
-    Path(id): Path<i64>,
+    ApiPath(id): ApiPath<i64>,
 ) -> Result<StatusCode, ApiError> {
     if state.store().revoke_token(id).await? {
         Ok(StatusCode::NO_CONTENT)

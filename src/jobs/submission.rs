@@ -308,6 +308,13 @@ pub fn serde_field_error(e: &serde_path_to_error::Error<serde_json::Error>, pref
 
 /// serde's "invalid type: string \"wide\", expected f64" in the API's words.
 fn plain_serde_message(msg: &str) -> String {
+    if msg.starts_with("missing field") {
+        return "required".into();
+    }
+    if let Some(rest) = msg.strip_prefix("unknown field `") {
+        let allowed = rest.split_once(", expected ").map_or("", |(_, a)| a);
+        return format!("unknown field; expected {allowed}");
+    }
     let Some((got, expected)) = msg.split_once(", expected ") else {
         return msg.to_string();
     };

@@ -251,16 +251,16 @@ impl Store {
     ) -> Result<(CampaignRow, bool), StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         if let Some(key) = &c.idempotency_key
-            && let Some(row) = sqlx::query("SELECT * FROM campaigns WHERE idempotency_key = ?")
-                .bind(key)
-                .fetch_optional(&mut *tx)
-                .await?
+            && let Some(seen) = super::seen_key(&mut tx, key).await?
         {
-            let row = campaign_from_row(&row)?;
             tx.rollback().await?;
-            if row.request_hash != c.request_hash {
+            if seen.resource != "campaign" || seen.request_hash != c.request_hash {
                 return Err(StoreError::IdempotencyConflict);
             }
+            let row = self
+                .campaign(&seen.resource_id)
+                .await?
+                .ok_or(StoreError::Database(sqlx::Error::RowNotFound))?;
             return Ok((row, false));
         }
         let now = now_ms();
@@ -281,6 +281,9 @@ impl Store {
         .execute(&mut *tx)
         .await?;
         insert_doe_runs_in(&mut tx, &c.id, runs, now).await?;
+        if let Some(key) = &c.idempotency_key {
+            super::record_key(&mut tx, key, "campaign", &c.id, &c.request_hash, now).await?;
+        }
         let row = sqlx::query("SELECT * FROM campaigns WHERE id = ?")
             .bind(&c.id)
             .fetch_one(&mut *tx)

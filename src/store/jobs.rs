@@ -216,40 +216,39 @@ pub(super) async fn insert_job_in(
 
 impl Store {
     /// Insert a job. With an idempotency key that was seen before, return the first job instead
-    /// (`created == false`), or [`StoreError::IdempotencyConflict`] if the body differed.
+    /// (`created == false`), or [`StoreError::IdempotencyConflict`] if the body differed or the
+    /// key created a campaign (one key namespace across jobs and campaigns, schema 2).
     pub async fn submit_job(&self, job: &NewJob) -> Result<(JobRow, bool), StoreError> {
-        // One statement in autocommit mode (one round trip to the writer connection, no explicit
-        // transaction): the UNIQUE index on idempotency_key makes a repeated key insert nothing
-        // (`ON CONFLICT DO NOTHING`), atomically, so two racing requests with the same key still
-        // create exactly one job; the loser reads the winner's row.
         let now = now_ms();
-        let inserted = bind_new_job(
-            sqlx::query(concat!(
-                insert_job_sql!(),
-                " ON CONFLICT (idempotency_key) DO NOTHING RETURNING *"
-            )),
-            job,
-            now,
-        )
-        .fetch_optional(&self.pool)
-        .await?;
-        if let Some(row) = inserted {
-            return Ok((job_from_row(&row)?, true));
-        }
         let Some(key) = &job.idempotency_key else {
-            // Without a key there is no conflict target, so an insert that returned no row would
-            // be an SQLite bug; report it rather than invent a row.
-            return Err(StoreError::Database(sqlx::Error::RowNotFound));
+            // Without a key: one statement in autocommit mode (one round trip to the writer
+            // connection, no explicit transaction) — the submission fast path.
+            let row = bind_new_job(sqlx::query(concat!(insert_job_sql!(), " RETURNING *")), job, now)
+                .fetch_one(&self.pool)
+                .await?;
+            return Ok((job_from_row(&row)?, true));
         };
-        let row = sqlx::query("SELECT * FROM jobs WHERE idempotency_key = ?")
-            .bind(key)
-            .fetch_one(&self.pool)
-            .await?;
-        let row = job_from_row(&row)?;
-        if row.request_hash != job.request_hash {
-            return Err(StoreError::IdempotencyConflict);
+        // With a key: the key's row and the job in one `BEGIN IMMEDIATE` transaction, so two
+        // racing requests with the same key — to /jobs or /campaigns — create one resource; the
+        // loser reads the winner's key row.
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        if let Some(seen) = super::seen_key(&mut tx, key).await? {
+            tx.rollback().await?;
+            if seen.resource != "job" || seen.request_hash != job.request_hash {
+                return Err(StoreError::IdempotencyConflict);
+            }
+            let row = self
+                .job(&seen.resource_id)
+                .await?
+                .ok_or(StoreError::Database(sqlx::Error::RowNotFound))?;
+            return Ok((row, false));
         }
-        Ok((row, false))
+        let row = bind_new_job(sqlx::query(concat!(insert_job_sql!(), " RETURNING *")), job, now)
+            .fetch_one(&mut *tx)
+            .await?;
+        super::record_key(&mut tx, key, "job", &job.id, &job.request_hash, now).await?;
+        tx.commit().await?;
+        Ok((job_from_row(&row)?, true))
     }
 
     pub async fn job(&self, id: &str) -> Result<Option<JobRow>, StoreError> {

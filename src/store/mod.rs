@@ -179,3 +179,55 @@ pub fn now_ms() -> i64 {
 fn parse_json(column: &'static str, text: &str) -> Result<serde_json::Value, StoreError> {
     serde_json::from_str(text).map_err(|source| StoreError::Json { column, source })
 }
+
+/// A key of the one Idempotency-Key namespace (table `idempotency_keys`, schema 2).
+pub(crate) struct SeenKey {
+    pub resource: String,
+    pub resource_id: String,
+    pub request_hash: String,
+}
+
+/// The resource `key` created, read inside the caller's write transaction.
+pub(crate) async fn seen_key(
+    conn: &mut sqlx::SqliteConnection,
+    key: &str,
+) -> Result<Option<SeenKey>, StoreError> {
+    use sqlx::Row;
+    let row = sqlx::query(
+        "SELECT resource, resource_id, request_hash FROM idempotency_keys WHERE key = ?",
+    )
+    .bind(key)
+    .fetch_optional(&mut *conn)
+    .await?;
+    row.map(|r| {
+        Ok(SeenKey {
+            resource: r.try_get("resource")?,
+            resource_id: r.try_get("resource_id")?,
+            request_hash: r.try_get("request_hash")?,
+        })
+    })
+    .transpose()
+}
+
+/// Record that `key` created `resource` `id`, in the transaction that creates it.
+pub(crate) async fn record_key(
+    conn: &mut sqlx::SqliteConnection,
+    key: &str,
+    resource: &str,
+    id: &str,
+    request_hash: &str,
+    now: i64,
+) -> Result<(), StoreError> {
+    sqlx::query(
+        "INSERT INTO idempotency_keys (key, resource, resource_id, request_hash, created_at) \
+         VALUES (?, ?, ?, ?, ?)",
+    )
+    .bind(key)
+    .bind(resource)
+    .bind(id)
+    .bind(request_hash)
+    .bind(now)
+    .execute(&mut *conn)
+    .await?;
+    Ok(())
+}

@@ -377,7 +377,7 @@ fn cases() -> Vec<Case> {
             "/api/v1/campaigns",
             with(plan(), "/responses/0/target", json!("44.42")),
             422,
-            "body",
+            "responses[0].target",
         ),
         case(
             "campaign: no responses",

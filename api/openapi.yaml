@@ -15,7 +15,21 @@ info:
     DELETE of jobs, campaigns, parameter sets and measurements, `admin` for `/api/v1/tokens`.
     `/health` and `/metrics` are open.
 
-    Errors: every 4xx/5xx body is an `Error`. Invalid input is answered before anything is written.
+    Errors: every 4xx/5xx body is an `Error` — the server's own answers included: a bad query or
+    path parameter (400, `fields[0].field` names it: `limit`, `id`), an unknown route (404), a
+    known route with another method (405 with an `Allow` header) and a panic inside a handler
+    (500; the panic fails that request only). Invalid input is answered before anything is
+    written. TOML `nan`/`inf` are 422 naming the field (JSON has no such numbers).
+
+    Budgets: every job's kind states its size from its parsed spec — particles held at once
+    (all replicates), simulated time per run, and steps where the spec fixes the time step — and
+    it is checked against `limits.max_particles`, `limits.max_simulated_s` and `limits.max_steps`
+    before anything is built (422 naming the field that sets it, e.g. `spec.generators[1].count`,
+    `spec.layers[0].soil_mass_g`, `spec.duration_s`). A campaign is checked on every design point
+    it may run.
+
+    Idempotency-Key: one namespace across `POST /jobs` and `POST /campaigns`; a key creates
+    exactly one resource, also under concurrent requests.
     Submissions (`POST /jobs`, `POST /campaigns`) accept JSON, or TOML with
     `Content-Type: application/toml`.
   license:
@@ -366,13 +380,15 @@ paths:
                   items:
                     type: array
                     items: { $ref: "#/components/schemas/ParameterSet" }
+        "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
   /api/v1/parameter-sets/{id}:
     parameters:
       - name: id
         in: path
         required: true
-        schema: { type: integer }
+        description: A positive integer id (int64); a non-integer is a 400 naming `id`.
+        schema: { type: integer, format: int64, minimum: 1, maximum: 9223372036854775807 }
     get:
       tags: [records]
       operationId: getParameterSet
@@ -411,6 +427,7 @@ paths:
             schema:
               type: object
               required: [items]
+              additionalProperties: false
               properties:
                 items:
                   type: array
@@ -455,6 +472,7 @@ paths:
                   items:
                     type: array
                     items: { $ref: "#/components/schemas/Measurement" }
+        "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
   /api/v1/tokens:
     post:
@@ -470,7 +488,7 @@ paths:
               required: [name, role]
               additionalProperties: false
               properties:
-                name: { type: string, minLength: 1, maxLength: 200 }
+                name: { $ref: "#/components/schemas/Name" }
                 role: { $ref: "#/components/schemas/Role" }
       responses:
         "201":
@@ -512,7 +530,8 @@ paths:
       - name: id
         in: path
         required: true
-        schema: { type: integer }
+        description: A positive integer id (int64); a non-integer is a 400 naming `id`.
+        schema: { type: integer, format: int64, minimum: 1, maximum: 9223372036854775807 }
     delete:
       tags: [tokens]
       operationId: revokeToken
@@ -549,15 +568,16 @@ components:
     Limit:
       name: limit
       in: query
-      description: Page size, 1 to limits.max_page_size (default 50).
-      schema: { type: integer, minimum: 1, default: 50 }
+      description: Page size, 1 to limits.max_page_size (500 unless configured; default 50).
+      schema: { type: integer, minimum: 1, maximum: 500, default: 50 }
     Offset:
       name: offset
       in: query
+      description: Items to skip; past the end the page is empty.
       schema: { type: integer, minimum: 0, default: 0 }
   responses:
     BadRequest:
-      description: Malformed JSON/TOML, or a bad query parameter or header.
+      description: Malformed JSON/TOML, or a bad or unknown query parameter, path parameter or header (fields[0].field names it).
       content:
         application/json:
           schema: { $ref: "#/components/schemas/Error" }
@@ -604,7 +624,7 @@ components:
           properties:
             code:
               type: string
-              enum: [malformed_json, invalid, bad_parameter, not_found, conflict, payload_too_large, unauthorized, forbidden, internal]
+              enum: [malformed_json, invalid, bad_parameter, not_found, method_not_allowed, conflict, payload_too_large, unauthorized, forbidden, internal]
             message: { type: string }
             fields:
               type: array
@@ -615,6 +635,12 @@ components:
                 properties:
                   field: { type: string }
                   message: { type: string }
+    Name:
+      type: string
+      minLength: 1
+      maxLength: 200
+      pattern: "\\S"
+      description: A label of 1 to 200 characters, not only whitespace.
     Health:
       type: object
       required: [status, engine_version, uptime_s, workers]
@@ -633,10 +659,11 @@ components:
       properties:
         kind:
           type: string
-          description: scene, repose, tensile, mixture_repose (as built), gap (once registered) or campaign.
+          enum: [scene, repose, tensile, mixture_repose, gap, campaign]
+          description: A lab experiment, the model-gap analysis or a campaign (whose spec is a CampaignPlan).
         spec:
           type: object
-          description: The experiment object `demcal run` reads (for campaign, a CampaignPlan). Server limits apply (limits.max_particles, limits.max_replicates).
+          description: The experiment object `demcal run` reads (for campaign, a CampaignPlan). Server limits apply to its stated budget (limits.max_particles, max_simulated_s, max_steps, max_replicates).
         priority:
           type: integer
           minimum: -100
@@ -692,7 +719,7 @@ components:
       required: [name, template, factors, responses]
       additionalProperties: false
       properties:
-        name: { type: string, minLength: 1, maxLength: 200 }
+        name: { $ref: "#/components/schemas/Name" }
         template:
           type: object
           description: An experiment spec (repose, tensile, ...; `experiment` names it) with a placeholder number at every factor path.
@@ -705,8 +732,8 @@ components:
             required: [name, path]
             additionalProperties: false
             properties:
-              name: { type: string }
-              path: { type: string, description: "JSON pointer into the template, e.g. /soil/restitution" }
+              name: { $ref: "#/components/schemas/Name" }
+              path: { type: string, description: "JSON pointer into the template, e.g. /soil/restitution; each factor its own path, never /seed (each run's seed is set from the plan's)" }
         responses:
           type: array
           minItems: 1
@@ -715,7 +742,7 @@ components:
             required: [name, target]
             additionalProperties: false
             properties:
-              name: { type: string, description: "A numeric result field (angle_deg), a JSON pointer, or a field holding {mean}" }
+              name: { type: string, minLength: 1, pattern: "\\S", description: "A numeric result field (angle_deg), a JSON pointer, or a field holding {mean}" }
               target: { type: number }
               weight: { type: number, exclusiveMinimum: 0, maximum: 10, default: 1 }
               importance: { type: integer, minimum: 1, maximum: 5, default: 3 }
@@ -820,11 +847,11 @@ components:
       required: [name, params]
       additionalProperties: false
       properties:
-        name: { type: string, minLength: 1, maxLength: 200 }
+        name: { $ref: "#/components/schemas/Name" }
         params: { type: object }
-        parent_id: { type: [integer, "null"] }
-        source: { type: string, default: manual }
-        note: { type: string }
+        parent_id: { type: [integer, "null"], description: An existing parameter set (422 otherwise). }
+        source: { oneOf: [{ $ref: "#/components/schemas/Name" }, { type: "null" }], default: manual, description: "null or absent: manual" }
+        note: { type: [string, "null"], maxLength: 10000 }
     ParameterSet:
       type: object
       properties:
@@ -842,18 +869,24 @@ components:
       required: [experiment, quantity, value, unit]
       additionalProperties: false
       properties:
+        experiment: { $ref: "#/components/schemas/Name" }
+        quantity: { $ref: "#/components/schemas/Name" }
+        value: { type: number }
+        unit: { $ref: "#/components/schemas/Name" }
+        sd: { type: [number, "null"], minimum: 0 }
+        n: { type: [integer, "null"], minimum: 1, maximum: 1000000000 }
+        condition: { type: [object, "null"] }
+        source: { oneOf: [{ $ref: "#/components/schemas/Name" }, { type: "null" }] }
+    Measurement:
+      type: object
+      properties:
+        id: { type: integer }
         experiment: { type: string }
         quantity: { type: string }
         value: { type: number }
         unit: { type: string }
-        sd: { type: number, minimum: 0 }
-        n: { type: integer, minimum: 1 }
+        sd: { type: [number, "null"] }
+        n: { type: [integer, "null"] }
         condition: { type: object }
-        source: { type: string }
-    Measurement:
-      allOf:
-        - $ref: "#/components/schemas/NewMeasurement"
-        - type: object
-          properties:
-            id: { type: integer }
-            created_at: { type: integer, description: epoch ms }
+        source: { type: [string, "null"] }
+        created_at: { type: integer, description: epoch ms }

@@ -107,10 +107,11 @@ impl<T: DeserializeOwned, S: Send + Sync> FromRequestParts<S> for ApiQuery<T> {
             .map_err(|e| {
                 let msg = e.inner().to_string();
                 let mut field = e.path().to_string();
-                if field == "." {
+                if field.is_empty() || field == "." {
                     field = msg
                         .split('`')
                         .nth(1)
+                        .filter(|f| !f.is_empty())
                         .unwrap_or("query")
                         .to_string();
                 }
@@ -196,6 +197,7 @@ pub fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, ApiError> 
 /// `limit` and `offset` as given (strings, so that `limit=abc` or `limit=1.5` gets a message
 /// stating the range rather than a parser's).
 #[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Page {
     pub limit: Option<String>,
     pub offset: Option<String>,
@@ -220,6 +222,10 @@ impl Page {
             None => 0,
             Some(v) => match v.trim().parse::<i64>() {
                 Ok(n) if n >= 0 => n,
+                // A non-negative integer past i64: a page past the end (empty), not an error.
+                _ if !v.trim().is_empty() && v.trim().bytes().all(|b| b.is_ascii_digit()) => {
+                    i64::MAX
+                }
                 _ => {
                     return Err(ApiError::BadParameter {
                         field: "offset".into(),
@@ -241,4 +247,14 @@ pub fn timestamp(ms: i64) -> Value {
 
 pub fn opt_timestamp(ms: Option<i64>) -> Value {
     ms.map_or(Value::Null, timestamp)
+}
+
+/// An integer-valued JSON number (`4` or `4.0`, as JSON Schema's `integer` allows) as i64;
+/// `None` for a fraction or a value outside i64.
+pub fn integral(n: &serde_json::Number) -> Option<i64> {
+    n.as_i64().or_else(|| {
+        n.as_f64()
+            .filter(|x| x.fract() == 0.0 && x.abs() < 9.0e18)
+            .map(|x| x as i64)
+    })
 }

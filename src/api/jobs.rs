@@ -91,6 +91,7 @@ async fn checked_off_runtime(
 }
 
 #[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ListQuery {
     status: Option<String>,
     kind: Option<String>,

@@ -13,7 +13,7 @@ use serde::de::DeserializeOwned;
 use serde_json::{Value, json};
 
 use super::error::ApiError;
-use super::extract::{ApiPath, ApiQuery, json_body};
+use super::extract::{ApiPath, ApiQuery, integral, json_body};
 use super::state::AppState;
 use crate::jobs::FieldError;
 use crate::jobs::submission::serde_field_error;
@@ -42,7 +42,7 @@ struct ParameterSetBody {
     name: String,
     params: serde_json::Map<String, Value>,
     #[serde(default)]
-    parent_id: Option<i64>,
+    parent_id: Option<serde_json::Number>,
     #[serde(default)]
     source: Option<String>,
     #[serde(default)]
@@ -63,14 +63,23 @@ pub async fn create_parameter_set(
     if b.note.as_ref().is_some_and(|n| n.chars().count() > 10_000) {
         errors.push(FieldError::new("note", "must be at most 10000 characters"));
     }
-    if let Some(id) = b.parent_id
-        && state.store().parameter_set(id).await?.is_none()
-    {
-        errors.push(FieldError::new(
-            "parent_id",
-            format!("no parameter set with id {id}"),
-        ));
-    }
+    let parent_id = match &b.parent_id {
+        None => None,
+        Some(n) => match integral(n) {
+            Some(id) if state.store().parameter_set(id).await?.is_some() => Some(id),
+            Some(id) => {
+                errors.push(FieldError::new(
+                    "parent_id",
+                    format!("no parameter set with id {id}"),
+                ));
+                None
+            }
+            None => {
+                errors.push(FieldError::new("parent_id", format!("must be an integer id, got {n}")));
+                None
+            }
+        },
+    };
     if !errors.is_empty() {
         return Err(ApiError::Invalid(errors));
     }
@@ -78,7 +87,7 @@ pub async fn create_parameter_set(
         .store()
         .insert_parameter_set(&NewParameterSet {
             name: b.name,
-            parent_id: b.parent_id,
+            parent_id,
             source: b.source.unwrap_or_else(|| "manual".into()),
             campaign_id: None,
             params: Value::Object(b.params),
@@ -89,6 +98,7 @@ pub async fn create_parameter_set(
 }
 
 #[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct NameQuery {
     name: Option<String>,
 }
@@ -141,12 +151,15 @@ struct MeasurementBody {
     #[serde(default)]
     sd: Option<f64>,
     #[serde(default)]
-    n: Option<i64>,
+    n: Option<serde_json::Number>,
     #[serde(default)]
     condition: Option<serde_json::Map<String, Value>>,
     #[serde(default)]
     source: Option<String>,
 }
+
+/// Largest replicate count `n` of one measurement (a lab sample size, not a data set size).
+const MAX_SAMPLE_SIZE: i64 = 1_000_000_000;
 
 pub async fn create_measurements(
     State(state): State<AppState>,
@@ -179,16 +192,26 @@ pub async fn create_measurements(
                 "must be a finite number ≥ 0",
             ));
         }
-        if m.n.is_some_and(|n| n < 1) {
-            errors.push(FieldError::new(format!("{p}n"), "must be an integer ≥ 1"));
-        }
+        let n = match &m.n {
+            None => None,
+            Some(x) => match integral(x) {
+                Some(n) if (1..=MAX_SAMPLE_SIZE).contains(&n) => Some(n),
+                _ => {
+                    errors.push(FieldError::new(
+                        format!("{p}n"),
+                        format!("must be an integer in [1, {MAX_SAMPLE_SIZE}], got {x}"),
+                    ));
+                    None
+                }
+            },
+        };
         ms.push(NewMeasurement {
             experiment: m.experiment,
             quantity: m.quantity,
             value: m.value,
             unit: m.unit,
             sd: m.sd,
-            n: m.n,
+            n,
             condition: Value::Object(m.condition.unwrap_or_default()),
             source: m.source,
         });
@@ -201,6 +224,7 @@ pub async fn create_measurements(
 }
 
 #[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MeasurementQuery {
     experiment: Option<String>,
     quantity: Option<String>,

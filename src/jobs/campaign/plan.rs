@@ -200,7 +200,7 @@ pub fn check_plan(
     let mut errors = Vec::new();
     let err =
         |errors: &mut Vec<FieldError>, f: String, m: String| errors.push(FieldError::new(f, m));
-    if plan.name.trim().is_empty() || plan.name.len() > 200 {
+    if plan.name.trim().is_empty() || plan.name.chars().count() > 200 {
         err(
             &mut errors,
             "name".into(),

@@ -153,9 +153,9 @@ fn plan_bases() -> Vec<Value> {
         "name": "fuzz", "template": tiny_scene(),
         "factors": [{"name": "e", "path": "/interactions/0/restitution"},
                     {"name": "mu", "path": "/interactions/0/static_friction"},
-                    {"name": "n", "path": "/generators/0/count"}],
+                    {"name": "mur", "path": "/interactions/0/rolling_friction"}],
         "responses": [{"name": "particles", "target": 20.0}],
-        "box_behnken": {"centre": [0.4, 0.5, 20.0], "half_range": [0.1, 0.1, 5.0]}
+        "box_behnken": {"centre": [0.4, 0.5, 0.1], "half_range": [0.1, 0.1, 0.05]}
     });
     scene_plan["verification"] = json!({"replicates": 2});
     vec![toml_file("campaign_demo.toml"), toml_file("campaign_film.toml"), scene_plan]
@@ -207,6 +207,9 @@ enum Edit {
     AddKey(usize, String, Value),
     /// Repeat an array element (a long generator list, many layers).
     Grow(usize, usize),
+    /// Scale a number by a factor (an integer stays an integer): mostly still valid, so that
+    /// the experiments' own checks and budgets are reached, not only the first type check.
+    Scale(usize, f64),
 }
 
 fn edits() -> impl Strategy<Value = Vec<Edit>> {
@@ -216,8 +219,9 @@ fn edits() -> impl Strategy<Value = Vec<Edit>> {
         2 => any::<usize>().prop_map(Edit::Delete),
         1 => (any::<usize>(), "[a-z_]{1,12}", leaf()).prop_map(|(i, k, v)| Edit::AddKey(i, k, v)),
         1 => (any::<usize>(), 1usize..40).prop_map(|(i, n)| Edit::Grow(i, n)),
+        6 => (any::<usize>(), prop_oneof![0.3f64..3.0, 1.0f64..1e4]).prop_map(|(i, f)| Edit::Scale(i, f)),
     ];
-    prop::collection::vec(edit, 1..6)
+    prop::collection::vec(edit, 1..5)
 }
 
 /// JSON pointers of every node under `v` (the root excluded).
@@ -279,6 +283,23 @@ fn apply(mut v: Value, edits: &[Edit]) -> Value {
                     m.insert(k.clone(), x.clone());
                 }
             }
+            Edit::Scale(i, f) => {
+                let numbers: Vec<&String> = ps
+                    .iter()
+                    .filter(|p| v.pointer(p).is_some_and(Value::is_number))
+                    .collect();
+                if numbers.is_empty() {
+                    continue;
+                }
+                let p = numbers[i % numbers.len()].clone();
+                if let Some(slot) = v.pointer_mut(&p) {
+                    *slot = match (slot.as_u64(), slot.as_f64()) {
+                        (Some(n), _) => json!(((n as f64) * f).round() as u64),
+                        (None, Some(x)) => json!(x * f),
+                        _ => slot.clone(),
+                    };
+                }
+            }
             Edit::Grow(i, n) => {
                 if let Some(Value::Array(a)) = v.pointer_mut(&pick(*i))
                     && let Some(first) = a.first().cloned()
@@ -299,12 +320,21 @@ fn bounded(what: &str, input: &Value, largest: usize, growth: usize) -> Result<(
     Ok(())
 }
 
+// Inputs the server's check accepted, this thread (a pass that accepts nothing never reached
+// the experiments' own validation).
+thread_local! {
+    static ACCEPTED: Cell<u64> = const { Cell::new(0) };
+}
+
 /// The job check the server runs, on one input; an accepted spec's budget is within the limits.
 fn check_one_job(registry: &Registry, kind: &str, spec: &Value) -> Result<(), TestCaseError> {
     let body = json!({"kind": kind, "spec": spec});
     let limits = limits();
     let (out, largest, growth) = measured(|| check_job(&body, registry, &limits));
     bounded(kind, spec, largest, growth)?;
+    if out.is_ok() {
+        ACCEPTED.with(|a| a.set(a.get() + 1));
+    }
     if let Ok(job) = out
         && job.kind != "gap"
     {
@@ -341,7 +371,9 @@ fn gap_files(model: &Value, data: &Value) -> Result<(), TestCaseError> {
 }
 
 /// Every target with mutated bases and random documents, `cases` inputs each, from `seed`.
-fn fuzz_all(cases: u32, seed: u64) {
+/// Returns how many mutated specs of each job kind the server's check accepted.
+fn fuzz_all(cases: u32, seed: u64) -> Vec<(&'static str, u64)> {
+    let mut accepted = Vec::new();
     let registry = Registry::standard();
     let config = Config {
         cases,
@@ -357,9 +389,11 @@ fn fuzz_all(cases: u32, seed: u64) {
     };
     for (k, (kind, base)) in job_bases().into_iter().enumerate() {
         let mut runner = TestRunner::new_with_rng(config.clone(), rng(k as u64));
+        ACCEPTED.with(|a| a.set(0));
         runner
             .run(&edits(), |e| check_one_job(&registry, kind, &apply(base.clone(), &e)))
             .unwrap_or_else(|e| panic!("{kind} (seed {seed}): {e}"));
+        accepted.push((kind, ACCEPTED.with(Cell::get)));
         let mut runner = TestRunner::new_with_rng(config.clone(), rng(100 + k as u64));
         runner
             .run(&document(), |d| check_one_job(&registry, kind, &d))
@@ -378,6 +412,7 @@ fn fuzz_all(cases: u32, seed: u64) {
             gap_files(&apply(model.clone(), &em), &apply(data.clone(), &ed))
         })
         .unwrap_or_else(|e| panic!("gap files (seed {seed}): {e}"));
+    accepted
 }
 
 #[test]
@@ -407,7 +442,13 @@ fn allocation_counter_sees_a_large_allocation() {
 
 #[test]
 fn fuzz_spec_parsers_short() {
-    fuzz_all(CASES, 18);
+    let accepted = fuzz_all(CASES, 18);
+    // Some mutations leave a spec valid (a changed seed, a deleted optional table): each kind's
+    // validation itself was reached, not only the first type check.
+    for (kind, n) in &accepted {
+        assert!(*n > 0, "no mutated {kind} spec was accepted: {accepted:?}");
+    }
+    eprintln!("accepted mutated specs per kind (of {CASES}): {accepted:?}");
 }
 
 /// The long run: `FUZZ_SECONDS` (default 60) of rounds with fresh seeds.
@@ -425,10 +466,10 @@ fn fuzz_spec_parsers_long() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(1_000);
     while start.elapsed() < Duration::from_secs(seconds) {
-        fuzz_all(256, first_seed + round);
+        let accepted = fuzz_all(256, first_seed + round);
         round += 1;
         eprintln!(
-            "fuzz round {round} (seed {}) passed, {:.0} s",
+            "fuzz round {round} (seed {}) passed, {:.0} s; accepted per kind: {accepted:?}",
             first_seed + round - 1,
             start.elapsed().as_secs_f64()
         );

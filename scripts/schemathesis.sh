@@ -52,7 +52,7 @@ timeout $((SECONDS_BUDGET + 120)) "$VENV/bin/schemathesis" --config-file api/sch
     run api/openapi.yaml -H "Authorization: Bearer $TOKEN" \
     --url "http://127.0.0.1:$PORT" --max-time "$SECONDS_BUDGET" \
     --request-timeout 20 --max-response-time 10 --workers 2 --seed "${SCHEMATHESIS_SEED:-1}" \
-    --warnings off --no-color "$@" || status=$?
+    --warnings off --no-color "$@" 2>&1 | tee "$DIR/st.out" || status=$?
 if ! kill -0 "$PID" 2>/dev/null; then
     echo "schemathesis: the server process died" >&2
     tail -50 "$DIR/server.log" >&2
@@ -67,4 +67,9 @@ if grep -q "panicked" "$DIR/server.log"; then
     grep -m5 -A3 "panicked" "$DIR/server.log" >&2
     status=1
 fi
+# One plain closing line over the generated test cases (failures: schemathesis' unique ones).
+cases=$(grep -Eo '[0-9]+ generated' "$DIR/st.out" | tail -1 | grep -Eo '[0-9]+' || echo 0)
+failed=$(grep -Eo 'found [0-9]+ unique' "$DIR/st.out" | tail -1 | grep -Eo '[0-9]+' || echo 0)
+if [ "$status" -ne 0 ] && [ "$failed" -eq 0 ]; then failed=1; fi
+echo "schemathesis: $((cases - failed)) passed, $failed failed"
 exit "$status"

@@ -162,7 +162,7 @@ paths:
     delete:
       tags: [jobs]
       operationId: cancelJob
-      summary: Cancel a job. A queued job never starts; a running one stops at its next progress check (within 1 s).
+      summary: Cancel a job (its record stays, status cancelled). A queued job never starts; a running one stops at its next progress check (within 1 s).
       responses:
         "200":
           description: The job was queued and is now cancelled.

@@ -800,6 +800,22 @@ pub(crate) fn run_until(
     Ok(false)
 }
 
+/// Grains per batch of the rising pour (its release column at `pour.batch_packing`) and the time
+/// between batches: a batch released at rest clears its column and the gap below it by then.
+fn pour_schedule(cfg: &ReposeConfig) -> (usize, f64) {
+    let p = &cfg.pour;
+    let d = cfg.mean_diameter_m();
+    let r_max = cfg.soil.model_radius_range_m(cfg.scaling_factor)[1];
+    let radius = 0.5 * p.stream_diameter_mm * 1e-3 - r_max;
+    let height = p.batch_height_d * d;
+    let mean_volume = cfg.soil.mean_particle_mass_kg(cfg.scaling_factor) / cfg.soil.density_kg_m3;
+    let per_batch = ((p.batch_packing * std::f64::consts::PI * radius * radius * height
+        / mean_volume)
+        .floor() as usize)
+        .max(1);
+    (per_batch, (2.0 * (height + p.drop_height_d * d + d) / 9.81).sqrt())
+}
+
 /// Release the sample in batches above the rising heap top ([`PourSpec`]); returns once the last
 /// batch has fallen clear of its release column.
 fn pour(
@@ -813,14 +829,7 @@ fn pour(
     let r_max = cfg.soil.model_radius_range_m(cfg.scaling_factor)[1];
     let radius = 0.5 * p.stream_diameter_mm * 1e-3 - r_max;
     let height = p.batch_height_d * d;
-    let mean_volume = cfg.soil.mean_particle_mass_kg(cfg.scaling_factor) / cfg.soil.density_kg_m3;
-    let per_batch = ((p.batch_packing * std::f64::consts::PI * radius * radius * height
-        / mean_volume)
-        .floor() as usize)
-        .max(1);
-    // A batch released at rest clears its column (and the gap below it) in this time.
-    let g = 9.81;
-    let interval_s = (2.0 * (height + p.drop_height_d * d + d) / g).sqrt();
+    let (per_batch, interval_s) = pour_schedule(cfg);
     let mut released = 0;
     let mut batch = 0u64;
     let mut waits = 0;
@@ -1326,6 +1335,10 @@ impl ReposeConfig {
                 let rc = 0.5 * c.diameter_mm * 1e-3;
                 let col_h = column_height_m(self, self.particles, rc - r_max, c.fill_packing);
                 c.settle_max_s.max(fall(col_h)) + (col_h + 2.0 * d) / c.lift_speed_m_s
+            }
+            Method::Pour => {
+                let (per_batch, interval_s) = pour_schedule(self);
+                self.particles.div_ceil(per_batch) as f64 * interval_s
             }
         };
         super::budget::Budget {

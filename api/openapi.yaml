@@ -770,6 +770,11 @@ components:
             confidence: { type: number, exclusiveMinimum: 0.5, exclusiveMaximum: 1, default: 0.95 }
         seed: { type: integer, minimum: 0, default: 1 }
         note: { type: string }
+        no_heap:
+          type: string
+          enum: [stop, skip]
+          default: stop
+          description: "A repose run whose heap did not form is a failed measurement: stop fails the campaign naming it; skip leaves it out of its stage and lists it in state.no_heap_runs."
     CampaignStatus:
       type: string
       enum: [running, succeeded, failed, cancelled]

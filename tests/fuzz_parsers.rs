@@ -138,7 +138,8 @@ fn job_bases() -> Vec<(&'static str, Value)> {
     mixture["experiment"] = json!("mixture_repose");
     let mut tensile = toml_file("tensile_tiny.toml");
     tensile["experiment"] = json!("tensile");
-    let gap = json!({"model": toml_file("gap_tensile_tiny.toml"), "measurements": gap_measurements()});
+    let gap =
+        json!({"model": toml_file("gap_tensile_tiny.toml"), "measurements": gap_measurements()});
     vec![
         ("scene", tiny_scene()),
         ("repose", repose()),
@@ -158,7 +159,11 @@ fn plan_bases() -> Vec<Value> {
         "box_behnken": {"centre": [0.4, 0.5, 0.1], "half_range": [0.1, 0.1, 0.05]}
     });
     scene_plan["verification"] = json!({"replicates": 2});
-    vec![toml_file("campaign_demo.toml"), toml_file("campaign_film.toml"), scene_plan]
+    vec![
+        toml_file("campaign_demo.toml"),
+        toml_file("campaign_film.toml"),
+        scene_plan,
+    ]
 }
 
 /// A hostile leaf.
@@ -338,9 +343,16 @@ fn check_one_job(registry: &Registry, kind: &str, spec: &Value) -> Result<(), Te
     if let Ok(job) = out
         && job.kind != "gap"
     {
-        let b = demcal::lab::spec_budget(&job.spec).map_err(|e| TestCaseError::fail(e.to_string()))?;
-        prop_assert!(b.particles <= limits.max_particles, "{b:?} accepted: {spec}");
-        prop_assert!(b.simulated_s <= limits.max_simulated_s, "{b:?} accepted: {spec}");
+        let b =
+            demcal::lab::spec_budget(&job.spec).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        prop_assert!(
+            b.particles <= limits.max_particles,
+            "{b:?} accepted: {spec}"
+        );
+        prop_assert!(
+            b.simulated_s <= limits.max_simulated_s,
+            "{b:?} accepted: {spec}"
+        );
     }
     // The parsers directly (what `demcal run` does before its own run).
     let (_, largest, growth) = measured(|| {
@@ -391,7 +403,9 @@ fn fuzz_all(cases: u32, seed: u64) -> Vec<(&'static str, u64)> {
         let mut runner = TestRunner::new_with_rng(config.clone(), rng(k as u64));
         ACCEPTED.with(|a| a.set(0));
         runner
-            .run(&edits(), |e| check_one_job(&registry, kind, &apply(base.clone(), &e)))
+            .run(&edits(), |e| {
+                check_one_job(&registry, kind, &apply(base.clone(), &e))
+            })
             .unwrap_or_else(|e| panic!("{kind} (seed {seed}): {e}"));
         accepted.push((kind, ACCEPTED.with(Cell::get)));
         let mut runner = TestRunner::new_with_rng(config.clone(), rng(100 + k as u64));
@@ -402,7 +416,9 @@ fn fuzz_all(cases: u32, seed: u64) -> Vec<(&'static str, u64)> {
     for (k, base) in plan_bases().into_iter().enumerate() {
         let mut runner = TestRunner::new_with_rng(config.clone(), rng(200 + k as u64));
         runner
-            .run(&edits(), |e| check_one_plan(&registry, &apply(base.clone(), &e)))
+            .run(&edits(), |e| {
+                check_one_plan(&registry, &apply(base.clone(), &e))
+            })
             .unwrap_or_else(|e| panic!("campaign plan {k} (seed {seed}): {e}"));
     }
     let (model, data) = (toml_file("gap_tensile_tiny.toml"), gap_measurements());
@@ -437,7 +453,10 @@ fn fuzz_bases_are_valid_so_mutations_reach_deep() {
 fn allocation_counter_sees_a_large_allocation() {
     let (v, largest, growth) = measured(|| vec![0u8; 10 << 20]);
     assert_eq!(v.len(), 10 << 20);
-    assert!(largest >= 10 << 20 && growth >= 10 << 20, "{largest} {growth}");
+    assert!(
+        largest >= 10 << 20 && growth >= 10 << 20,
+        "{largest} {growth}"
+    );
 }
 
 #[test]

@@ -6,7 +6,7 @@
 //! previous one, or within its noise), and the cohesionless point lies within 3° of EDEM's 39.06°.
 //! One soil particle model for all six points: nothing here is tuned per point.
 //!
-//! Heavy (six points × 4 seeds of 1420 grains, ~12 min on 2 cores), so ignored by default:
+//! Heavy (six points × 4 seeds of 1420 grains, 259 s on 2 cores), so ignored by default:
 //! `cargo test --release --test repose_paper_path -- --ignored --nocapture`. It writes the table
 //! and the plot to `target/repose_paper_path/` (`path.md`, `path.svg`).
 
@@ -37,7 +37,7 @@ fn table2() -> Vec<(f64, f64, f64, f64)> {
 }
 
 #[test]
-#[ignore = "heavy study (~12 min on 2 cores); see the module doc for the command"]
+#[ignore = "heavy study (~4.5 min on 2 cores); see the module doc for the command"]
 fn the_paper_path_rises_and_starts_at_edem_s_cohesionless_angle() {
     let rows = table2();
     let mut results = Vec::new();

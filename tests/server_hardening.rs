@@ -107,11 +107,14 @@ async fn particle_budget_sum_cannot_wrap_around_and_abort_the_server() {
         .post("/api/v1/jobs", &json!({"kind": "scene", "spec": wrap}))
         .await;
     assert_eq!(code, 422, "{e}");
+    assert!(fields(code, &e)[0].starts_with("spec.generators["), "{e}");
     assert!(
-        fields(code, &e)[0].starts_with("spec.generators["),
+        e["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("max_particles"),
         "{e}"
     );
-    assert!(e["error"]["message"].as_str().unwrap().contains("max_particles"), "{e}");
     // One count of u64::MAX (a `capacity overflow` panic before).
     let (code, e) = s
         .post(
@@ -132,7 +135,10 @@ async fn particle_budget_sum_cannot_wrap_around_and_abort_the_server() {
     // The same through a campaign template, on POST /campaigns and POST /jobs.
     let (code, e) = s.post("/api/v1/campaigns", &scene_plan(wrap.clone())).await;
     assert_eq!(code, 422, "{e}");
-    assert!(fields(code, &e)[0].starts_with("template.generators["), "{e}");
+    assert!(
+        fields(code, &e)[0].starts_with("template.generators["),
+        "{e}"
+    );
     let (code, e) = s
         .post(
             "/api/v1/jobs",
@@ -140,7 +146,10 @@ async fn particle_budget_sum_cannot_wrap_around_and_abort_the_server() {
         )
         .await;
     assert_eq!(code, 422, "{e}");
-    assert!(fields(code, &e)[0].starts_with("spec.template.generators["), "{e}");
+    assert!(
+        fields(code, &e)[0].starts_with("spec.template.generators["),
+        "{e}"
+    );
     alive(&s).await;
     assert_eq!(rows(&s).await, (0, 0, 0, 0));
     // Made small, the same plan is accepted: the check rejects the size, not the shape.
@@ -177,7 +186,12 @@ async fn every_kind_states_its_budget_mixture_and_simulated_time_included() {
         .await;
     assert_eq!(code, 422, "{e}");
     assert_eq!(fields(code, &e), ["spec.duration_s"]);
-    assert!(e["error"]["message"].as_str().unwrap().contains("max_simulated_s"));
+    assert!(
+        e["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("max_simulated_s")
+    );
     let pull = json!({"kind": "tensile", "spec": {"h": 4.0, "speed_mm_s": 1.0, "speedup": 1.0,
                       "max_displacement_mm": 1e4}});
     let (code, e) = s.post("/api/v1/jobs", &pull).await;
@@ -205,11 +219,20 @@ fn budgets_are_the_experiments_own_numbers() {
     let b = demcal::lab::spec_budget(&spec).unwrap();
     assert_eq!(b.particles, 3 * cfg.particles as u64);
     assert_eq!(b.particles_field, "sample_mass_g");
-    assert!(b.simulated_s > cfg.rest.max_time_s && b.simulated_s < cfg.rest.max_time_s + 30.0, "{b:?}");
+    assert!(
+        b.simulated_s > cfg.rest.max_time_s && b.simulated_s < cfg.rest.max_time_s + 30.0,
+        "{b:?}"
+    );
     // Tensile: the lattice of the strip; 100 mm of travel at 5 mm/s × 200 = 0.1 s.
     let t = demcal::lab::spec_budget(&json!({"experiment": "tensile", "h": 4.0})).unwrap();
     let c = demcal::lab::tensile::parse_spec(&json!({"experiment": "tensile", "h": 4.0})).unwrap();
-    let n: u64 = c.sheet_spec(0).unwrap().counts().iter().map(|&k| k as u64).product();
+    let n: u64 = c
+        .sheet_spec(0)
+        .unwrap()
+        .counts()
+        .iter()
+        .map(|&k| k as u64)
+        .product();
     assert_eq!(t.particles, n);
     assert!((t.simulated_s - 0.1).abs() < 1e-12, "{t:?}");
     // Mixture: soil grains of every layer plus the film spheres (8 per small piece at 2.5 mm).
@@ -251,7 +274,8 @@ async fn toml_nan_and_inf_are_rejected_naming_the_field() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn mistyped_measurement_and_parameter_set_fields_are_rejected_not_dropped() {
     let s = TestServer::start().await;
-    let item = json!({"experiment": "repose", "quantity": "angle_deg", "unit": "deg", "value": 44.4});
+    let item =
+        json!({"experiment": "repose", "quantity": "angle_deg", "unit": "deg", "value": 44.4});
     for (key, bad, field) in [
         ("sd", json!("wide"), "items[0].sd"),
         ("n", json!(2.5), "items[0].n"),
@@ -292,7 +316,11 @@ async fn mistyped_measurement_and_parameter_set_fields_are_rejected_not_dropped(
     assert_eq!(code, 201);
     let (_, list) = s.get("/api/v1/measurements").await;
     let stored = &list["items"][0];
-    assert_eq!((stored["sd"].as_f64(), stored["n"].as_i64()), (Some(1.5), Some(4)), "{list}");
+    assert_eq!(
+        (stored["sd"].as_f64(), stored["n"].as_i64()),
+        (Some(1.5), Some(4)),
+        "{list}"
+    );
     assert_eq!(stored["source"], "lab book 3");
     s.stop().await;
 }
@@ -325,7 +353,12 @@ async fn every_rejection_uses_the_error_shape_with_its_field() {
         (reqwest::Method::DELETE, "/health", "GET"),
         (reqwest::Method::POST, "/api/v1/jobs/x/result", "GET"),
     ] {
-        let r = s.client.request(method.clone(), s.url(path)).send().await.unwrap();
+        let r = s
+            .client
+            .request(method.clone(), s.url(path))
+            .send()
+            .await
+            .unwrap();
         assert_eq!(r.status().as_u16(), 405, "{method} {path}");
         assert_eq!(r.headers()["allow"], allow, "{method} {path}");
         let body: Value = r.json().await.unwrap();
@@ -333,7 +366,10 @@ async fn every_rejection_uses_the_error_shape_with_its_field() {
     }
     // An unknown route stays a JSON 404.
     let (code, body) = s.get("/api/v1/nothing").await;
-    assert_eq!((code, body["error"]["code"].as_str()), (404, Some("not_found")));
+    assert_eq!(
+        (code, body["error"]["code"].as_str()),
+        (404, Some("not_found"))
+    );
     s.stop().await;
 }
 
@@ -343,24 +379,50 @@ async fn campaign_plan_type_errors_name_the_field_not_body() {
     let mut p = surface_plan();
     p["verification"]["replicates"] = json!(-1);
     let (code, e) = s.post("/api/v1/campaigns", &p).await;
-    assert_eq!((code, fields(code, &e)), (422, vec!["verification.replicates".to_string()]), "{e}");
+    assert_eq!(
+        (code, fields(code, &e)),
+        (422, vec!["verification.replicates".to_string()]),
+        "{e}"
+    );
     let mut p = surface_plan();
     p["seed"] = json!(-1);
     let (code, e) = s.post("/api/v1/campaigns", &p).await;
-    assert_eq!((code, fields(code, &e)), (422, vec!["seed".to_string()]), "{e}");
-    assert!(e["error"]["message"].as_str().unwrap().contains("non-negative integer"), "{e}");
+    assert_eq!(
+        (code, fields(code, &e)),
+        (422, vec!["seed".to_string()]),
+        "{e}"
+    );
+    assert!(
+        e["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("non-negative integer"),
+        "{e}"
+    );
     let (code, e) = s
         .post("/api/v1/jobs", &json!({"kind": "campaign", "spec": p}))
         .await;
-    assert_eq!((code, fields(code, &e)), (422, vec!["spec.seed".to_string()]), "{e}");
+    assert_eq!(
+        (code, fields(code, &e)),
+        (422, vec!["spec.seed".to_string()]),
+        "{e}"
+    );
     let mut p = surface_plan();
     p["factors"][1]["path"] = json!(7);
     let (code, e) = s.post("/api/v1/campaigns", &p).await;
-    assert_eq!((code, fields(code, &e)), (422, vec!["factors[1].path".to_string()]), "{e}");
+    assert_eq!(
+        (code, fields(code, &e)),
+        (422, vec!["factors[1].path".to_string()]),
+        "{e}"
+    );
     let mut p = surface_plan();
     p["factors"][2]["weight"] = json!(1);
     let (code, e) = s.post("/api/v1/campaigns", &p).await;
-    assert_eq!((code, fields(code, &e)), (422, vec!["factors[2].weight".to_string()]), "{e}");
+    assert_eq!(
+        (code, fields(code, &e)),
+        (422, vec!["factors[2].weight".to_string()]),
+        "{e}"
+    );
     assert_eq!(rows(&s).await, (0, 0, 0, 0));
     s.stop().await;
 }
@@ -371,12 +433,20 @@ async fn factors_on_one_path_or_on_the_seed_are_rejected() {
     let mut p = surface_plan();
     p["factors"][2]["path"] = json!("/x/0");
     let (code, e) = s.post("/api/v1/campaigns", &p).await;
-    assert_eq!((code, fields(code, &e)), (422, vec!["factors[2].path".to_string()]), "{e}");
+    assert_eq!(
+        (code, fields(code, &e)),
+        (422, vec!["factors[2].path".to_string()]),
+        "{e}"
+    );
     let mut p = surface_plan();
     p["template"]["seed"] = json!(3);
     p["factors"][0]["path"] = json!("/seed");
     let (code, e) = s.post("/api/v1/campaigns", &p).await;
-    assert_eq!((code, fields(code, &e)), (422, vec!["factors[0].path".to_string()]), "{e}");
+    assert_eq!(
+        (code, fields(code, &e)),
+        (422, vec!["factors[0].path".to_string()]),
+        "{e}"
+    );
     assert_eq!(rows(&s).await, (0, 0, 0, 0));
     s.stop().await;
 }
@@ -396,13 +466,25 @@ async fn one_idempotency_key_creates_one_resource_across_jobs_and_campaigns() {
     };
     // Sequential, both orders, both campaign routes.
     assert_eq!(send("/api/v1/jobs", "k1".into(), job.clone()).await, 201);
-    assert_eq!(send("/api/v1/jobs", "k1".into(), campaign.clone()).await, 409);
-    assert_eq!(send("/api/v1/campaigns", "k1".into(), surface_plan()).await, 409);
+    assert_eq!(
+        send("/api/v1/jobs", "k1".into(), campaign.clone()).await,
+        409
+    );
+    assert_eq!(
+        send("/api/v1/campaigns", "k1".into(), surface_plan()).await,
+        409
+    );
     assert_eq!(send("/api/v1/jobs", "k1".into(), job.clone()).await, 200);
-    assert_eq!(send("/api/v1/campaigns", "k2".into(), surface_plan()).await, 201);
+    assert_eq!(
+        send("/api/v1/campaigns", "k2".into(), surface_plan()).await,
+        201
+    );
     assert_eq!(send("/api/v1/jobs", "k2".into(), job.clone()).await, 409);
     // The same plan through the other route is the same request.
-    assert_eq!(send("/api/v1/jobs", "k2".into(), campaign.clone()).await, 200);
+    assert_eq!(
+        send("/api/v1/jobs", "k2".into(), campaign.clone()).await,
+        200
+    );
     // Concurrent: each key sent as a job and as a campaign at once — one 201, one 409.
     let mut handles = Vec::new();
     for i in 0..10 {
@@ -420,7 +502,10 @@ async fn one_idempotency_key_creates_one_resource_across_jobs_and_campaigns() {
         assert_eq!(p, [201, 409], "{codes:?}");
     }
     let (jobs_created, campaigns_created) =
-        codes.chunks(2).fold((1, 1), |(j, c), p| if p[0] == 201 { (j + 1, c) } else { (j, c + 1) });
+        codes.chunks(2).fold(
+            (1, 1),
+            |(j, c), p| if p[0] == 201 { (j + 1, c) } else { (j, c + 1) },
+        );
     let (_, campaigns) = s.get("/api/v1/campaigns?limit=100").await;
     assert_eq!(campaigns["total"], campaigns_created, "{campaigns}");
     let (_, standalone) = s.get("/api/v1/jobs?kind=sleep&limit=100").await;
@@ -445,7 +530,13 @@ async fn migration_gives_existing_keys_to_their_first_resource() {
         )))
         .await
         .unwrap();
-        m.migrations = m.migrations.iter().filter(|x| x.version == 1).cloned().collect::<Vec<_>>().into();
+        m.migrations = m
+            .migrations
+            .iter()
+            .filter(|x| x.version == 1)
+            .cloned()
+            .collect::<Vec<_>>()
+            .into();
         m.run(&pool).await.unwrap();
         sqlx::query("INSERT INTO jobs (id, kind, spec, input_hash, status, idempotency_key, request_hash, created_at, updated_at) VALUES ('j1', 'sleep', '{}', 'h', 'queued', 'dup', 'rj', 1, 1)")
             .execute(&pool).await.unwrap();
@@ -455,18 +546,22 @@ async fn migration_gives_existing_keys_to_their_first_resource() {
             .execute(&pool).await.unwrap();
         pool.close().await;
     }
-    let store = demcal::store::Store::open(&demcal::store::StoreOptions::new(db.display().to_string()))
+    let store =
+        demcal::store::Store::open(&demcal::store::StoreOptions::new(db.display().to_string()))
+            .await
+            .unwrap();
+    store.close().await;
+    let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}", db.display()))
         .await
         .unwrap();
-    store.close().await;
-    let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}", db.display())).await.unwrap();
-    let keys: Vec<(String, String, String)> = sqlx::query("SELECT key, resource, resource_id FROM idempotency_keys ORDER BY key")
-        .fetch_all(&pool)
-        .await
-        .unwrap()
-        .iter()
-        .map(|r| (r.get(0), r.get(1), r.get(2)))
-        .collect();
+    let keys: Vec<(String, String, String)> =
+        sqlx::query("SELECT key, resource, resource_id FROM idempotency_keys ORDER BY key")
+            .fetch_all(&pool)
+            .await
+            .unwrap()
+            .iter()
+            .map(|r| (r.get(0), r.get(1), r.get(2)))
+            .collect();
     assert_eq!(
         keys,
         [
@@ -475,7 +570,10 @@ async fn migration_gives_existing_keys_to_their_first_resource() {
         ]
     );
     // The rows themselves are unchanged.
-    let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM campaigns").fetch_one(&pool).await.unwrap();
+    let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM campaigns")
+        .fetch_one(&pool)
+        .await
+        .unwrap();
     assert_eq!(n, 2);
     pool.close().await;
 }
@@ -515,22 +613,38 @@ async fn handler_panic_is_a_500_in_the_error_shape_and_the_server_keeps_serving(
         assert_eq!(code, 500, "{kind}: {e}");
         assert_eq!(e["error"]["code"], "internal", "{e}");
         assert!(
-            !e["error"]["message"].as_str().unwrap().contains("deliberate"),
+            !e["error"]["message"]
+                .as_str()
+                .unwrap()
+                .contains("deliberate"),
             "the panic message leaked: {e}"
         );
         alive(&s).await;
     }
     // A worker panic fails only its job, with the reason, and the pool keeps running jobs.
     let (_, job) = s
-        .post("/api/v1/jobs", &json!({"kind": "sleep", "spec": {"steps": 4, "panic": true}}))
+        .post(
+            "/api/v1/jobs",
+            &json!({"kind": "sleep", "spec": {"steps": 4, "panic": true}}),
+        )
         .await;
-    let done = s.wait_job(job["id"].as_str().unwrap(), Duration::from_secs(30)).await;
+    let done = s
+        .wait_job(job["id"].as_str().unwrap(), Duration::from_secs(30))
+        .await;
     assert_eq!(done["status"], "failed");
-    assert!(done["error"].as_str().unwrap().contains("deliberate panic"), "{done}");
+    assert!(
+        done["error"].as_str().unwrap().contains("deliberate panic"),
+        "{done}"
+    );
     let (_, ok) = s
-        .post("/api/v1/jobs", &json!({"kind": "sleep", "spec": {"steps": 1}}))
+        .post(
+            "/api/v1/jobs",
+            &json!({"kind": "sleep", "spec": {"steps": 1}}),
+        )
         .await;
-    let ok = s.wait_job(ok["id"].as_str().unwrap(), Duration::from_secs(30)).await;
+    let ok = s
+        .wait_job(ok["id"].as_str().unwrap(), Duration::from_secs(30))
+        .await;
     assert_eq!(ok["status"], "succeeded");
     assert_eq!(s.job_rows().await, 2);
     s.stop().await;

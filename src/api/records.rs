@@ -4,8 +4,8 @@
 
 use axum::Json;
 use axum::body::Bytes;
-use axum::extract::rejection::BytesRejection;
 use axum::extract::State;
+use axum::extract::rejection::BytesRejection;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
@@ -21,7 +21,8 @@ use crate::store::{NewMeasurement, NewParameterSet, Role};
 
 /// `body` as `T`, every type error a 422 naming its field as a dotted path (`items[0].sd`).
 fn typed<T: DeserializeOwned>(body: &Value) -> Result<T, ApiError> {
-    serde_path_to_error::deserialize(body).map_err(|e| ApiError::Invalid(vec![serde_field_error(&e, "")]))
+    serde_path_to_error::deserialize(body)
+        .map_err(|e| ApiError::Invalid(vec![serde_field_error(&e, "")]))
 }
 
 /// A name-like string: non-empty, at most 200 characters.
@@ -75,7 +76,10 @@ pub async fn create_parameter_set(
                 None
             }
             None => {
-                errors.push(FieldError::new("parent_id", format!("must be an integer id, got {n}")));
+                errors.push(FieldError::new(
+                    "parent_id",
+                    format!("must be an integer id, got {n}"),
+                ));
                 None
             }
         },
@@ -184,7 +188,10 @@ pub async fn create_measurements(
             check_name(src, format!("{p}source"), &mut errors);
         }
         if !m.value.is_finite() {
-            errors.push(FieldError::new(format!("{p}value"), "must be a finite number"));
+            errors.push(FieldError::new(
+                format!("{p}value"),
+                "must be a finite number",
+            ));
         }
         if m.sd.is_some_and(|s| !(s >= 0.0 && s.is_finite())) {
             errors.push(FieldError::new(
@@ -256,7 +263,10 @@ pub async fn create_token(
     check_name(&b.name, "name".into(), &mut errors);
     let role = Role::parse(&b.role);
     if role.is_none() {
-        errors.push(FieldError::new("role", "must be one of read, submit, admin"));
+        errors.push(FieldError::new(
+            "role",
+            "must be one of read, submit, admin",
+        ));
     }
     let (Some(role), true) = (role, errors.is_empty()) else {
         return Err(ApiError::Invalid(errors));

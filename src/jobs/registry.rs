@@ -106,13 +106,15 @@ impl Registry {
         for kind in ExperimentKind::ALL {
             r.register(JobKind::experiment(kind));
         }
-        r.register(JobKind::new(
-            "gap",
-            crate::gap::job::validate_job,
-            move |spec, ctx| crate::gap::job::run_job_cached(spec, ctx, cache.clone()),
-            crate::gap::job::plot_job,
-        )
-        .with_budget(gap_budget));
+        r.register(
+            JobKind::new(
+                "gap",
+                crate::gap::job::validate_job,
+                move |spec, ctx| crate::gap::job::run_job_cached(spec, ctx, cache.clone()),
+                crate::gap::job::plot_job,
+            )
+            .with_budget(gap_budget),
+        );
         r
     }
 

@@ -278,7 +278,10 @@ pub fn check_budget(b: &Budget, limits: &Limits, prefix: &str) -> Result<(), Fie
 /// A typed-body error as a field error: the dotted path from [`serde_path_to_error`]
 /// (`verification.replicates`, `items[2].sd`) under `prefix`, with the missing or unknown key
 /// appended where serde names one, and serde's type message made plain.
-pub fn serde_field_error(e: &serde_path_to_error::Error<serde_json::Error>, prefix: &str) -> FieldError {
+pub fn serde_field_error(
+    e: &serde_path_to_error::Error<serde_json::Error>,
+    prefix: &str,
+) -> FieldError {
     let msg = e.inner().to_string();
     let mut path = e.path().to_string();
     if path == "." {

@@ -1414,8 +1414,10 @@ impl MixtureConfig {
             .iter()
             .fold(1u64, |n, &k| n.saturating_mul(k as u64))
         };
-        let per_class: Vec<(PieceClass, u64)> =
-            PieceClass::ALL.into_iter().map(|c| (c, spheres(c))).collect();
+        let per_class: Vec<(PieceClass, u64)> = PieceClass::ALL
+            .into_iter()
+            .map(|c| (c, spheres(c)))
+            .collect();
         let mut total = 0u64;
         let (mut worst, mut worst_n) = (0usize, 0u64);
         for (i, l) in self.layers.iter().enumerate() {

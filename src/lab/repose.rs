@@ -813,7 +813,10 @@ fn pour_schedule(cfg: &ReposeConfig) -> (usize, f64) {
         / mean_volume)
         .floor() as usize)
         .max(1);
-    (per_batch, (2.0 * (height + p.drop_height_d * d + d) / 9.81).sqrt())
+    (
+        per_batch,
+        (2.0 * (height + p.drop_height_d * d + d) / 9.81).sqrt(),
+    )
 }
 
 /// Release the sample in batches above the rising heap top ([`PourSpec`]); returns once the last

@@ -223,9 +223,13 @@ impl Store {
         let Some(key) = &job.idempotency_key else {
             // Without a key: one statement in autocommit mode (one round trip to the writer
             // connection, no explicit transaction) — the submission fast path.
-            let row = bind_new_job(sqlx::query(concat!(insert_job_sql!(), " RETURNING *")), job, now)
-                .fetch_one(&self.pool)
-                .await?;
+            let row = bind_new_job(
+                sqlx::query(concat!(insert_job_sql!(), " RETURNING *")),
+                job,
+                now,
+            )
+            .fetch_one(&self.pool)
+            .await?;
             return Ok((job_from_row(&row)?, true));
         };
         // With a key: the key's row and the job in one `BEGIN IMMEDIATE` transaction, so two
@@ -243,9 +247,13 @@ impl Store {
                 .ok_or(StoreError::Database(sqlx::Error::RowNotFound))?;
             return Ok((row, false));
         }
-        let row = bind_new_job(sqlx::query(concat!(insert_job_sql!(), " RETURNING *")), job, now)
-            .fetch_one(&mut *tx)
-            .await?;
+        let row = bind_new_job(
+            sqlx::query(concat!(insert_job_sql!(), " RETURNING *")),
+            job,
+            now,
+        )
+        .fetch_one(&mut *tx)
+        .await?;
         super::record_key(&mut tx, key, "job", &job.id, &job.request_hash, now).await?;
         tx.commit().await?;
         Ok((job_from_row(&row)?, true))

@@ -16,7 +16,7 @@ use tokio::sync::watch;
 use tokio::task::JoinHandle;
 use tracing::{error, info, warn};
 
-use super::plan::{CampaignPlan, SEED_STRIDE, fmt_point};
+use super::plan::{CampaignPlan, NoHeapPolicy, SEED_STRIDE, fmt_point};
 use crate::doe::{self, Dataset, Factor, Fit, Response, ResponseReport};
 use crate::jobs::queue::Queue;
 use crate::jobs::submission::Limits;
@@ -266,6 +266,29 @@ fn next_step(
         new_runs: Vec::new(),
         parameter_set: None,
     };
+    let no_heap = |r: &DoeRunRow| {
+        plan.no_heap == NoHeapPolicy::Skip
+            && r.job_status == JobStatus::Failed
+            && r.job_error
+                .as_deref()
+                .is_some_and(|e| e.contains("no heap formed"))
+    };
+    let skipped: Vec<Value> = mine
+        .iter()
+        .filter(|r| no_heap(r))
+        .map(|r| {
+            json!({"stage": stage.as_str(), "run": r.run_order + 1, "label": r.label,
+                   "job": r.job_id, "error": r.job_error})
+        })
+        .collect();
+    let mine: Vec<&DoeRunRow> = mine.iter().filter(|r| !no_heap(r)).copied().collect();
+    if mine.is_empty() && !skipped.is_empty() {
+        return Some(fail(format!(
+            "{}: no run of this stage formed a heap ({} left out)",
+            stage.as_str(),
+            skipped.len()
+        )));
+    }
     if let Some(bad) = mine
         .iter()
         .find(|r| matches!(r.job_status, JobStatus::Failed | JobStatus::Cancelled))
@@ -312,6 +335,15 @@ fn next_step(
         table.push(row);
     }
     let mut state = c.state.clone();
+    if !skipped.is_empty() {
+        let mut all: Vec<Value> = state["no_heap_runs"]
+            .as_array()
+            .cloned()
+            .unwrap_or_default();
+        all.retain(|v| v["stage"] != json!(stage.as_str()));
+        all.extend(skipped);
+        state["no_heap_runs"] = Value::Array(all);
+    }
     let advance = |to_stage, status, state, fits, new_runs, parameter_set| CampaignAdvance {
         from_stage: c.stage,
         to_stage,
@@ -623,4 +655,90 @@ pub fn campaign_fits(c: &CampaignRow, runs: &[DoeRunRow]) -> Option<Vec<Fit>> {
         return None;
     }
     fit_all(&plan, &factors, &bbd).ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plan(no_heap: &str) -> CampaignPlan {
+        serde_json::from_value(json!({
+            "name": "t",
+            "template": {"experiment": "repose",
+                         "soil": {"surface_energy_j_m2": 0.0, "restitution": 0.3, "rolling_friction": 0.15}},
+            "factors": [{"name": "g", "path": "/soil/surface_energy_j_m2"},
+                        {"name": "e", "path": "/soil/restitution"},
+                        {"name": "mu_r", "path": "/soil/rolling_friction"}],
+            "responses": [{"name": "angle_deg", "target": 40.0}],
+            "steepest": {"start": [0.0, 0.3, 0.15], "step": [0.5, 0.1, -0.02], "points": 3},
+            "no_heap": no_heap,
+        }))
+        .expect("plan")
+    }
+
+    fn run(order: i64, g: f64, result: Result<f64, &str>) -> DoeRunRow {
+        DoeRunRow {
+            id: order,
+            stage: DoeStage::Steepest,
+            run_order: order,
+            label: format!("path {}", order + 1),
+            coded: vec![0.0; 3],
+            actual: vec![g, 0.3 + 0.2 * g, 0.15 - 0.04 * g],
+            seed: 1,
+            job_id: format!("job-{order}"),
+            job_status: if result.is_ok() {
+                JobStatus::Succeeded
+            } else {
+                JobStatus::Failed
+            },
+            job_error: result.err().map(str::to_string),
+            responses: None,
+            result: result.ok().map(|a| json!({"angle_deg": a})),
+        }
+    }
+
+    fn campaign(plan: &CampaignPlan) -> CampaignRow {
+        CampaignRow {
+            id: "c".into(),
+            name: "t".into(),
+            kind: "repose".into(),
+            status: CampaignStatus::Running,
+            stage: CampaignStage::Steepest,
+            plan: serde_json::to_value(plan).expect("plan json"),
+            state: json!({}),
+            error: None,
+            request_hash: String::new(),
+            created_at: 0,
+            updated_at: 0,
+            finished_at: None,
+        }
+    }
+
+    /// A path point whose heap did not form stops the campaign by default; with `no_heap = "skip"`
+    /// it is left out, listed in `state.no_heap_runs`, and never chosen as the closest point.
+    #[test]
+    fn a_run_without_a_heap_stops_or_is_skipped_as_the_plan_says() {
+        let no_heap = "no heap formed (seed 1): standing column; this run is a failed measurement";
+        let runs = [
+            run(0, 0.0, Ok(30.0)),
+            run(1, 0.5, Err(no_heap)),
+            run(2, 1.0, Ok(45.0)),
+        ];
+        let ok = |_: &Value| Ok(());
+        let stop = plan("stop");
+        let a = next_step(&campaign(&stop), &stop, &runs, &ok).expect("advance");
+        assert_eq!(a.status, CampaignStatus::Failed);
+        assert!(
+            a.error
+                .as_deref()
+                .is_some_and(|e| e.contains("no heap formed"))
+        );
+
+        let skip = plan("skip");
+        let a = next_step(&campaign(&skip), &skip, &runs, &ok).expect("advance");
+        assert_eq!(a.status, CampaignStatus::Running, "{:?}", a.error);
+        assert_eq!(a.state["no_heap_runs"][0]["run"], 2);
+        assert_eq!(a.responses.len(), 2, "only the two heaps carry responses");
+        assert!(a.responses.iter().all(|(id, _)| *id != 1));
+    }
 }

@@ -135,6 +135,22 @@ pub struct CampaignPlan {
     /// Free text stored with the campaign.
     #[serde(default)]
     pub note: Option<String>,
+    /// What a run whose heap did not form does to the campaign (`lab::heap`).
+    #[serde(default)]
+    pub no_heap: NoHeapPolicy,
+}
+
+/// A repose run without a cone is a failed measurement, never an angle (docs/repose.md, "Heaps
+/// that did not form"); the plan says whether the campaign stops on it or goes on without it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NoHeapPolicy {
+    /// The campaign fails, naming the run and the cause (default).
+    #[default]
+    Stop,
+    /// The run is left out of its stage — a path point is not a candidate, a design run is not
+    /// fitted, a verification replicate is not averaged — and listed in `state.no_heap_runs`.
+    Skip,
 }
 
 fn default_seed() -> u64 {
@@ -467,7 +483,10 @@ pub fn check_plan(
             return Err(errors
                 .into_iter()
                 .map(|fe| {
-                    FieldError::new(fe.field, format!("at {label} ({}): {}", fmt_point(p), fe.message))
+                    FieldError::new(
+                        fe.field,
+                        format!("at {label} ({}): {}", fmt_point(p), fe.message),
+                    )
                 })
                 .collect());
         }

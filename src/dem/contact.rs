@@ -37,6 +37,9 @@ pub struct PairLaw {
     pub jkr_attract: f64,
     /// `2F_c/R* = 6πγ` of the Thornton load `|F_JKR + 2F_c|` (§3.1).
     pub jkr_two_fc_per_r: f64,
+    /// EDEM cut-off overlap at R* = 1 m, `δ_c(1) < 0`: `δ_c(R*) = δ_c(1)·R*^{1/3}` exactly (a_c ∝
+    /// R*^{2/3} in both terms of δ(a_c), §3.1), so the range test needs no root per pair.
+    pub jkr_cutoff_unit: f64,
 }
 
 impl PairLaw {
@@ -67,6 +70,11 @@ impl PairLaw {
             jkr_c_per_r: 2.0 * (std::f64::consts::PI * it.surface_energy_j_m2 / e_star).sqrt(),
             jkr_attract: 4.0 * (std::f64::consts::PI * it.surface_energy_j_m2 * e_star).sqrt(),
             jkr_two_fc_per_r: 6.0 * std::f64::consts::PI * it.surface_energy_j_m2,
+            jkr_cutoff_unit: if it.surface_energy_j_m2 > 0.0 {
+                jkr::cutoff_overlap(it.surface_energy_j_m2, e_star, 1.0)
+            } else {
+                0.0
+            },
         }
     }
 
@@ -171,9 +179,13 @@ pub fn evaluate(
     // S_n, S_t). The root is taken in each branch: a shared `if` after them was compiled into two
     // roots and a select.
     let (f_e, adhesive, sqrt_rd) = if law.gamma > 0.0 {
-        if delta < 0.0 && delta < jkr::cutoff_overlap(law.gamma, law.e_star, g.r_star) {
-            h.end();
-            return None;
+        // δ < δ_c(R*) ⇔ (δ/δ_c(1))³ > R* for δ < 0 (δ_c(1) < 0).
+        if delta < 0.0 {
+            let q = delta / law.jkr_cutoff_unit;
+            if q * q * q > g.r_star {
+                h.end();
+                return None;
+            }
         }
         let x = jkr::root(law.jkr_c_per_r * g.r_star, g.r_star * delta, h.jkr_x);
         h.jkr_x = x;

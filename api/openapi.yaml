@@ -825,6 +825,7 @@ components:
             box_behnken: { type: [object, "null"], description: Centre and half ranges of the design. }
             optimum: { type: [object, "null"], description: "Desirability optimum: coded, actual, predictions." }
             target_set: { type: [object, "null"], description: Share of the design box meeting the targets within tolerance. }
+            no_heap_runs: { type: array, items: { type: object }, description: "Runs left out under no_heap = skip because their heap did not form (stage, run, label, job, error)." }
             verification:
               type: [array, "null"]
               description: Per response, the mean of the replicates against the fit's prediction interval and the error against the target.

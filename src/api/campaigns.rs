@@ -154,6 +154,7 @@ pub async fn get(
     v["optimum"] = c.state.get("optimum").cloned().unwrap_or(Value::Null);
     v["target_set"] = c.state.get("target_set").cloned().unwrap_or(Value::Null);
     v["verification"] = c.state.get("verification").cloned().unwrap_or(Value::Null);
+    v["no_heap_runs"] = c.state.get("no_heap_runs").cloned().unwrap_or(json!([]));
     v["runs"] = json!(runs.iter().map(run_view).collect::<Vec<_>>());
     v["fits"] = Value::Object(fits.into_iter().collect());
     Ok(Json(v))

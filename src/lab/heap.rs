@@ -9,7 +9,7 @@
 //! The criteria were read off measured plugs and cones (docs/repose.md, "Heaps that did not
 //! form"): plugs had mean R² 0.18–0.47, sector angle 25–46° below the geometric angle
 //! atan(H/r_base), sector spread 8–12° and their edge at the cylinder wall; cones (cohesionless
-//! to γ = 3 J/m²) had R² ≥ 0.62, sector angle at most 6.8° below the geometric one and spread
+//! to γ = 3 J/m²) had R² ≥ 0.70, sector angle at most 6.8° below the geometric one and spread
 //! 1–12°. So R², the flat top and the wall separate them; the spread alone does not, and its
 //! limit only catches a heap with no common slope at all.
 //!

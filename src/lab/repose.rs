@@ -800,23 +800,33 @@ pub(crate) fn run_until(
     Ok(false)
 }
 
-/// Grains per batch of the rising pour (its release column at `pour.batch_packing`) and the time
-/// between batches: a batch released at rest clears its column and the gap below it by then.
-fn pour_schedule(cfg: &ReposeConfig) -> (usize, f64) {
+/// The rising pour's release column (radius and height, m), grains per batch at
+/// `pour.batch_packing`, and the time between batches: a batch released at rest clears its column
+/// and the gap below it by then.
+struct PourSchedule {
+    radius_m: f64,
+    height_m: f64,
+    per_batch: usize,
+    interval_s: f64,
+}
+
+fn pour_schedule(cfg: &ReposeConfig) -> PourSchedule {
     let p = &cfg.pour;
     let d = cfg.mean_diameter_m();
     let r_max = cfg.soil.model_radius_range_m(cfg.scaling_factor)[1];
-    let radius = 0.5 * p.stream_diameter_mm * 1e-3 - r_max;
-    let height = p.batch_height_d * d;
+    let radius_m = 0.5 * p.stream_diameter_mm * 1e-3 - r_max;
+    let height_m = p.batch_height_d * d;
     let mean_volume = cfg.soil.mean_particle_mass_kg(cfg.scaling_factor) / cfg.soil.density_kg_m3;
-    let per_batch = ((p.batch_packing * std::f64::consts::PI * radius * radius * height
+    let per_batch = ((p.batch_packing * std::f64::consts::PI * radius_m * radius_m * height_m
         / mean_volume)
         .floor() as usize)
         .max(1);
-    (
+    PourSchedule {
+        radius_m,
+        height_m,
         per_batch,
-        (2.0 * (height + p.drop_height_d * d + d) / 9.81).sqrt(),
-    )
+        interval_s: (2.0 * (height_m + p.drop_height_d * d + d) / 9.81).sqrt(),
+    }
 }
 
 /// Release the sample in batches above the rising heap top ([`PourSpec`]); returns once the last
@@ -830,9 +840,12 @@ fn pour(
     let p = &cfg.pour;
     let d = cfg.mean_diameter_m();
     let r_max = cfg.soil.model_radius_range_m(cfg.scaling_factor)[1];
-    let radius = 0.5 * p.stream_diameter_mm * 1e-3 - r_max;
-    let height = p.batch_height_d * d;
-    let (per_batch, interval_s) = pour_schedule(cfg);
+    let PourSchedule {
+        radius_m: radius,
+        height_m: height,
+        per_batch,
+        interval_s,
+    } = pour_schedule(cfg);
     let mut released = 0;
     let mut batch = 0u64;
     let mut waits = 0;
@@ -1217,11 +1230,14 @@ pub fn run_config(cfg: &ReposeConfig, ctx: &RunContext) -> Result<Value, LabErro
     ))
 }
 
+/// A seed whose heap did not form, with its causes.
+pub(crate) type NoHeapSeed = (u64, String);
+
 /// Seeds whose heap did not form are failed measurements: they are listed, never averaged. The
 /// replicate set stands only while at least half of its seeds formed a cone.
 pub(crate) fn split_failed<T>(
-    outcomes: Vec<Result<T, (u64, String)>>,
-) -> Result<(Vec<T>, Vec<(u64, String)>), LabError> {
+    outcomes: Vec<Result<T, NoHeapSeed>>,
+) -> Result<(Vec<T>, Vec<NoHeapSeed>), LabError> {
     let n = outcomes.len();
     let (mut runs, mut failed) = (Vec::new(), Vec::new());
     for o in outcomes {
@@ -1250,7 +1266,7 @@ pub(crate) fn split_failed<T>(
 fn replicates_json(
     cfg: &ReposeConfig,
     runs: &[ReposeRun],
-    failed: &[(u64, String)],
+    failed: &[NoHeapSeed],
     wall_time_s: f64,
 ) -> Value {
     let angles: Vec<f64> = runs.iter().map(|r| r.fit.angle_deg).collect();
@@ -1340,8 +1356,8 @@ impl ReposeConfig {
                 c.settle_max_s.max(fall(col_h)) + (col_h + 2.0 * d) / c.lift_speed_m_s
             }
             Method::Pour => {
-                let (per_batch, interval_s) = pour_schedule(self);
-                self.particles.div_ceil(per_batch) as f64 * interval_s
+                let pour = pour_schedule(self);
+                self.particles.div_ceil(pour.per_batch) as f64 * pour.interval_s
             }
         };
         super::budget::Budget {

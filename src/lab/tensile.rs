@@ -1011,6 +1011,29 @@ pub fn plot_svg(result: &Value) -> Option<String> {
     Some(chart.to_svg())
 }
 
+impl TensileConfig {
+    /// What this test costs ([`super::budget`]): the strip's lattice (all replicates, which run
+    /// side by side) and the simulated time to pull the jaw `max_displacement_mm` at the
+    /// simulated speed — the run stops earlier at fracture plus `post_break_mm`, never later.
+    pub fn budget(&self) -> super::budget::Budget {
+        let per_strip = self
+            .sheet_spec(self.seed)
+            .map(|s| {
+                s.counts()
+                    .iter()
+                    .fold(1u64, |n, &k| n.saturating_mul(k as u64))
+            })
+            .unwrap_or(u64::MAX);
+        super::budget::Budget {
+            particles: per_strip.saturating_mul(self.replicates.max(1) as u64),
+            particles_field: "h".into(),
+            simulated_s: self.max_displacement_mm * 1e-3 / self.simulated_speed_m_s(),
+            simulated_field: "max_displacement_mm".into(),
+            steps: None,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1072,28 +1095,5 @@ mod tests {
         let e = parse_spec(&json!({"experiment": "tensile", "colour": 1})).unwrap_err();
         assert!(e.to_string().contains("colour"), "{e}");
         assert!(parse_spec(&json!({"experiment": "tensile"})).is_ok());
-    }
-}
-
-impl TensileConfig {
-    /// What this test costs ([`super::budget`]): the strip's lattice (all replicates, which run
-    /// side by side) and the simulated time to pull the jaw `max_displacement_mm` at the
-    /// simulated speed — the run stops earlier at fracture plus `post_break_mm`, never later.
-    pub fn budget(&self) -> super::budget::Budget {
-        let per_strip = self
-            .sheet_spec(self.seed)
-            .map(|s| {
-                s.counts()
-                    .iter()
-                    .fold(1u64, |n, &k| n.saturating_mul(k as u64))
-            })
-            .unwrap_or(u64::MAX);
-        super::budget::Budget {
-            particles: per_strip.saturating_mul(self.replicates.max(1) as u64),
-            particles_field: "h".into(),
-            simulated_s: self.max_displacement_mm * 1e-3 / self.simulated_speed_m_s(),
-            simulated_field: "max_displacement_mm".into(),
-            steps: None,
-        }
     }
 }

@@ -8,7 +8,9 @@
 mod gap_common;
 
 use demcal::gap::synth::{Plan, parse_noise, synthesize};
-use demcal::gap::{MeasurementsFile, Model, Report, analyze};
+use demcal::gap::{
+    GapError, MeasurementsFile, Model, Report, SimCase, SimOutput, Simulator, analyze,
+};
 use gap_common::{Toy, toy_model};
 
 fn data(truth: &Model, plan: &str, noise: &str, seed: u64) -> MeasurementsFile {
@@ -57,6 +59,20 @@ fn assert_found(r: &Report, mech: &str, truth: f64) {
         g.heldout_rmse_before
     );
     assert!(g.p_value < 0.01 && g.aic_after < g.aic_before);
+    assert!(
+        cause.complete,
+        "a single hidden mechanism explains the whole misfit: {}",
+        r.verdict
+    );
+    let rem = r
+        .remaining
+        .as_ref()
+        .expect("a named cause reports the remaining misfit");
+    assert!(
+        !rem.significant && rem.fitted_parameters >= 1,
+        "{}",
+        rem.summary
+    );
     let ext = r.extended_model.as_ref().unwrap();
     assert_eq!(ext["parent"], "toy baseline");
     assert!((ext["mechanism_values"][mech].as_f64().unwrap() - cause.value).abs() < 1e-12);
@@ -459,4 +475,91 @@ fn chord_iterations_bring_linearised_folds_to_the_exact_ones() {
         );
     }
     assert!(one_missed >= 1, "one step {one:?}\nexact {exact:?}");
+}
+
+/// The toy strip pulled by jaws that slip `slip_mm` before they grip: the whole force curve moves
+/// right by the slip and the tensile distance grows by it. No registered mechanism represents a
+/// slip — plasticity lengthens only the plateau after yield, and a softer bond changes the
+/// elastic slope — so a twin that hides plasticity *and* slip can be explained only in part.
+struct SlippingJaws {
+    slip_mm: f64,
+}
+
+impl Simulator for SlippingJaws {
+    fn simulate(&self, case: &SimCase, seed: u64) -> Result<SimOutput, GapError> {
+        let mut o = Toy.simulate(case, seed)?;
+        if case.experiment == "tensile" {
+            if let Some(c) = o.curve.as_mut() {
+                let mut shifted = vec![[0.0, 0.0]];
+                shifted.extend(c.iter().map(|p| [p[0] + self.slip_mm, p[1]]));
+                *c = shifted;
+            }
+            if let Some(d) = o.responses.get_mut("tensile_distance_mm") {
+                *d += self.slip_mm;
+            }
+        }
+        Ok(o)
+    }
+}
+
+/// Two effects hidden in one data set, plasticity (registered) and jaw slip (not): plasticity
+/// is named as a *partial* explanation with its share, the report says a significant misfit
+/// remains, and it locates that misfit in the elastic part of the curves, where slip acts and
+/// plasticity does not.
+#[test]
+fn a_registered_and_an_unregistered_effect_give_a_partial_explanation() {
+    let base = toy_model("");
+    let plan = Plan::parse(gap_common::TENSILE_PLAN).unwrap();
+    let truth = truth_with(&base, "bond_plasticity", 0.2);
+    let d = synthesize(
+        &truth,
+        &plan,
+        &parse_noise(gap_common::TENSILE_NOISE).unwrap(),
+        7,
+        &SlippingJaws { slip_mm: 2.0 },
+    )
+    .unwrap();
+    let r = analyze(&base, &d, &Toy, None, None).unwrap();
+    if std::env::var("GAP_DEBUG").is_ok() {
+        eprintln!("{}", r.verdict);
+    }
+    let cause = r
+        .cause
+        .as_ref()
+        .unwrap_or_else(|| panic!("plasticity not named at all: {}", r.verdict));
+    assert_eq!(cause.mechanism, "bond_plasticity", "{}", r.verdict);
+    assert!(!cause.complete, "slip is left unexplained: {}", r.verdict);
+    assert!(
+        cause.explained_fraction > 0.05 && cause.explained_fraction < 0.99,
+        "share {}",
+        cause.explained_fraction
+    );
+    let rem = r.remaining.as_ref().unwrap();
+    assert!(rem.significant && rem.p_value < 1e-3, "{}", rem.summary);
+    assert!(
+        r.verdict.starts_with("partial explanation")
+            && r.verdict.contains("a significant misfit remains"),
+        "{}",
+        r.verdict
+    );
+    // Where: the simulated strip carries force too early, in the elastic part (below the yield).
+    let findings: Vec<&str> = rem
+        .by_measurement
+        .iter()
+        .filter_map(|m| m.curve.as_ref()?.finding.as_deref())
+        .collect();
+    assert!(
+        findings.iter().any(|f| f.contains(" high ")),
+        "remaining curve findings {findings:?}"
+    );
+    // The same two-effect data without the slip: plasticity is the whole cause.
+    let only = data(
+        &truth,
+        gap_common::TENSILE_PLAN,
+        gap_common::TENSILE_NOISE,
+        7,
+    );
+    let r1 = analyze(&base, &only, &Toy, None, None).unwrap();
+    let c1 = r1.cause.as_ref().unwrap();
+    assert!(c1.complete, "{}", r1.verdict);
 }

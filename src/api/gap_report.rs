@@ -177,14 +177,23 @@ fn cause_section(out: &mut String, r: &Value) {
             [a, b] => format!("[{}, {}]", num(a), num(b)),
             _ => "–".to_string(),
         };
+        let complete = c["complete"].as_bool().unwrap_or(true);
+        let (label, class) = if complete {
+            ("Named cause", "complete")
+        } else {
+            ("Partial explanation", "partial")
+        };
         let _ = write!(
             out,
-            "<p id=\"cause\">Named cause: <b>{}</b> — {} = {} (interval {interval}).</p><p>{}</p>",
+            "<p id=\"cause\" class=\"{class}\">{label}: <b>{}</b> — {} = {} (interval {interval}); \
+             it explains {} of the misfit.</p><p>{}</p>",
             text(&c["mechanism"]),
             text(&c["parameter"]),
             num(&c["value"]),
+            percent(&c["explained_fraction"]),
             text(&c["explanation"])
         );
+        remaining_section(out, &r["remaining"], complete);
     } else {
         out.push_str("<p id=\"cause\">No cause named.</p>");
     }
@@ -217,6 +226,47 @@ fn cause_section(out: &mut String, r: &Value) {
             text(&d["response"]),
             num(&d["separation_sigma"])
         );
+    }
+}
+
+/// The extension's own lack of fit: a partial explanation says plainly that a significant misfit
+/// remains, and where (trends against conditions, curve regions).
+fn remaining_section(out: &mut String, d: &Value, complete: bool) {
+    if !d.is_object() {
+        return;
+    }
+    out.push_str("<h3>What the extended model still gets wrong</h3>");
+    let what = if complete {
+        "The remaining misfit is consistent with noise: the mechanism explains the whole misfit."
+    } else {
+        "A significant misfit remains after the extension: the mechanism explains only part of it, \
+         and some other effect, registered or not, is at work."
+    };
+    let _ = write!(
+        out,
+        "<p id=\"remaining\">{what} Lack of fit χ² = {} over {} residuals ({} fitted parameters), \
+         p = {}.</p>",
+        num(&d["chi2"]),
+        num(&d["n_residuals"]),
+        num(&d["fitted_parameters"]),
+        p(&d["p_value"])
+    );
+    let mut lines: Vec<String> = items(&d["trends"])
+        .iter()
+        .filter(|t| t["significant"].as_bool() == Some(true))
+        .map(|t| text(&t["description"]))
+        .collect();
+    lines.extend(items(&d["by_measurement"]).iter().filter_map(|m| {
+        m["curve"]["finding"]
+            .as_str()
+            .map(|f| format!("{}: {}", text(&m["id"]), escape(f)))
+    }));
+    if !lines.is_empty() {
+        out.push_str("<ul id=\"remaining-where\">");
+        for l in lines {
+            let _ = write!(out, "<li>{l}</li>");
+        }
+        out.push_str("</ul>");
     }
 }
 

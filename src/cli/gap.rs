@@ -93,6 +93,7 @@ pub fn run(args: GapArgs) -> anyhow::Result<()> {
     let report = analyze(&model, &data, &sim, Some(&progress), None)?;
     pb.finish_and_clear();
     eprintln!("{}", report.verdict);
+    eprint!("{}", summary_table(&report));
     if let Some(p) = &args.plot {
         std::fs::write(p, svg::report_svg(&report))
             .with_context(|| format!("writing {}", p.display()))?;
@@ -102,6 +103,69 @@ pub fn run(args: GapArgs) -> anyhow::Result<()> {
             .with_context(|| format!("writing {}", p.display()))?;
     }
     write_or_print(&args.out, &serde_json::to_string_pretty(&report)?)
+}
+
+/// The candidates and the cause as a plain-text table (stderr, beside the JSON on stdout).
+fn summary_table(r: &crate::gap::Report) -> String {
+    use std::fmt::Write as _;
+    let mut t = String::new();
+    let _ = writeln!(
+        t,
+        "\n{:<20} {:>9} {:>10} {:>12} {:>26} {:>10}",
+        "mechanism", "explained", "score p", "refit value", "95 % interval", "nested p"
+    );
+    for c in &r.candidates {
+        let (v, iv, np) = match &c.refit {
+            Some(f) => (
+                format!("{:.4}", f.value),
+                format!("[{:.4}, {:.4}]", f.interval[0], f.interval[1]),
+                format!("{:.1e}", f.p_value),
+            ),
+            None => ("–".into(), "–".into(), "–".into()),
+        };
+        let _ = writeln!(
+            t,
+            "{:<20} {:>8.1}% {:>10.1e} {:>12} {:>26} {:>10}",
+            c.mechanism,
+            100.0 * c.explained_fraction,
+            c.p_value,
+            v,
+            iv,
+            np
+        );
+    }
+    let _ = writeln!(
+        t,
+        "baseline misfit: χ² {:.1} over {} residuals, p {:.1e}",
+        r.discrepancy.chi2, r.discrepancy.n_residuals, r.discrepancy.p_value
+    );
+    match (&r.cause, &r.remaining) {
+        (Some(c), Some(rem)) => {
+            let _ = writeln!(
+                t,
+                "{}: {} ({:.0} % of the misfit); remaining misfit χ² {:.1} over {} residuals, p {:.1e}{}",
+                if c.complete {
+                    "cause (complete)"
+                } else {
+                    "PARTIAL explanation"
+                },
+                c.mechanism,
+                100.0 * c.explained_fraction,
+                rem.chi2,
+                rem.n_residuals,
+                rem.p_value,
+                if c.complete {
+                    ""
+                } else {
+                    " — a significant misfit remains"
+                }
+            );
+        }
+        _ => {
+            let _ = writeln!(t, "no cause named");
+        }
+    }
+    t
 }
 
 pub fn synth(args: SynthArgs) -> anyhow::Result<()> {

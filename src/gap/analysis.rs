@@ -15,6 +15,7 @@ use super::gain::{self, Gain, GainInputs};
 use super::measurements::MeasurementsFile;
 use super::params::Point;
 use super::problem::{Prediction, Problem};
+use super::profile::{self, ProfileInterval};
 use super::refit::{self, FitResult, FitVars, refit};
 use super::simulator::Simulator;
 use super::{GapError, Model, stats};
@@ -24,8 +25,18 @@ pub struct Cause {
     pub mechanism: String,
     pub parameter: String,
     pub value: f64,
-    /// 95 % interval (normal approximation at the optimum, clipped to the bounds).
+    /// 95 % interval of `value`: the profile-likelihood interval (`analysis.intervals =
+    /// "profile"`, the default) or the Wald interval, clipped to the bounds.
     pub interval: [f64; 2],
+    /// Every parameter of the extended fit (the recalibrated ones and the mechanism's), each
+    /// with its profile and Wald intervals.
+    pub parameters: Vec<ProfileInterval>,
+    /// `true` only when the extended model's own lack of fit ([`Report::remaining`]) is
+    /// consistent with noise. Otherwise the mechanism is a *partial* explanation: it explains
+    /// `explained_fraction` of the misfit and a significant misfit remains.
+    pub complete: bool,
+    /// Share of the recalibrated baseline's χ² the extension removes.
+    pub explained_fraction: f64,
     pub explanation: String,
 }
 
@@ -44,6 +55,11 @@ pub struct Report {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub discriminating_measurement: Option<Discriminator>,
     pub extended_model: Option<Value>,
+    /// The extension's own lack of fit on the same residuals and weights as `discrepancy`
+    /// (its degrees of freedom less the fitted parameters), with its trends and curve regions:
+    /// what a named cause still leaves unexplained.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub remaining: Option<Discrepancy>,
     pub gain: Option<Gain>,
     /// Every refit: the recalibrated baseline first, then each leading candidate.
     pub refits: Vec<FitResult>,
@@ -155,6 +171,7 @@ pub fn analyze(
         confounded_with: Vec::new(),
         discriminating_measurement: None,
         extended_model: None,
+        remaining: None,
         gain: None,
         refits: Vec::new(),
         verdict: String::new(),
@@ -231,41 +248,7 @@ pub fn analyze(
             .registry
             .get(&c.mechanism)
             .ok_or_else(|| GapError::invalid("candidates", "unknown mechanism"))?;
-        let theta0 = if c.linear_estimate != 0.0 {
-            c.linear_estimate.clamp(mech.lower, mech.upper)
-        } else {
-            mech.step
-        };
-        let vars = FitVars {
-            slots: nuisance.clone(),
-            mechanism: Some(c.mechanism.clone()),
-        };
-        // Three starts, best kept: the recalibrated baseline has already absorbed part of the
-        // mechanism's effect into the calibrated parameters (a softer bond stretches further, like
-        // a yielding one), and from there Levenberg–Marquardt can stall in that compensation; the
-        // calibrated baseline itself is the other natural start. The third, at one step of θ from
-        // the recalibration, guards a very nonlinear mechanism whose linear estimate overshoots:
-        // never report an extension that fits worse than θ = 0.
-        let starts = [
-            recal.point.with_mechanism(&c.mechanism, theta0),
-            base.with_mechanism(&c.mechanism, theta0),
-        ];
-        let mut fit = refit(&p, &starts[0], &vars, &all, iters)?;
-        for s in &starts[1..] {
-            let other = refit(&p, s, &vars, &all, iters)?;
-            if other.sse < fit.sse {
-                fit = other;
-            }
-        }
-        if fit.sse > recal.sse {
-            fit = refit(
-                &p,
-                &recal.point.with_mechanism(&c.mechanism, mech.step),
-                &vars,
-                &all,
-                iters,
-            )?;
-        }
+        let fit = refit_mechanism(&p, &base, &recal, c, &nuisance, &all)?;
         let k = fit.values.len() - 1;
         let (v, s) = (fit.values[k], fit.sd[k]);
         candidates[ci].refit = Some(CandidateFit {
@@ -385,6 +368,19 @@ pub fn analyze(
             .registry
             .get(&best_name)
             .ok_or_else(|| GapError::invalid("internal", "unknown mechanism"))?;
+        let remaining = discrepancy::assess_fitted(&p, &best_fit.pred, best_fit.values.len());
+        let complete = !remaining.significant;
+        let share = best.explained_fraction;
+        say(0.95, "profile intervals");
+        let parameters = if model.analysis.intervals == "profile" {
+            profile::intervals(&p, &best_fit, &vars_best)?
+        } else {
+            wald_intervals(&p, &best_fit, &vars_best)
+        };
+        let mut bf = bf;
+        if let Some(last) = parameters.last() {
+            bf.interval = last.interval;
+        }
         let explanation = format!(
             "{}: {} = {:.4} {} (95 % interval {:.4} to {:.4}) explains {:.0} % of the misfit; held-out rmse {:.2} → {:.2} \
              (noise {:.2}; {:.2} expected of a correct model on these folds), nested test p = {:.1e}",
@@ -394,22 +390,43 @@ pub fn analyze(
             mech.unit,
             bf.interval[0],
             bf.interval[1],
-            100.0 * best.explained_fraction,
+            100.0 * share,
             g.heldout_rmse_before,
             g.heldout_rmse_after,
             g.noise_sd,
             g.heldout_expected_rmse,
             g.p_value
         );
+        report.verdict = if complete {
+            format!(
+                "cause named: {best_name}. {explanation}. The extended model's remaining misfit is consistent with noise \
+                 (χ² = {:.1} over {} residuals, p = {:.3})",
+                remaining.chi2, remaining.n_residuals, remaining.p_value
+            )
+        } else {
+            format!(
+                "partial explanation: {best_name} explains {:.0} % of the misfit, and a significant misfit remains \
+                 (χ² = {:.1} over {} residuals after the extension, p = {:.1e}); {best_name} is not the whole cause. \
+                 Where the remaining misfit lies: {}. {explanation}",
+                100.0 * share,
+                remaining.chi2,
+                remaining.n_residuals,
+                remaining.p_value,
+                remaining_where(&remaining)
+            )
+        };
         report.cause = Some(Cause {
             mechanism: best_name.clone(),
             parameter: mech.parameter.clone(),
             value: bf.value,
             interval: bf.interval,
-            explanation: explanation.clone(),
+            parameters,
+            complete,
+            explained_fraction: share,
+            explanation,
         });
+        report.remaining = Some(remaining);
         report.extended_model = Some(extended_model(model, &p, &best_fit.point));
-        report.verdict = format!("cause named: {best_name}. {explanation}");
     } else {
         report.verdict = format!(
             "misfit beyond noise; the best candidate {best_name} does not give a significant, held-out gain \
@@ -437,6 +454,183 @@ pub fn analyze(
     report.simulations = p.simulations.load(Ordering::Relaxed);
     say(1.0, "done");
     Ok(report)
+}
+
+/// The refit of one candidate together with the calibrated parameters (`nuisance` slots), the
+/// best of three starts.
+///
+/// Why three: the recalibrated baseline has already absorbed part of the mechanism's effect into
+/// the calibrated parameters (a softer bond stretches further, like a yielding one), and from
+/// there Levenberg–Marquardt can stall in that compensation; the calibrated baseline itself is the
+/// other natural start. The third, at one step of θ from the recalibration, guards a very
+/// nonlinear mechanism whose linear estimate overshoots: never report an extension that fits
+/// worse than θ = 0.
+fn refit_mechanism(
+    p: &Problem,
+    base: &Point,
+    recal: &FitResult,
+    c: &Candidate,
+    nuisance: &[usize],
+    all: &[usize],
+) -> Result<FitResult, GapError> {
+    let iters = p.model.analysis.refit_iterations;
+    let mech = p
+        .registry
+        .get(&c.mechanism)
+        .ok_or_else(|| GapError::invalid("candidates", "unknown mechanism"))?;
+    let theta0 = if c.linear_estimate != 0.0 {
+        c.linear_estimate.clamp(mech.lower, mech.upper)
+    } else {
+        mech.step
+    };
+    let vars = FitVars {
+        slots: nuisance.to_vec(),
+        mechanism: Some(c.mechanism.clone()),
+    };
+    let starts = [
+        recal.point.with_mechanism(&c.mechanism, theta0),
+        base.with_mechanism(&c.mechanism, theta0),
+    ];
+    let mut fit = refit(p, &starts[0], &vars, all, iters)?;
+    for s in &starts[1..] {
+        let other = refit(p, s, &vars, all, iters)?;
+        if other.sse < fit.sse {
+            fit = other;
+        }
+    }
+    if fit.sse > recal.sse {
+        fit = refit(
+            p,
+            &recal.point.with_mechanism(&c.mechanism, mech.step),
+            &vars,
+            all,
+            iters,
+        )?;
+    }
+    Ok(fit)
+}
+
+/// One mechanism's estimate on a data set, as the analysis makes it (score-step start, the
+/// refit of [`refit_mechanism`]), with the intervals of every fitted parameter — without the
+/// held-out phase, for studies of the estimate and its intervals (`tests/gap_coverage.rs`).
+#[derive(Debug, Clone, Serialize)]
+pub struct MechanismEstimate {
+    pub mechanism: String,
+    pub value: f64,
+    pub sse: f64,
+    pub recalibrated_sse: f64,
+    /// Every fitted parameter, the mechanism's last: profile and Wald intervals.
+    pub parameters: Vec<ProfileInterval>,
+    pub simulations: usize,
+}
+
+/// Estimate `mechanism` together with the calibrated parameters on `data` (see
+/// [`MechanismEstimate`]); intervals as `analysis.intervals` says.
+pub fn estimate_mechanism(
+    model: &Model,
+    data: &MeasurementsFile,
+    sim: &dyn Simulator,
+    mechanism: &str,
+) -> Result<MechanismEstimate, GapError> {
+    let p = Problem::new(model, data, sim, None)?;
+    let base = p.layout.baseline(model);
+    let all = p.all();
+    let base_pred = p.predict(&base, &all)?;
+    let sig = attribution::signatures(&p, &base, &base_pred)?;
+    let candidates = attribution::rank(&p, &sig);
+    let c = candidates
+        .iter()
+        .find(|c| c.mechanism == mechanism)
+        .ok_or_else(|| {
+            GapError::invalid(
+                "mechanism",
+                format!("{mechanism:?} is not a candidate of this model"),
+            )
+        })?;
+    let nuisance: Vec<usize> = (0..p.layout.slots.len()).collect();
+    let recal = refit(
+        &p,
+        &base,
+        &FitVars {
+            slots: nuisance.clone(),
+            mechanism: None,
+        },
+        &all,
+        model.analysis.refit_iterations,
+    )?;
+    let fit = refit_mechanism(&p, &base, &recal, c, &nuisance, &all)?;
+    let vars = FitVars {
+        slots: nuisance,
+        mechanism: Some(mechanism.to_string()),
+    };
+    let parameters = if model.analysis.intervals == "profile" {
+        profile::intervals(&p, &fit, &vars)?
+    } else {
+        wald_intervals(&p, &fit, &vars)
+    };
+    Ok(MechanismEstimate {
+        mechanism: mechanism.to_string(),
+        value: fit.values[fit.values.len() - 1],
+        sse: fit.sse,
+        recalibrated_sse: recal.sse,
+        parameters,
+        simulations: p.simulations.load(Ordering::Relaxed),
+    })
+}
+
+/// Wald intervals only (`analysis.intervals = "wald"`), in the shape of the profile ones.
+fn wald_intervals(p: &Problem, fit: &FitResult, vars: &FitVars) -> Vec<ProfileInterval> {
+    let bounds = vars.bounds_steps(p);
+    (0..vars.len())
+        .map(|k| {
+            let (v, s) = (fit.values[k], fit.sd[k]);
+            let w = [
+                (v - 1.96 * s).max(bounds[k].0),
+                (v + 1.96 * s).min(bounds[k].1),
+            ];
+            ProfileInterval {
+                name: fit.names[k].clone(),
+                value: v,
+                interval: w,
+                wald: w,
+                threshold: stats::chi2_quantile(0.95, 1.0),
+                min_sse: fit.sse,
+                points: Vec::new(),
+            }
+        })
+        .collect()
+}
+
+/// The remaining misfit's significant trends against conditions and its curve regions, in words.
+fn remaining_where(d: &Discrepancy) -> String {
+    let mut parts: Vec<String> = d
+        .trends
+        .iter()
+        .filter(|t| t.significant)
+        .map(|t| t.description.clone())
+        .collect();
+    parts.extend(d.by_measurement.iter().filter_map(|m| {
+        m.curve
+            .as_ref()
+            .and_then(|c| c.finding.as_ref())
+            .map(|f| format!("{}: {f}", m.id))
+    }));
+    if parts.is_empty() {
+        let worst = d
+            .by_measurement
+            .iter()
+            .flat_map(|m| m.responses.iter().map(move |r| (m, r)))
+            .max_by(|a, b| a.1.z.abs().total_cmp(&b.1.z.abs()));
+        if let Some((m, r)) = worst {
+            parts.push(format!(
+                "spread over the residuals with no trend; the largest is {} {} ({:+.1} sd)",
+                m.id, r.response, r.z
+            ));
+        } else {
+            parts.push("spread over the curve bins with no run of same-signed residuals".into());
+        }
+    }
+    parts.join("; ")
 }
 
 /// The model file of the extension (same shape as the input; `parent` = the baseline's name).

@@ -27,6 +27,9 @@ pub struct Discrepancy {
     pub n_residuals: usize,
     /// Pure-error degrees of freedom behind the noise estimate (`null`: declared noise).
     pub noise_df: Option<usize>,
+    /// Parameters fitted to these residuals (0 for the baseline as given): the lack-of-fit test
+    /// then has `n_residuals − fitted_parameters` degrees of freedom.
+    pub fitted_parameters: usize,
     pub by_measurement: Vec<MeasurementResidual>,
     pub trends: Vec<Trend>,
     pub summary: String,
@@ -104,24 +107,40 @@ pub fn rmse_in_noise_units(
     ((s / n as f64).sqrt(), (v / n as f64).sqrt())
 }
 
+/// What the baseline, as given, gets wrong.
 pub fn assess(p: &Problem, pred: &Prediction) -> Discrepancy {
+    assess_fitted(p, pred, 0)
+}
+
+/// What a model with `fitted` parameters fitted to these very residuals still gets wrong (the
+/// extension's own lack of fit): the same residuals and weights as the baseline's test, with `fitted`
+/// degrees of freedom fewer.
+pub fn assess_fitted(p: &Problem, pred: &Prediction, fitted: usize) -> Discrepancy {
     let z = p.z(pred);
     let q: f64 = z.iter().map(|v| v * v).sum();
     let n = z.len();
-    let p_value = stats::lack_of_fit_p(q, n, p.noise_df);
+    let dof = n.saturating_sub(fitted).max(1);
+    let p_value = stats::lack_of_fit_p(q, dof, p.noise_df);
     let alpha = p.model.analysis.alpha;
     let (rmse, noise_sd) = rmse_in_noise_units(p, pred, |_| true);
     let by_measurement = per_measurement(p, pred, &z);
     let trends = trends(p, &z, alpha);
     let significant = p_value < alpha;
-    let mut summary = if significant {
-        format!(
-            "misfit beyond noise: χ² = {q:.1} over {n} residuals (p = {p_value:.2e}), rmse {rmse:.2} vs noise {noise_sd:.2}"
-        )
+    let dof_note = if fitted == 0 {
+        String::new()
     } else {
-        format!(
+        format!(", {dof} degrees of freedom after {fitted} fitted")
+    };
+    let mut summary = match (significant, fitted) {
+        (true, _) => format!(
+            "misfit beyond noise: χ² = {q:.1} over {n} residuals{dof_note} (p = {p_value:.2e}), rmse {rmse:.2} vs noise {noise_sd:.2}"
+        ),
+        (false, 0) => format!(
             "no misfit beyond noise: χ² = {q:.1} over {n} residuals (p = {p_value:.3}); the model is adequate for these data"
-        )
+        ),
+        (false, _) => format!(
+            "no misfit beyond noise: χ² = {q:.1} over {n} residuals{dof_note} (p = {p_value:.3}); what remains is consistent with noise"
+        ),
     };
     for t in trends.iter().filter(|t| t.significant) {
         summary.push_str("; ");
@@ -142,6 +161,7 @@ pub fn assess(p: &Problem, pred: &Prediction) -> Discrepancy {
         chi2: q,
         n_residuals: n,
         noise_df: p.noise_df,
+        fitted_parameters: fitted,
         by_measurement,
         trends,
         summary,

@@ -216,7 +216,14 @@ pub async fn store_parameter_sets(
             }
         };
         let name = ext["name"].as_str().unwrap_or("gap extended").to_string();
-        let note = result["cause"]["explanation"].as_str().map(String::from);
+        let partial = result["cause"]["complete"].as_bool() == Some(false);
+        let note = result["cause"]["explanation"].as_str().map(|e| {
+            if partial {
+                format!("partial explanation, a significant misfit remains: {e}")
+            } else {
+                e.to_string()
+            }
+        });
         let extended = store
             .insert_parameter_set(&NewParameterSet {
                 name,

@@ -13,6 +13,7 @@
 //! | [`discrepancy`] | lack-of-fit test, residual trends, residuals along curves |
 //! | [`attribution`] | signatures, score test, confounding, discriminating measurement |
 //! | [`refit`] | Levenberg–Marquardt over simulations |
+//! | [`profile`] | profile-likelihood intervals of a fit's parameters |
 //! | [`gain`] | before/after and held-out errors, AIC/BIC, nested test |
 //! | [`analysis`] | the pipeline and the report |
 //! | [`synth`] | synthetic measurements from any model |
@@ -33,6 +34,7 @@ pub mod mechanism;
 pub mod model;
 pub mod params;
 pub mod problem;
+pub mod profile;
 pub mod refit;
 pub mod sim_cache;
 pub mod simulator;

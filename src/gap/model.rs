@@ -187,6 +187,10 @@ pub struct AnalysisOptions {
     pub heldout_seeds: Option<usize>,
     /// Chord iterations of each linearised fold after its Gauss–Newton step (0 = the step only).
     pub fold_iterations: usize,
+    /// Intervals of a named cause's parameters: `profile` (profile likelihood over real
+    /// simulations, `gap::profile`) or `wald` (`(GᵀG)⁻¹` at the optimum: cheaper, too narrow
+    /// on saturating responses and noisy Jacobians; docs/gap.md, "Intervals").
+    pub intervals: String,
     /// Mechanisms to consider (default: every registered one).
     pub candidates: Vec<String>,
     /// Experiments to analyse (default: all); measurements of other experiments are left out
@@ -208,6 +212,7 @@ impl Default for AnalysisOptions {
             heldout: "linearised".into(),
             heldout_seeds: None,
             fold_iterations: 2,
+            intervals: "profile".into(),
             candidates: Vec::new(),
             experiments: Vec::new(),
         }
@@ -328,6 +333,12 @@ impl Model {
             return Err(GapError::invalid(
                 "analysis.heldout",
                 "must be \"linearised\" or \"exact\"",
+            ));
+        }
+        if a.intervals != "profile" && a.intervals != "wald" {
+            return Err(GapError::invalid(
+                "analysis.intervals",
+                format!("{:?} must be \"profile\" or \"wald\"", a.intervals),
             ));
         }
         if a.fold_iterations > 20 {

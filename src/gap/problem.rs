@@ -40,6 +40,9 @@ pub struct Entry {
     pub n: usize,
     /// Measurement sd of one replicate (the unit residuals are expressed in).
     pub scale: f64,
+    /// Variance of a curve bin's mean from where the measured samples fall on the curve's
+    /// jumps ([`sampling_variance`]); 0 for scalar responses.
+    pub sampling_var: f64,
 }
 
 impl Entry {
@@ -249,7 +252,7 @@ impl<'a> Problem<'a> {
                     EntryKind::Response(_) => pooled / s,
                     EntryKind::CurvePoint { .. } => pred.var[i] * (1.0 + 1.0 / s),
                 };
-                (e.scale * e.scale / e.n as f64 + sim_var).sqrt()
+                (e.scale * e.scale / e.n as f64 + e.sampling_var + sim_var).sqrt()
             })
             .collect()
     }
@@ -476,6 +479,57 @@ fn mean_curve(runs: &[&SimOutput]) -> Option<Vec<[f64; 2]>> {
 }
 
 /// Residual entries and the pure-error degrees of freedom of the estimated noise.
+/// Variance of the bin mean of a sampled curve over `[lo, hi]` from the unknown position of its
+/// jumps between samples.
+///
+/// Why: a measured curve is known only at its samples, and its bin mean is taken over their
+/// linear interpolation. Where the strip breaks, the force drops by `J` somewhere between two
+/// samples `Δ` apart; the interpolant spreads the drop over the whole spacing, so the bin's area
+/// is off by `J Δ (½ − u)`, `u` the unknown phase of the drop within the spacing. Over `u`
+/// uniform that error has mean 0 (linear interpolation of a sampled step is unbiased) and
+/// variance `(J Δ)² / 12`, i.e. `(J Δ / w)² / 12` for the mean of a bin `w` wide. Left out, a
+/// bin holding the drop looks `w / Δ` times more precise about the break than the samples are,
+/// and it pins the break (and every parameter that moves it) to a fraction of one spacing:
+/// intervals far too narrow, and a true model whose drop bin still misfits.
+/// `J` of a segment is its change beyond the linear trend of its neighbours (a second
+/// difference), so a smooth rise contributes almost nothing; the point noise `point_sd` adds
+/// `5 point_sd²` to `J²` on its own (the second difference's coefficients ½, 3⁄2, 3⁄2, ½), which is
+/// taken off so that a noisy smooth curve gets no sampling variance.
+pub fn sampling_variance(points: &[[f64; 2]], lo: f64, hi: f64, point_sd: f64) -> f64 {
+    let w = hi - lo;
+    if points.len() < 2 || w <= 0.0 {
+        return 0.0;
+    }
+    let dy = |j: usize| points[j + 1][1] - points[j][1];
+    let dx = |j: usize| points[j + 1][0] - points[j][0];
+    let mut var = 0.0;
+    for j in 0..points.len() - 1 {
+        let (a, b) = (points[j][0], points[j + 1][0]);
+        let overlap = (b.min(hi) - a.max(lo)).max(0.0);
+        if overlap <= 0.0 || dx(j) <= 0.0 {
+            continue;
+        }
+        let mut trend = Vec::new();
+        if j > 0 && dx(j - 1) > 0.0 {
+            trend.push(dy(j - 1) / dx(j - 1));
+        }
+        if j + 2 < points.len() && dx(j + 1) > 0.0 {
+            trend.push(dy(j + 1) / dx(j + 1));
+        }
+        let slope = if trend.is_empty() {
+            0.0
+        } else {
+            trend.iter().sum::<f64>() / trend.len() as f64
+        };
+        let jump = dy(j) - slope * dx(j);
+        let jump2 = (jump * jump - 5.0 * point_sd * point_sd).max(0.0);
+        // The part of the spacing inside this bin carries that share of the area error.
+        let share = overlap / dx(j);
+        var += jump2 * (dx(j) * share / w).powi(2) / 12.0;
+    }
+    var
+}
+
 fn build_entries(
     model: &Model,
     data: &MeasurementsFile,
@@ -525,6 +579,7 @@ fn build_entries(
                 y,
                 n: r.n(),
                 scale,
+                sampling_var: 0.0,
             });
         }
         if let Some(c) = &m.curve {
@@ -560,6 +615,7 @@ fn build_entries(
                     y: bin_mean(&c.points, lo, hi),
                     n: inside,
                     scale: point_sd,
+                    sampling_var: sampling_variance(&c.points, lo, hi, point_sd),
                 });
             }
         }
@@ -573,6 +629,42 @@ fn build_entries(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A unit step at `x_b`, sampled every `dx` from `x0`.
+    fn sampled_step(x0: f64, dx: f64, n: usize, x_b: f64) -> Vec<[f64; 2]> {
+        (0..n)
+            .map(|j| {
+                let x = x0 + dx * j as f64;
+                [x, if x < x_b { 1.0 } else { 0.0 }]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn sampling_variance_of_a_step_is_the_uniform_phase_variance() {
+        // Closed form (J Δ / w)² / 12 for J = 1, Δ = 0.1, w = 1.
+        let c = sampled_step(0.0, 0.1, 31, 1.43);
+        let v = sampling_variance(&c, 1.0, 2.0, 0.0);
+        let want = (0.1f64 / 1.0).powi(2) / 12.0;
+        assert!((v - want).abs() < 1e-3 * want, "{v} vs {want}");
+        // Independent check: the bin-mean error of the interpolated samples over many phases.
+        let errs: Vec<f64> = (0..1000)
+            .map(|k| {
+                let x0 = -0.1 * (k as f64 + 0.5) / 1000.0;
+                let c = sampled_step(x0, 0.1, 32, 1.43);
+                crate::gap::simulator::bin_mean(&c, 1.0, 2.0) - 0.43
+            })
+            .collect();
+        let (m, var) = mean_var(&errs);
+        assert!(
+            m.abs() < 1e-3,
+            "interpolated step is unbiased over phase: {m}"
+        );
+        assert!((var - want).abs() < 0.02 * want, "{var} vs {want}");
+        // A straight line has no jump; noise alone is taken off.
+        let line: Vec<[f64; 2]> = (0..31).map(|j| [0.1 * j as f64, 0.3 * j as f64]).collect();
+        assert!(sampling_variance(&line, 1.0, 2.0, 0.0) < 1e-20);
+    }
 
     /// A fixed, well-mixed pseudo-random sequence (splitmix64 → uniform − ½).
     fn noise(k: u64) -> f64 {
@@ -591,6 +683,7 @@ mod tests {
                 y: 30.0,
                 n: 16,
                 scale: 1.0,
+                sampling_var: 0.0,
             })
             .collect();
         let per_seed: Vec<Vec<f64>> = (0..3u64)

@@ -60,7 +60,7 @@ impl FitVars {
         p
     }
 
-    fn bounds_steps(&self, p: &Problem) -> Vec<(f64, f64, f64)> {
+    pub(super) fn bounds_steps(&self, p: &Problem) -> Vec<(f64, f64, f64)> {
         let mut v: Vec<(f64, f64, f64)> = self
             .slots
             .iter()

@@ -39,6 +39,18 @@ pub fn chi2_quantile(p: f64, df: f64) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
+/// The quantile `p` of one degree of freedom's χ² rise: χ²₁ with declared noise, F(1, ν) when the
+/// noise was estimated from ν pure-error degrees of freedom (the profile analogue of Student's t:
+/// with three replicates per condition the noise itself is uncertain).
+pub fn one_df_quantile(p: f64, noise_df: Option<usize>) -> f64 {
+    match noise_df {
+        Some(nu) if nu > 0 => FisherSnedecor::new(1.0, nu as f64)
+            .map(|d| d.inverse_cdf(p))
+            .unwrap_or(f64::NAN),
+        _ => chi2_quantile(p, 1.0),
+    }
+}
+
 /// Lack-of-fit p-value of `q = Σ z²` over `n` standardised residuals: χ²_n when the noise is
 /// known, `(q/n) ~ F(n, ν)` when it was estimated from ν pure-error degrees of freedom.
 pub fn lack_of_fit_p(q: f64, n: usize, noise_df: Option<usize>) -> f64 {

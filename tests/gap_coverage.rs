@@ -8,9 +8,12 @@
 //! (docs/gap.md, "Intervals"); the test requires the profile interval's coverage to be consistent
 //! with 95 % (the exact binomial two-sided p ≥ 0.05).
 //!
-//! `cargo test --release --test gap_coverage -- --ignored --nocapture` (about 40 analyses;
-//! `GAP_COVERAGE_SETS=N` for another size, `GAP_COVERAGE_OUT=FILE` writes every estimate as JSON
-//! lines). Results: docs/gap.md, "Intervals".
+//! `GAP_CACHE=/tmp/gapcache cargo test --release --test gap_coverage -- --ignored --nocapture`
+//! (40 estimates; `GAP_COVERAGE_SETS=N` for another size, `GAP_COVERAGE_OUT=FILE` writes every
+//! estimate as JSON lines). Only the mechanism's interval is profiled (the analysis profiles
+//! every parameter). Results: docs/gap.md, "Intervals".
+
+mod gap_common;
 
 use std::io::Write;
 use std::path::Path;
@@ -18,7 +21,7 @@ use std::path::Path;
 use demcal::gap::analysis::estimate_mechanism;
 use demcal::gap::mechanism::Registry;
 use demcal::gap::synth::{Plan, parse_noise, synthesize};
-use demcal::gap::{LabSimulator, Model};
+use demcal::gap::{LabSimulator, Model, SimCache};
 
 const NOISE: &str = "peak_force_n=2%,tensile_distance_mm=2%,curve=2%";
 
@@ -59,7 +62,13 @@ struct Tally {
     errors: Vec<f64>,
 }
 
-fn study(mechanism: &str, truth: f64, sets: usize, out: &mut Option<std::fs::File>) -> Tally {
+fn study(
+    mechanism: &str,
+    truth: f64,
+    sets: usize,
+    cache: Option<&SimCache>,
+    out: &mut Option<std::fs::File>,
+) -> Tally {
     let base = Model::parse(&read("configs/gap_tensile_tiny.toml")).expect("model");
     let plan = Plan::parse(&read("configs/gap_tensile_plan.toml")).expect("plan");
     let noise = parse_noise(NOISE).expect("noise");
@@ -86,8 +95,12 @@ fn study(mechanism: &str, truth: f64, sets: usize, out: &mut Option<std::fs::Fil
         )
         .expect("synth");
         let reg = Registry::for_model(&base, &data.measurements).expect("registry");
-        let sim = LabSimulator::new(&base, &reg);
-        let e = estimate_mechanism(&base, &data, &sim, mechanism).expect("estimate");
+        let mut sim = LabSimulator::new(&base, &reg);
+        if let Some(c) = cache {
+            sim = sim.with_cache(c.clone());
+        }
+        let started = std::time::Instant::now();
+        let e = estimate_mechanism(&base, &data, &sim, mechanism, false).expect("estimate");
         let m = e.parameters.last().expect("mechanism interval");
         let inside = |iv: [f64; 2]| iv[0] <= truth && truth <= iv[1];
         t.n += 1;
@@ -99,6 +112,7 @@ fn study(mechanism: &str, truth: f64, sets: usize, out: &mut Option<std::fs::Fil
             "estimate": e.value, "profile": m.interval, "wald": m.wald,
             "threshold": m.threshold, "sse": e.sse, "min_profile_sse": m.min_sse,
             "recalibrated_sse": e.recalibrated_sse, "simulations": e.simulations,
+            "wall_s": started.elapsed().as_secs_f64(),
             "parameters": e.parameters.iter().map(|q| serde_json::json!({
                 "name": q.name, "value": q.value, "profile": q.interval, "wald": q.wald})).collect::<Vec<_>>(),
         });
@@ -120,9 +134,14 @@ fn profile_intervals_cover_the_truth_at_their_nominal_rate() {
     let mut out = std::env::var("GAP_COVERAGE_OUT")
         .ok()
         .map(|p| std::fs::File::create(p).expect("GAP_COVERAGE_OUT"));
+    // Every data set starts from the same baseline, so the baseline, the signatures and most of
+    // the first refit steps are the same simulations: keep them (docs/gap.md, "Simulation cache").
+    let cache = std::env::var("GAP_CACHE")
+        .ok()
+        .map(|d| SimCache::open(Path::new(&d)).expect("GAP_CACHE"));
     let mut failures = Vec::new();
     for (mech, truth) in [("bond_viscosity", 6000.0), ("film_anisotropy", -0.2)] {
-        let t = study(mech, truth, sets, &mut out);
+        let t = study(mech, truth, sets, cache.as_ref(), &mut out);
         let n = t.n as f64;
         let bias = t.errors.iter().sum::<f64>() / n;
         let sd = (t.errors.iter().map(|e| (e - bias).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
@@ -144,6 +163,50 @@ fn profile_intervals_cover_the_truth_at_their_nominal_rate() {
         }
     }
     assert!(failures.is_empty(), "coverage below 95 %: {failures:?}");
+}
+
+/// The same study on the closed-form strip of `tests/gap_common` (seed noise of 1 % in the
+/// strength, three seeds, forward-difference Jacobians through that noise, curves sampled at 40
+/// points): 40 data sets per mechanism, in CI. Both intervals are counted; the profile interval
+/// must be consistent with 95 % and the Wald interval is reported beside it.
+#[test]
+fn toy_profile_intervals_cover_the_truth_at_their_nominal_rate() {
+    use demcal::gap::synth::synthesize as synth;
+    let base = gap_common::toy_model("");
+    let plan = Plan::parse(gap_common::TENSILE_PLAN).unwrap();
+    let noise = parse_noise(gap_common::TENSILE_NOISE).unwrap();
+    let mut report = Vec::new();
+    for (mech, truth) in [("bond_viscosity", 0.01), ("film_anisotropy", -0.2)] {
+        let mut t = (0usize, 0usize, 0usize, Vec::new());
+        let mut truth_model = base.clone();
+        truth_model.mechanism_values.insert(mech.into(), truth);
+        for set in 0..40u64 {
+            let data = synth(&truth_model, &plan, &noise, 500 + set, &gap_common::Toy).unwrap();
+            let e = estimate_mechanism(&base, &data, &gap_common::Toy, mech, false).unwrap();
+            let m = e.parameters.last().unwrap();
+            t.0 += 1;
+            t.1 += usize::from(m.interval[0] <= truth && truth <= m.interval[1]);
+            t.2 += usize::from(m.wald[0] <= truth && truth <= m.wald[1]);
+            t.3.push(e.value - truth);
+        }
+        let bias = t.3.iter().sum::<f64>() / t.0 as f64;
+        eprintln!(
+            "toy {mech}: profile {}/{} (p {:.3}), Wald {}/{} (p {:.3}), bias {bias:.3e}",
+            t.1,
+            t.0,
+            binomial_p(t.1, t.0, 0.95),
+            t.2,
+            t.0,
+            binomial_p(t.2, t.0, 0.95)
+        );
+        report.push((mech, t.1, t.0));
+    }
+    for (mech, k, n) in report {
+        assert!(
+            binomial_p(k, n, 0.95) >= 0.05,
+            "{mech}: the profile interval covered the truth {k} of {n} times"
+        );
+    }
 }
 
 #[test]

@@ -519,18 +519,22 @@ pub struct MechanismEstimate {
     pub value: f64,
     pub sse: f64,
     pub recalibrated_sse: f64,
-    /// Every fitted parameter, the mechanism's last: profile and Wald intervals.
+    /// Every fitted parameter, the mechanism's last (or the mechanism's only): profile and Wald
+    /// intervals.
     pub parameters: Vec<ProfileInterval>,
     pub simulations: usize,
 }
 
 /// Estimate `mechanism` together with the calibrated parameters on `data` (see
-/// [`MechanismEstimate`]); intervals as `analysis.intervals` says.
+/// [`MechanismEstimate`]); intervals as `analysis.intervals` says, for every fitted parameter or,
+/// with `all_intervals = false`, for the mechanism's only (a third of the cost with two
+/// calibrated parameters).
 pub fn estimate_mechanism(
     model: &Model,
     data: &MeasurementsFile,
     sim: &dyn Simulator,
     mechanism: &str,
+    all_intervals: bool,
 ) -> Result<MechanismEstimate, GapError> {
     let p = Problem::new(model, data, sim, None)?;
     let base = p.layout.baseline(model);
@@ -563,11 +567,16 @@ pub fn estimate_mechanism(
         slots: nuisance,
         mechanism: Some(mechanism.to_string()),
     };
-    let parameters = if model.analysis.intervals == "profile" {
+    let mut parameters = if model.analysis.intervals == "wald" {
+        wald_intervals(&p, &fit, &vars)
+    } else if all_intervals {
         profile::intervals(&p, &fit, &vars)?
     } else {
-        wald_intervals(&p, &fit, &vars)
+        vec![profile::interval(&p, &fit, &vars, vars.len() - 1)?]
     };
+    if !all_intervals {
+        parameters.drain(..parameters.len() - 1);
+    }
     Ok(MechanismEstimate {
         mechanism: mechanism.to_string(),
         value: fit.values[fit.values.len() - 1],

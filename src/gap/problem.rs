@@ -479,6 +479,11 @@ fn mean_curve(runs: &[&SimOutput]) -> Option<Vec<[f64; 2]>> {
 }
 
 /// Residual entries and the pure-error degrees of freedom of the estimated noise.
+/// E[J²] / σ² of the second difference of [`sampling_variance`] on pure point noise of sd σ: the
+/// smaller-magnitude of `d_j − d_(j−1)` and `d_j − d_(j+1)` (each of variance 6σ²), measured by
+/// Monte Carlo (2 × 10⁵ draws: 3.155).
+pub const NOISE_JUMP2: f64 = 3.155;
+
 /// Variance of the bin mean of a sampled curve over `[lo, hi]` from the unknown position of its
 /// jumps between samples.
 ///
@@ -491,10 +496,11 @@ fn mean_curve(runs: &[&SimOutput]) -> Option<Vec<[f64; 2]>> {
 /// bin holding the drop looks `w / Δ` times more precise about the break than the samples are,
 /// and it pins the break (and every parameter that moves it) to a fraction of one spacing:
 /// intervals far too narrow, and a true model whose drop bin still misfits.
-/// `J` of a segment is its change beyond the linear trend of its neighbours (a second
-/// difference), so a smooth rise contributes almost nothing; the point noise `point_sd` adds
-/// `5 point_sd²` to `J²` on its own (the second difference's coefficients ½, 3⁄2, 3⁄2, ½), which is
-/// taken off so that a noisy smooth curve gets no sampling variance.
+/// `J` of a segment is its change beyond the slope of the neighbouring segment closest to its own
+/// (a second difference), so a smooth rise contributes almost nothing and a step is counted once,
+/// not again in its flat neighbours; the point noise `point_sd` alone puts
+/// [`NOISE_JUMP2`]` × point_sd²` into `J²` on average, which is taken off so that a noisy smooth
+/// curve gets no sampling variance.
 pub fn sampling_variance(points: &[[f64; 2]], lo: f64, hi: f64, point_sd: f64) -> f64 {
     let w = hi - lo;
     if points.len() < 2 || w <= 0.0 {
@@ -509,20 +515,18 @@ pub fn sampling_variance(points: &[[f64; 2]], lo: f64, hi: f64, point_sd: f64) -
         if overlap <= 0.0 || dx(j) <= 0.0 {
             continue;
         }
-        let mut trend = Vec::new();
-        if j > 0 && dx(j - 1) > 0.0 {
-            trend.push(dy(j - 1) / dx(j - 1));
-        }
-        if j + 2 < points.len() && dx(j + 1) > 0.0 {
-            trend.push(dy(j + 1) / dx(j + 1));
-        }
-        let slope = if trend.is_empty() {
-            0.0
-        } else {
-            trend.iter().sum::<f64>() / trend.len() as f64
-        };
+        // The neighbour slope closest to this segment's own: a step's neighbours are flat, and a
+        // segment beside a step keeps its own flat neighbour instead of half the step.
+        let own = dy(j) / dx(j);
+        let slope = [j.checked_sub(1), Some(j + 1).filter(|&k| k + 1 < points.len())]
+            .into_iter()
+            .flatten()
+            .filter(|&k| dx(k) > 0.0)
+            .map(|k| dy(k) / dx(k))
+            .min_by(|a, b| (a - own).abs().total_cmp(&(b - own).abs()))
+            .unwrap_or(0.0);
         let jump = dy(j) - slope * dx(j);
-        let jump2 = (jump * jump - 5.0 * point_sd * point_sd).max(0.0);
+        let jump2 = (jump * jump - NOISE_JUMP2 * point_sd * point_sd).max(0.0);
         // The part of the spacing inside this bin carries that share of the area error.
         let share = overlap / dx(j);
         var += jump2 * (dx(j) * share / w).powi(2) / 12.0;

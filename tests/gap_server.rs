@@ -158,6 +158,8 @@ async fn assert_report_page(s: &TestServer, id: &str, r: &Value, eid: i64) {
         "extended",
         "cause",
         "verdict",
+        "parameters",
+        "remaining",
     ] {
         assert!(
             page.contains(&format!("id=\"{id_attr}\"")),
@@ -173,6 +175,20 @@ async fn assert_report_page(s: &TestServer, id: &str, r: &Value, eid: i64) {
         );
         let share = format!("{:.1} %", 100.0 * c["explained_fraction"].as_f64().unwrap());
         assert!(page.contains(&share), "share {share} of {name} missing");
+    }
+    // A single hidden mechanism is the whole cause, and the page says what remains is noise;
+    // every fitted parameter is listed with its profile interval.
+    assert_eq!(r["cause"]["complete"], true, "{}", r["verdict"]);
+    assert!(page.contains("The remaining misfit is consistent with noise"));
+    for q in r["cause"]["parameters"]
+        .as_array()
+        .expect("cause.parameters")
+    {
+        let name = q["name"].as_str().expect("parameter name");
+        assert!(
+            page.contains(&format!("<td>{name}</td>")),
+            "parameter {name} missing from the report"
+        );
     }
     assert!(page.contains(&format!("/api/v1/parameter-sets/{eid}")));
     // The gain table shows the held-out phase's seeds and what a correct model would show.

@@ -193,6 +193,7 @@ fn cause_section(out: &mut String, r: &Value) {
             percent(&c["explained_fraction"]),
             text(&c["explanation"])
         );
+        parameters_table(out, items(&c["parameters"]));
         remaining_section(out, &r["remaining"], complete);
     } else {
         out.push_str("<p id=\"cause\">No cause named.</p>");
@@ -227,6 +228,32 @@ fn cause_section(out: &mut String, r: &Value) {
             num(&d["separation_sigma"])
         );
     }
+}
+
+/// Every fitted parameter of the extension with its profile-likelihood and Wald intervals.
+fn parameters_table(out: &mut String, params: &[Value]) {
+    if params.is_empty() {
+        return;
+    }
+    out.push_str(
+        "<table id=\"parameters\"><tr><th>parameter</th><th>value</th>\
+         <th>95 % profile interval</th><th>95 % Wald interval</th></tr>",
+    );
+    let pair = |v: &Value| match items(v) {
+        [a, b] => format!("[{}, {}]", num(a), num(b)),
+        _ => "–".to_string(),
+    };
+    for q in params {
+        let _ = write!(
+            out,
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            text(&q["name"]),
+            num(&q["value"]),
+            pair(&q["interval"]),
+            pair(&q["wald"])
+        );
+    }
+    out.push_str("</table>");
 }
 
 /// The extension's own lack of fit: a partial explanation says plainly that a significant misfit

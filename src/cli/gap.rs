@@ -112,7 +112,7 @@ fn summary_table(r: &crate::gap::Report) -> String {
     let _ = writeln!(
         t,
         "\n{:<20} {:>9} {:>10} {:>12} {:>26} {:>10}",
-        "mechanism", "explained", "score p", "refit value", "95 % interval", "nested p"
+        "mechanism", "explained", "score p", "refit value", "95 % Wald", "nested p"
     );
     for c in &r.candidates {
         let (v, iv, np) = match &c.refit {
@@ -163,6 +163,15 @@ fn summary_table(r: &crate::gap::Report) -> String {
         }
         _ => {
             let _ = writeln!(t, "no cause named");
+        }
+    }
+    if let Some(c) = &r.cause {
+        for q in &c.parameters {
+            let _ = writeln!(
+                t,
+                "  {:<32} {:>14.6e}  profile [{:.6e}, {:.6e}]  Wald [{:.6e}, {:.6e}]",
+                q.name, q.value, q.interval[0], q.interval[1], q.wald[0], q.wald[1]
+            );
         }
     }
     t

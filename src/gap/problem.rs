@@ -518,13 +518,16 @@ pub fn sampling_variance(points: &[[f64; 2]], lo: f64, hi: f64, point_sd: f64) -
         // The neighbour slope closest to this segment's own: a step's neighbours are flat, and a
         // segment beside a step keeps its own flat neighbour instead of half the step.
         let own = dy(j) / dx(j);
-        let slope = [j.checked_sub(1), Some(j + 1).filter(|&k| k + 1 < points.len())]
-            .into_iter()
-            .flatten()
-            .filter(|&k| dx(k) > 0.0)
-            .map(|k| dy(k) / dx(k))
-            .min_by(|a, b| (a - own).abs().total_cmp(&(b - own).abs()))
-            .unwrap_or(0.0);
+        let slope = [
+            j.checked_sub(1),
+            Some(j + 1).filter(|&k| k + 1 < points.len()),
+        ]
+        .into_iter()
+        .flatten()
+        .filter(|&k| dx(k) > 0.0)
+        .map(|k| dy(k) / dx(k))
+        .min_by(|a, b| (a - own).abs().total_cmp(&(b - own).abs()))
+        .unwrap_or(0.0);
         let jump = dy(j) - slope * dx(j);
         let jump2 = (jump * jump - NOISE_JUMP2 * point_sd * point_sd).max(0.0);
         // The part of the spacing inside this bin carries that share of the area error.

@@ -30,6 +30,10 @@ enum Command {
     Synth(cli::gap::SynthArgs),
     /// Manage API tokens.
     Token(cli::serve::TokenArgs),
+    /// Take jobs from a shared database and run them (no HTTP server): one of a fleet.
+    Worker(cli::worker::WorkerArgs),
+    /// Write an `sbatch --array` script of pilot jobs, each a `demcal worker --exit-when-idle`.
+    SlurmScript(cli::slurm::SlurmArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -43,5 +47,7 @@ fn main() -> anyhow::Result<()> {
         Some(Command::Gap(a)) => cli::gap::run(a),
         Some(Command::Synth(a)) => cli::gap::synth(a),
         Some(Command::Token(a)) => cli::serve::token(a),
+        Some(Command::Worker(a)) => cli::worker::run(a),
+        Some(Command::SlurmScript(a)) => cli::slurm::run(a),
     }
 }

@@ -6,3 +6,5 @@ pub mod fit;
 pub mod gap;
 pub mod run;
 pub mod serve;
+pub mod slurm;
+pub mod worker;

@@ -15,7 +15,8 @@ pub struct ServeArgs {
     /// Address to listen on (default 127.0.0.1:8080).
     #[arg(long, env = "DEMCAL_BIND")]
     pub bind: Option<std::net::SocketAddr>,
-    /// SQLite database: a file path or a sqlx URL (default ./demcal.db, created on first start).
+    /// Database: a SQLite file path or sqlx URL (default ./demcal.db, created on first start), or
+    /// a PostgreSQL URL (`postgres://user@host/db`) shared with `demcal worker`s.
     #[arg(long, env = "DEMCAL_DB")]
     pub db: Option<String>,
     /// Concurrent simulations (default: number of cores).
@@ -27,6 +28,10 @@ pub struct ServeArgs {
     /// Keep the lab simulations of `gap` jobs in this directory and reuse them in later jobs.
     #[arg(long, env = "DEMCAL_SIM_CACHE")]
     pub sim_cache: Option<String>,
+    /// Run no simulations here: serve the API (and drive campaigns) in front of a fleet of
+    /// `demcal worker`s. (`--workers 0` means one worker per core.)
+    #[arg(long, env = "DEMCAL_NO_LOCAL_WORKERS")]
+    pub no_local_workers: bool,
     /// Log as JSON lines instead of text.
     #[arg(long, env = "DEMCAL_JSON_LOGS")]
     pub json_logs: bool,
@@ -55,13 +60,16 @@ pub fn resolve_config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
     if let Some(w) = args.workers {
         config.queue.workers = w;
     }
+    if args.no_local_workers {
+        config.queue.local_workers = false;
+    }
     config.server.json_logs |= args.json_logs;
     config.auth.allow_unauthenticated_remote |= args.allow_unauthenticated_remote;
     config.validate()?;
     Ok(config)
 }
 
-fn init_logging(json: bool) {
+pub(crate) fn init_logging(json: bool) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,sqlx=warn"));
     let builder = tracing_subscriber::fmt()
@@ -90,7 +98,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
 }
 
 /// Resolves on Ctrl-C or SIGTERM.
-async fn shutdown_signal() {
+pub(crate) async fn shutdown_signal() {
     let ctrl_c = async {
         let _ = tokio::signal::ctrl_c().await;
     };
@@ -112,7 +120,7 @@ async fn shutdown_signal() {
 pub struct TokenArgs {
     #[command(subcommand)]
     pub command: TokenCommand,
-    /// SQLite database (as for `demcal serve`).
+    /// Database (as for `demcal serve`).
     #[arg(long, env = "DEMCAL_DB", global = true)]
     pub db: Option<String>,
 }

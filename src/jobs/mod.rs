@@ -16,6 +16,6 @@ pub mod registry;
 pub mod submission;
 
 pub use metrics::Metrics;
-pub use queue::{Queue, QueueConfig, QueueError};
+pub use queue::{Queue, QueueConfig, QueueError, Shape};
 pub use registry::{JobKind, Registry};
 pub use submission::{CheckedJob, FieldError, Limits, check_job};

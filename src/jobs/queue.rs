@@ -18,7 +18,7 @@
 
 use std::collections::HashMap;
 use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -55,6 +55,9 @@ pub struct QueueConfig {
     pub poll_ms: u64,
     /// Crashes of the process while running a job before the job is failed.
     pub max_crashes: i64,
+    /// Run simulations in this process (`serve`). `false` (`serve --no-local-workers`) keeps only
+    /// the API, the lease reaper and the campaign driver, in front of a fleet of `demcal worker`s.
+    pub local_workers: bool,
     /// OS nice value (0–19) of the simulation threads. The simulations are pure CPU and would
     /// otherwise share every core equally with the tokio threads that answer HTTP and write to
     /// SQLite; on a machine with as many busy simulations as cores the request threads then wait
@@ -73,6 +76,7 @@ impl Default for QueueConfig {
             heartbeat_ms: 500,
             poll_ms: 500,
             max_crashes: 3,
+            local_workers: true,
             sim_nice: 10,
         }
     }
@@ -84,6 +88,29 @@ impl QueueConfig {
             std::thread::available_parallelism().map_or(1, |n| n.get())
         } else {
             self.workers
+        }
+    }
+}
+
+/// How a process takes part in the queue. `serve` uses [`Shape::of_config`]; `demcal worker`
+/// runs one slot on a pool of `--threads` threads, optionally restricted to some kinds.
+#[derive(Debug, Clone)]
+pub struct Shape {
+    /// Worker slots: jobs this process runs at once (0 = none, an API-only server).
+    pub slots: usize,
+    /// Threads of the rayon pool the simulations run on.
+    pub pool_threads: usize,
+    /// Claim only jobs of these kinds (`None` = any kind).
+    pub kinds: Option<Vec<String>>,
+}
+
+impl Shape {
+    pub fn of_config(config: &QueueConfig) -> Shape {
+        let n = config.worker_count();
+        Shape {
+            slots: if config.local_workers { n } else { 0 },
+            pool_threads: n,
+            kinds: None,
         }
     }
 }
@@ -131,6 +158,11 @@ pub struct Queue {
     pool: rayon::ThreadPool,
     /// Distinguishes this process's lease owners from an earlier process's.
     instance: String,
+    shape: Shape,
+    /// Jobs running in this process now.
+    busy: AtomicUsize,
+    /// When this process last had a job running (ms since the epoch), for `--exit-when-idle`.
+    last_busy_ms: AtomicI64,
 }
 
 impl Queue {
@@ -139,9 +171,19 @@ impl Queue {
         registry: Registry,
         config: QueueConfig,
     ) -> Result<Arc<Queue>, QueueError> {
+        let shape = Shape::of_config(&config);
+        Self::with_shape(store, registry, config, shape)
+    }
+
+    pub fn with_shape(
+        store: Store,
+        registry: Registry,
+        config: QueueConfig,
+        shape: Shape,
+    ) -> Result<Arc<Queue>, QueueError> {
         let nice = config.sim_nice.clamp(0, 19);
         let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(config.worker_count())
+            .num_threads(shape.pool_threads.max(1))
             .thread_name(|i| format!("demcal-sim-{i}"))
             .start_handler(move |_| lower_thread_priority(nice))
             .build()
@@ -156,14 +198,39 @@ impl Queue {
             running: Mutex::new(HashMap::new()),
             pool,
             instance: uuid::Uuid::new_v4().simple().to_string()[..12].to_string(),
+            shape,
+            busy: AtomicUsize::new(0),
+            last_busy_ms: AtomicI64::new(crate::store::now_ms()),
         }))
     }
 
-    /// At start-up: every job a crash left `running` goes back to the queue (or fails at the cap).
+    /// This process's name in lease owners (`<instance>-<slot>`) and role leases.
+    pub fn instance(&self) -> &str {
+        &self.instance
+    }
+
+    /// Milliseconds this process has had no job running (0 while one runs).
+    pub fn idle_ms(&self) -> i64 {
+        if self.busy.load(Ordering::SeqCst) > 0 {
+            0
+        } else {
+            crate::store::now_ms() - self.last_busy_ms.load(Ordering::SeqCst)
+        }
+    }
+
+    /// At start-up: jobs a crash left `running` go back to the queue (or fail at the cap).
+    ///
+    /// A server running its own workers on an embedded SQLite file is the only process that can
+    /// have been running them, so every `running` job is an orphan of its previous life. On a
+    /// shared PostgreSQL store (or for an API-only server) other live processes may hold leases,
+    /// so only jobs whose lease has expired are taken back.
     pub async fn recover(&self) -> Result<RecoveryReport, StoreError> {
+        let sole_runner =
+            self.store.backend() == crate::store::Backend::Sqlite && self.config.local_workers;
+        let cutoff = (!sole_runner).then(crate::store::now_ms);
         let report = self
             .store
-            .recover_orphans(self.config.max_crashes, None)
+            .recover_orphans(self.config.max_crashes, cutoff)
             .await?;
         if report != RecoveryReport::default() {
             warn!(
@@ -201,7 +268,7 @@ impl Queue {
 
     /// Wake workers after jobs were inserted elsewhere (campaign transitions).
     pub fn wake_workers(&self) {
-        for _ in 0..self.config.worker_count() {
+        for _ in 0..self.shape.slots {
             self.wake.notify_one();
         }
     }
@@ -226,9 +293,10 @@ impl Queue {
         }
     }
 
-    /// Start the worker slots and the lease reaper; they stop when `shutdown` turns true.
+    /// Start the worker slots, the lease reaper and (PostgreSQL) the LISTEN/NOTIFY listener; they
+    /// stop when `shutdown` turns true.
     pub fn spawn(self: &Arc<Self>, shutdown: watch::Receiver<bool>) -> Vec<JoinHandle<()>> {
-        let mut handles: Vec<JoinHandle<()>> = (0..self.config.worker_count())
+        let mut handles: Vec<JoinHandle<()>> = (0..self.shape.slots)
             .map(|slot| {
                 let q = Arc::clone(self);
                 let rx = shutdown.clone();
@@ -236,8 +304,60 @@ impl Queue {
             })
             .collect();
         let q = Arc::clone(self);
-        handles.push(tokio::spawn(async move { q.reap_expired(shutdown).await }));
+        let rx = shutdown.clone();
+        handles.push(tokio::spawn(async move { q.reap_expired(rx).await }));
+        if self.store.backend() == crate::store::Backend::Postgres {
+            let q = Arc::clone(self);
+            handles.push(tokio::spawn(async move { q.listen(shutdown).await }));
+        }
         handles
+    }
+
+    /// PostgreSQL wake-ups (migration 0003): `demcal_jobs` wakes idle slots, `demcal_cancel` sets
+    /// the cancel flag of a job running here, `demcal_campaigns` wakes the campaign driver. sqlx's
+    /// listener reconnects by itself after a lost connection (a database restart); notifications
+    /// sent meanwhile are lost, which the slots' and the driver's polling covers.
+    async fn listen(self: Arc<Self>, mut shutdown: watch::Receiver<bool>) {
+        use sqlx::postgres::PgListener;
+        let retry = Duration::from_millis(self.config.poll_ms.max(100));
+        let mut listener = loop {
+            if *shutdown.borrow() {
+                return;
+            }
+            match PgListener::connect(self.store.url()).await {
+                Ok(mut l) => match l
+                    .listen_all(["demcal_jobs", "demcal_cancel", "demcal_campaigns"])
+                    .await
+                {
+                    Ok(()) => break l,
+                    Err(e) => warn!(error = %e, "LISTEN failed; polling only until it works"),
+                },
+                Err(e) => warn!(error = %e, "listener connection failed; polling only until it works"),
+            }
+            tokio::select! {
+                _ = tokio::time::sleep(retry) => {}
+                _ = shutdown.changed() => {}
+            }
+        };
+        while !*shutdown.borrow() {
+            tokio::select! {
+                n = listener.recv() => match n {
+                    Ok(n) => match n.channel() {
+                        "demcal_jobs" => self.wake_workers(),
+                        "demcal_cancel" => self.flag_running(&[n.payload().to_string()]),
+                        _ => self.campaign_wake.notify_one(),
+                    },
+                    Err(e) => {
+                        warn!(error = %e, "listener lost its connection; reconnecting");
+                        tokio::select! {
+                            _ = tokio::time::sleep(retry) => {}
+                            _ = shutdown.changed() => {}
+                        }
+                    }
+                },
+                _ = shutdown.changed() => {}
+            }
+        }
     }
 
     async fn worker_slot(self: Arc<Self>, slot: usize, mut shutdown: watch::Receiver<bool>) {
@@ -246,10 +366,20 @@ impl Queue {
         while !*shutdown.borrow() {
             match self
                 .store
-                .claim_next(&owner, self.config.lease_ms as i64)
+                .claim_next(
+                    &owner,
+                    self.config.lease_ms as i64,
+                    self.shape.kinds.as_deref(),
+                )
                 .await
             {
-                Ok(Some(job)) => self.execute(job, &owner, &mut shutdown).await,
+                Ok(Some(job)) => {
+                    self.busy.fetch_add(1, Ordering::SeqCst);
+                    self.execute(job, &owner, &mut shutdown).await;
+                    self.last_busy_ms
+                        .store(crate::store::now_ms(), Ordering::SeqCst);
+                    self.busy.fetch_sub(1, Ordering::SeqCst);
+                }
                 Ok(None) => {
                     tokio::select! {
                         _ = self.wake.notified() => {}
@@ -465,22 +595,33 @@ impl Queue {
         }
     }
 
-    /// A fenced write, retried on database errors (busy past the timeout, I/O) a few times.
+    /// A fenced write, retried on database errors (busy past the timeout, I/O, a database server
+    /// restarting) for up to one lease length, with backoff capped at 2 s. Past the lease the job
+    /// is someone else's to rerun anyway, and the fence would refuse the write. A retry after a
+    /// commit whose acknowledgement was lost reports `false` (the fence sees the job finished),
+    /// with the outcome already stored.
     async fn write_with_retry<F, Fut>(&self, write: F) -> bool
     where
         F: Fn() -> Fut,
         Fut: std::future::Future<Output = Result<bool, StoreError>>,
     {
-        for attempt in 0..5u32 {
+        let give_up = Instant::now() + Duration::from_millis(self.config.lease_ms.max(5_000));
+        let mut attempt = 0u32;
+        loop {
             match write().await {
                 Ok(done) => return done,
-                Err(e) => {
+                Err(e) if Instant::now() < give_up => {
                     error!(error = %e, attempt, "writing a job's outcome failed; retrying");
-                    tokio::time::sleep(Duration::from_millis(200 << attempt)).await;
+                    let wait = (200u64 << attempt.min(4)).min(2_000);
+                    tokio::time::sleep(Duration::from_millis(wait)).await;
+                    attempt += 1;
+                }
+                Err(e) => {
+                    error!(error = %e, "writing a job's outcome failed; giving up");
+                    return false;
                 }
             }
         }
-        false
     }
 }
 

@@ -5,7 +5,7 @@
 use serde::Serialize;
 use serde_json::Value;
 use sqlx::Row;
-use sqlx::sqlite::SqliteRow;
+use sqlx::any::AnyRow;
 
 use super::jobs::{JobStatus, NewJob, insert_job_in};
 use super::params::{NewParameterSet, insert_parameter_set_in};
@@ -184,7 +184,7 @@ pub struct CampaignAdvance {
     pub parameter_set: Option<NewParameterSet>,
 }
 
-fn campaign_from_row(row: &SqliteRow) -> Result<CampaignRow, StoreError> {
+fn campaign_from_row(row: &AnyRow) -> Result<CampaignRow, StoreError> {
     let status: String = row.try_get("status")?;
     let stage: String = row.try_get("stage")?;
     let plan: String = row.try_get("plan")?;
@@ -216,7 +216,7 @@ fn floats(column: &'static str, text: &str) -> Result<Vec<f64>, StoreError> {
 }
 
 async fn insert_doe_runs_in(
-    conn: &mut sqlx::SqliteConnection,
+    conn: &mut sqlx::AnyConnection,
     campaign_id: &str,
     runs: &[NewDoeRun],
     now: i64,
@@ -225,7 +225,7 @@ async fn insert_doe_runs_in(
         insert_job_in(conn, &run.job, now).await?;
         sqlx::query(
             "INSERT INTO doe_runs (campaign_id, stage, run_order, label, coded, actual, seed, job_id) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8)",
         )
         .bind(campaign_id)
         .bind(run.stage.as_str())
@@ -249,9 +249,9 @@ impl Store {
         c: &NewCampaign,
         runs: &[NewDoeRun],
     ) -> Result<(CampaignRow, bool), StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write().await?;
         if let Some(key) = &c.idempotency_key
-            && let Some(seen) = super::seen_key(&mut tx, key).await?
+            && let Some(seen) = super::seen_key(&mut tx, self.backend, key).await?
         {
             tx.rollback().await?;
             if seen.resource != "campaign" || seen.request_hash != c.request_hash {
@@ -266,7 +266,7 @@ impl Store {
         let now = now_ms();
         sqlx::query(
             "INSERT INTO campaigns (id, name, kind, status, stage, plan, state, idempotency_key, request_hash, \
-             created_at, updated_at) VALUES (?, ?, ?, 'running', ?, ?, ?, ?, ?, ?, ?)",
+             created_at, updated_at) VALUES ($1, $2, $3, 'running', $4, $5, $6, $7, $8, $9, $10)",
         )
         .bind(&c.id)
         .bind(&c.name)
@@ -284,7 +284,7 @@ impl Store {
         if let Some(key) = &c.idempotency_key {
             super::record_key(&mut tx, key, "campaign", &c.id, &c.request_hash, now).await?;
         }
-        let row = sqlx::query("SELECT * FROM campaigns WHERE id = ?")
+        let row = sqlx::query("SELECT * FROM campaigns WHERE id = $1")
             .bind(&c.id)
             .fetch_one(&mut *tx)
             .await?;
@@ -294,7 +294,7 @@ impl Store {
     }
 
     pub async fn campaign(&self, id: &str) -> Result<Option<CampaignRow>, StoreError> {
-        let row = sqlx::query("SELECT * FROM campaigns WHERE id = ?")
+        let row = sqlx::query("SELECT * FROM campaigns WHERE id = $1")
             .bind(id)
             .fetch_optional(&self.read)
             .await?;
@@ -310,7 +310,7 @@ impl Store {
         let total: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM campaigns")
             .fetch_one(&self.read)
             .await?;
-        let rows = sqlx::query("SELECT * FROM campaigns ORDER BY seq DESC LIMIT ? OFFSET ?")
+        let rows = sqlx::query("SELECT * FROM campaigns ORDER BY seq DESC LIMIT $1 OFFSET $2")
             .bind(limit)
             .bind(offset)
             .fetch_all(&self.read)
@@ -337,7 +337,7 @@ impl Store {
         let rows = sqlx::query(
             "SELECT d.*, j.status AS job_status, j.error AS job_error, r.result AS result FROM doe_runs d \
              JOIN jobs j ON j.id = d.job_id LEFT JOIN runs r ON r.job_id = d.job_id \
-             WHERE d.campaign_id = ? ORDER BY d.id",
+             WHERE d.campaign_id = $1 ORDER BY d.id",
         )
         .bind(campaign_id)
         .fetch_all(&self.read)
@@ -378,7 +378,7 @@ impl Store {
 
     /// `(response, fit)` of a campaign.
     pub async fn fits(&self, campaign_id: &str) -> Result<Vec<(String, Value)>, StoreError> {
-        let rows = sqlx::query("SELECT response, fit FROM fits WHERE campaign_id = ? ORDER BY id")
+        let rows = sqlx::query("SELECT response, fit FROM fits WHERE campaign_id = $1 ORDER BY id")
             .bind(campaign_id)
             .fetch_all(&self.read)
             .await?;
@@ -397,12 +397,12 @@ impl Store {
         id: &str,
         adv: &CampaignAdvance,
     ) -> Result<bool, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write().await?;
         let now = now_ms();
         let finished = (adv.status != CampaignStatus::Running).then_some(now);
         let done = sqlx::query(
-            "UPDATE campaigns SET stage = ?, status = ?, state = ?, error = ?, updated_at = ?, finished_at = ? \
-             WHERE id = ? AND stage = ? AND status = 'running'",
+            "UPDATE campaigns SET stage = $1, status = $2, state = $3, error = $4, updated_at = $5, finished_at = $6 \
+             WHERE id = $7 AND stage = $8 AND status = 'running'",
         )
         .bind(adv.to_stage.as_str())
         .bind(adv.status.as_str())
@@ -419,7 +419,7 @@ impl Store {
             return Ok(false);
         }
         for (run_id, responses) in &adv.responses {
-            sqlx::query("UPDATE doe_runs SET responses = ? WHERE id = ? AND campaign_id = ?")
+            sqlx::query("UPDATE doe_runs SET responses = $1 WHERE id = $2 AND campaign_id = $3")
                 .bind(responses.to_string())
                 .bind(run_id)
                 .bind(id)
@@ -428,7 +428,7 @@ impl Store {
         }
         for (response, fit) in &adv.fits {
             sqlx::query(
-                "INSERT INTO fits (campaign_id, response, fit, created_at) VALUES (?, ?, ?, ?) \
+                "INSERT INTO fits (campaign_id, response, fit, created_at) VALUES ($1, $2, $3, $4) \
                  ON CONFLICT (campaign_id, response) DO UPDATE SET fit = excluded.fit, created_at = excluded.created_at",
             )
             .bind(id)
@@ -440,7 +440,7 @@ impl Store {
         }
         insert_doe_runs_in(&mut tx, id, &adv.new_runs, now).await?;
         if let Some(p) = &adv.parameter_set {
-            insert_parameter_set_in(&mut tx, p, now).await?;
+            insert_parameter_set_in(&mut tx, self.backend, p, now).await?;
         }
         if adv.status != CampaignStatus::Running {
             cancel_campaign_jobs_in(&mut tx, id, now).await?;
@@ -453,11 +453,11 @@ impl Store {
     /// Returns the ids of the running jobs (so in-process workers can be told at once), or `None`
     /// if the campaign was not running.
     pub async fn cancel_campaign(&self, id: &str) -> Result<Option<Vec<String>>, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write().await?;
         let now = now_ms();
         let done = sqlx::query(
-            "UPDATE campaigns SET status = 'cancelled', error = 'cancelled by request', updated_at = ?, finished_at = ? \
-             WHERE id = ? AND status = 'running'",
+            "UPDATE campaigns SET status = 'cancelled', error = 'cancelled by request', updated_at = $1, finished_at = $2 \
+             WHERE id = $3 AND status = 'running'",
         )
         .bind(now)
         .bind(now)
@@ -475,13 +475,13 @@ impl Store {
 }
 
 async fn cancel_campaign_jobs_in(
-    conn: &mut sqlx::SqliteConnection,
+    conn: &mut sqlx::AnyConnection,
     id: &str,
     now: i64,
 ) -> Result<Vec<String>, StoreError> {
     sqlx::query(
-        "UPDATE jobs SET status = 'cancelled', cancel_requested = 1, error = 'campaign ended', finished_at = ?, \
-         updated_at = ? WHERE campaign_id = ? AND status = 'queued'",
+        "UPDATE jobs SET status = 'cancelled', cancel_requested = 1, error = 'campaign ended', finished_at = $1, \
+         updated_at = $2 WHERE campaign_id = $3 AND status = 'queued'",
     )
     .bind(now)
     .bind(now)
@@ -489,7 +489,7 @@ async fn cancel_campaign_jobs_in(
     .execute(&mut *conn)
     .await?;
     Ok(sqlx::query_scalar(
-        "UPDATE jobs SET cancel_requested = 1, updated_at = ? WHERE campaign_id = ? AND status = 'running' RETURNING id",
+        "UPDATE jobs SET cancel_requested = 1, updated_at = $1 WHERE campaign_id = $2 AND status = 'running' RETURNING id",
     )
     .bind(now)
     .bind(id)

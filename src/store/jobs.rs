@@ -3,8 +3,10 @@
 
 use serde::Serialize;
 use serde_json::Value;
-use sqlx::sqlite::SqliteRow;
-use sqlx::{QueryBuilder, Row, Sqlite};
+use sqlx::any::AnyRow;
+use sqlx::Row;
+
+use super::Backend;
 
 use super::{Store, StoreError, now_ms, parse_json};
 
@@ -144,7 +146,7 @@ pub struct JobFilter {
     pub campaign_id: Option<String>,
 }
 
-fn job_from_row(row: &SqliteRow) -> Result<JobRow, StoreError> {
+fn job_from_row(row: &AnyRow) -> Result<JobRow, StoreError> {
     let status: String = row.try_get("status")?;
     let spec: String = row.try_get("spec")?;
     Ok(JobRow {
@@ -179,16 +181,16 @@ fn job_from_row(row: &SqliteRow) -> Result<JobRow, StoreError> {
 macro_rules! insert_job_sql {
     () => {
         "INSERT INTO jobs (id, kind, spec, input_hash, status, priority, idempotency_key, request_hash, \
-         campaign_id, created_at, updated_at) VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?)"
+         campaign_id, created_at, updated_at) VALUES ($1, $2, $3, $4, 'queued', $5, $6, $7, $8, $9, $10)"
     };
 }
 
 /// Binds a [`NewJob`] to the placeholders of `insert_job_sql!`, in column order.
 fn bind_new_job<'q>(
-    query: sqlx::query::Query<'q, sqlx::Sqlite, sqlx::sqlite::SqliteArguments<'q>>,
+    query: sqlx::query::Query<'q, sqlx::Any, sqlx::any::AnyArguments<'q>>,
     job: &'q NewJob,
     now: i64,
-) -> sqlx::query::Query<'q, sqlx::Sqlite, sqlx::sqlite::SqliteArguments<'q>> {
+) -> sqlx::query::Query<'q, sqlx::Any, sqlx::any::AnyArguments<'q>> {
     query
         .bind(&job.id)
         .bind(&job.kind)
@@ -204,7 +206,7 @@ fn bind_new_job<'q>(
 
 /// Insert one job inside an open transaction (shared with campaign transitions).
 pub(super) async fn insert_job_in(
-    conn: &mut sqlx::SqliteConnection,
+    conn: &mut sqlx::AnyConnection,
     job: &NewJob,
     now: i64,
 ) -> Result<(), StoreError> {
@@ -235,8 +237,8 @@ impl Store {
         // With a key: the key's row and the job in one `BEGIN IMMEDIATE` transaction, so two
         // racing requests with the same key — to /jobs or /campaigns — create one resource; the
         // loser reads the winner's key row.
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        if let Some(seen) = super::seen_key(&mut tx, key).await? {
+        let mut tx = self.begin_write().await?;
+        if let Some(seen) = super::seen_key(&mut tx, self.backend, key).await? {
             tx.rollback().await?;
             if seen.resource != "job" || seen.request_hash != job.request_hash {
                 return Err(StoreError::IdempotencyConflict);
@@ -260,7 +262,7 @@ impl Store {
     }
 
     pub async fn job(&self, id: &str) -> Result<Option<JobRow>, StoreError> {
-        let row = sqlx::query("SELECT * FROM jobs WHERE id = ?")
+        let row = sqlx::query("SELECT * FROM jobs WHERE id = $1")
             .bind(id)
             .fetch_optional(&self.read)
             .await?;
@@ -274,28 +276,36 @@ impl Store {
         limit: i64,
         offset: i64,
     ) -> Result<(Vec<JobRow>, i64), StoreError> {
-        fn push_where<'a>(qb: &mut QueryBuilder<'a, Sqlite>, filter: &'a JobFilter) {
-            qb.push(" WHERE 1 = 1");
-            if let Some(s) = filter.status {
-                qb.push(" AND status = ").push_bind(s.as_str());
-            }
-            if let Some(k) = &filter.kind {
-                qb.push(" AND kind = ").push_bind(k.as_str());
-            }
-            if let Some(c) = &filter.campaign_id {
-                qb.push(" AND campaign_id = ").push_bind(c.as_str());
+        // The WHERE clause names only the filters given (so SQLite can use its indexes), with
+        // `$n` placeholders numbered in bind order.
+        let mut clause = String::from(" WHERE 1 = 1");
+        let mut binds: Vec<&str> = Vec::new();
+        for (column, value) in [
+            ("status", filter.status.map(JobStatus::as_str)),
+            ("kind", filter.kind.as_deref()),
+            ("campaign_id", filter.campaign_id.as_deref()),
+        ] {
+            if let Some(v) = value {
+                binds.push(v);
+                clause.push_str(&format!(" AND {column} = ${}", binds.len()));
             }
         }
-        let mut count = QueryBuilder::new("SELECT COUNT(*) FROM jobs");
-        push_where(&mut count, filter);
-        let total: i64 = count.build_query_scalar().fetch_one(&self.read).await?;
-        let mut qb = QueryBuilder::new("SELECT * FROM jobs");
-        push_where(&mut qb, filter);
-        qb.push(" ORDER BY seq DESC LIMIT ")
-            .push_bind(limit)
-            .push(" OFFSET ")
-            .push_bind(offset);
-        let rows = qb.build().fetch_all(&self.read).await?;
+        let count_sql = format!("SELECT COUNT(*) FROM jobs{clause}");
+        let mut count = sqlx::query_scalar::<_, i64>(&count_sql);
+        for v in &binds {
+            count = count.bind(*v);
+        }
+        let total = count.fetch_one(&self.read).await?;
+        let list_sql = format!(
+            "SELECT * FROM jobs{clause} ORDER BY seq DESC LIMIT ${} OFFSET ${}",
+            binds.len() + 1,
+            binds.len() + 2
+        );
+        let mut list = sqlx::query(&list_sql);
+        for v in &binds {
+            list = list.bind(*v);
+        }
+        let rows = list.bind(limit).bind(offset).fetch_all(&self.read).await?;
         let jobs = rows
             .iter()
             .map(job_from_row)
@@ -304,38 +314,45 @@ impl Store {
     }
 
     /// Claim the oldest queued job of the highest priority for `owner`, with a lease of
-    /// `lease_ms`. The attempt counter is incremented: it is the claim's fencing token.
+    /// `lease_ms`; with `kinds`, only a job of one of those kinds. The attempt counter is
+    /// incremented: it is the claim's fencing token.
+    ///
+    /// One statement on both back ends. SQLite runs it on the single writer connection, so it is
+    /// atomic by construction. PostgreSQL's subquery takes `FOR UPDATE SKIP LOCKED`: concurrent
+    /// claimers on other machines each lock a different queued row instead of queueing behind
+    /// (or double-claiming) the same one.
     pub async fn claim_next(
         &self,
         owner: &str,
         lease_ms: i64,
+        kinds: Option<&[String]>,
     ) -> Result<Option<JobRow>, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let seq: Option<i64> = sqlx::query_scalar(
-            "SELECT seq FROM jobs WHERE status = 'queued' ORDER BY priority DESC, seq LIMIT 1",
-        )
-        .fetch_optional(&mut *tx)
-        .await?;
-        let Some(seq) = seq else {
-            tx.rollback().await?;
-            return Ok(None);
-        };
         let now = now_ms();
-        let row = sqlx::query(
-            "UPDATE jobs SET status = 'running', attempt = attempt + 1, lease_owner = ?, lease_expires_at = ?, \
-             progress = 0, started_at = COALESCE(started_at, ?), updated_at = ? \
-             WHERE seq = ? AND status = 'queued' RETURNING *",
-        )
-        .bind(owner)
-        .bind(now + lease_ms)
-        .bind(now)
-        .bind(now)
-        .bind(seq)
-        .fetch_one(&mut *tx)
-        .await?;
-        let job = job_from_row(&row)?;
-        tx.commit().await?;
-        Ok(Some(job))
+        let kinds = kinds.filter(|k| !k.is_empty());
+        let kind_clause = kinds.map_or(String::new(), |k| {
+            let list: Vec<String> = (0..k.len()).map(|i| format!("${}", i + 5)).collect();
+            format!(" AND kind IN ({})", list.join(", "))
+        });
+        let lock = match self.backend {
+            Backend::Sqlite => "",
+            Backend::Postgres => " FOR UPDATE SKIP LOCKED",
+        };
+        let sql = format!(
+            "UPDATE jobs SET status = 'running', attempt = attempt + 1, lease_owner = $1, lease_expires_at = $2, \
+             progress = 0, started_at = COALESCE(started_at, $3), updated_at = $4 \
+             WHERE seq = (SELECT seq FROM jobs WHERE status = 'queued'{kind_clause} \
+             ORDER BY priority DESC, seq LIMIT 1{lock}) AND status = 'queued' RETURNING *"
+        );
+        let mut q = sqlx::query(&sql)
+            .bind(owner)
+            .bind(now + lease_ms)
+            .bind(now)
+            .bind(now);
+        for k in kinds.unwrap_or_default() {
+            q = q.bind(k.as_str());
+        }
+        let row = q.fetch_optional(&self.pool).await?;
+        row.as_ref().map(job_from_row).transpose()
     }
 
     /// Renew the lease and record progress (0–1).
@@ -347,8 +364,8 @@ impl Store {
     ) -> Result<HeartbeatOutcome, StoreError> {
         let now = now_ms();
         let flag: Option<i64> = sqlx::query_scalar(
-            "UPDATE jobs SET progress = ?, lease_expires_at = ?, updated_at = ? \
-             WHERE id = ? AND lease_owner = ? AND attempt = ? AND status = 'running' RETURNING cancel_requested",
+            "UPDATE jobs SET progress = $1, lease_expires_at = $2, updated_at = $3 \
+             WHERE id = $4 AND lease_owner = $5 AND attempt = $6 AND status = 'running' RETURNING cancel_requested",
         )
         .bind(progress.clamp(0.0, 1.0))
         .bind(now + lease_ms)
@@ -373,11 +390,11 @@ impl Store {
         result: &Value,
         wall_time_s: f64,
     ) -> Result<bool, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write().await?;
         let now = now_ms();
         let done = sqlx::query(
             "UPDATE jobs SET status = 'succeeded', progress = 1, error = NULL, lease_expires_at = NULL, \
-             finished_at = ?, updated_at = ? WHERE id = ? AND lease_owner = ? AND attempt = ? AND status = 'running'",
+             finished_at = $1, updated_at = $2 WHERE id = $3 AND lease_owner = $4 AND attempt = $5 AND status = 'running'",
         )
         .bind(now)
         .bind(now)
@@ -392,7 +409,7 @@ impl Store {
         }
         sqlx::query(
             "INSERT INTO runs (job_id, result, seed, input_hash, engine_version, wall_time_s, created_at) \
-             VALUES (?, ?, ?, ?, ?, ?, ?)",
+             VALUES ($1, $2, $3, $4, $5, $6, $7)",
         )
         .bind(&lease.id)
         .bind(result.to_string())
@@ -417,8 +434,8 @@ impl Store {
         debug_assert!(matches!(status, JobStatus::Failed | JobStatus::Cancelled));
         let now = now_ms();
         let done = sqlx::query(
-            "UPDATE jobs SET status = ?, error = ?, lease_expires_at = NULL, finished_at = ?, updated_at = ? \
-             WHERE id = ? AND lease_owner = ? AND attempt = ? AND status = 'running'",
+            "UPDATE jobs SET status = $1, error = $2, lease_expires_at = NULL, finished_at = $3, updated_at = $4 \
+             WHERE id = $5 AND lease_owner = $6 AND attempt = $7 AND status = 'running'",
         )
         .bind(status.as_str())
         .bind(error)
@@ -437,7 +454,7 @@ impl Store {
         let now = now_ms();
         let done = sqlx::query(
             "UPDATE jobs SET status = 'queued', lease_owner = NULL, lease_expires_at = NULL, progress = 0, \
-             updated_at = ? WHERE id = ? AND lease_owner = ? AND attempt = ? AND status = 'running'",
+             updated_at = $1 WHERE id = $2 AND lease_owner = $3 AND attempt = $4 AND status = 'running'",
         )
         .bind(now)
         .bind(&lease.id)
@@ -450,9 +467,13 @@ impl Store {
 
     /// Cancel a job: a queued job is cancelled at once, a running one gets `cancel_requested`.
     pub async fn cancel_job(&self, id: &str) -> Result<Option<CancelOutcome>, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write().await?;
         let now = now_ms();
-        let Some(row) = sqlx::query("SELECT * FROM jobs WHERE id = ?")
+        let lock = match self.backend {
+            Backend::Sqlite => "",
+            Backend::Postgres => " FOR UPDATE",
+        };
+        let Some(row) = sqlx::query(&format!("SELECT * FROM jobs WHERE id = $1{lock}"))
             .bind(id)
             .fetch_optional(&mut *tx)
             .await?
@@ -465,7 +486,7 @@ impl Store {
             JobStatus::Queued => {
                 let row = sqlx::query(
                     "UPDATE jobs SET status = 'cancelled', cancel_requested = 1, error = 'cancelled before it started', \
-                     finished_at = ?, updated_at = ? WHERE id = ? AND status = 'queued' RETURNING *",
+                     finished_at = $1, updated_at = $2 WHERE id = $3 AND status = 'queued' RETURNING *",
                 )
                 .bind(now)
                 .bind(now)
@@ -476,7 +497,7 @@ impl Store {
             }
             JobStatus::Running => {
                 let row = sqlx::query(
-                    "UPDATE jobs SET cancel_requested = 1, updated_at = ? WHERE id = ? AND status = 'running' RETURNING *",
+                    "UPDATE jobs SET cancel_requested = 1, updated_at = $1 WHERE id = $2 AND status = 'running' RETURNING *",
                 )
                 .bind(now)
                 .bind(id)
@@ -498,13 +519,16 @@ impl Store {
         max_crashes: i64,
         expired_before: Option<i64>,
     ) -> Result<RecoveryReport, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write().await?;
         let now = now_ms();
         let cutoff = expired_before.unwrap_or(i64::MAX);
-        let orphan = "status = 'running' AND (lease_expires_at IS NULL OR lease_expires_at < ?)";
+        // `$n` is the cutoff's placeholder in each statement.
+        let orphan =
+            |n: usize| format!("status = 'running' AND (lease_expires_at IS NULL OR lease_expires_at < ${n})");
         let cancelled = sqlx::query(&format!(
             "UPDATE jobs SET status = 'cancelled', crash_count = crash_count + 1, lease_expires_at = NULL, \
-             error = 'cancelled (its worker stopped)', finished_at = ?, updated_at = ? WHERE {orphan} AND cancel_requested = 1"
+             error = 'cancelled (its worker stopped)', finished_at = $1, updated_at = $2 WHERE {} AND cancel_requested = 1",
+            orphan(3)
         ))
         .bind(now)
         .bind(now)
@@ -514,8 +538,9 @@ impl Store {
         .rows_affected();
         let failed = sqlx::query(&format!(
             "UPDATE jobs SET status = 'failed', crash_count = crash_count + 1, lease_expires_at = NULL, \
-             error = 'the worker running this job crashed ' || (crash_count + 1) || ' times (cap ' || ? || ')', \
-             finished_at = ?, updated_at = ? WHERE {orphan} AND crash_count + 1 >= ?"
+             error = 'the worker running this job crashed ' || (crash_count + 1) || ' times (cap ' || $1 || ')', \
+             finished_at = $2, updated_at = $3 WHERE {} AND crash_count + 1 >= $5",
+            orphan(4)
         ))
         .bind(max_crashes)
         .bind(now)
@@ -527,7 +552,8 @@ impl Store {
         .rows_affected();
         let requeued = sqlx::query(&format!(
             "UPDATE jobs SET status = 'queued', crash_count = crash_count + 1, lease_owner = NULL, \
-             lease_expires_at = NULL, progress = 0, updated_at = ? WHERE {orphan}"
+             lease_expires_at = NULL, progress = 0, updated_at = $1 WHERE {}",
+            orphan(2)
         ))
         .bind(now)
         .bind(cutoff)
@@ -543,7 +569,7 @@ impl Store {
     }
 
     pub async fn run(&self, job_id: &str) -> Result<Option<RunRow>, StoreError> {
-        let row = sqlx::query("SELECT * FROM runs WHERE job_id = ?")
+        let row = sqlx::query("SELECT * FROM runs WHERE job_id = $1")
             .bind(job_id)
             .fetch_optional(&self.read)
             .await?;

@@ -1,15 +1,32 @@
 //! Persistence for the job server: jobs and their results (`runs`), campaigns with their design
-//! points (`doe_runs`) and fits, versioned parameter sets with lineage, measurements and API
-//! tokens — all behind the one [`Store`] type so that a PostgreSQL back end can follow with the same
-//! methods.
+//! points (`doe_runs`) and fits, versioned parameter sets with lineage, measurements, API tokens
+//! and role leases — all behind the one [`Store`] type, with two back ends ([`Backend`]): an
+//! embedded SQLite file (the default) and a PostgreSQL server shared by a fleet of workers.
 //!
-//! Invariants the methods keep (design.md, "Queue rules"):
+//! Both back ends go through sqlx's `Any` driver with one set of SQL (`$n` placeholders,
+//! `RETURNING`, `ON CONFLICT`, which both engines speak); the few statements that must differ
+//! branch on [`Backend`]: how a write transaction starts, `FOR UPDATE SKIP LOCKED` in the claim,
+//! `FOR UPDATE` and advisory locks where a transaction reads before it writes. Each back end has
+//! its own migrations (`migrations/`, `migrations/postgres/`) with the same tables and column
+//! types that read back as the same Rust types; JSON is stored as serde_json text on both, so a
+//! result reads back bit for bit.
+//!
+//! Invariants the methods keep (design.md, "Queue rules"), on both back ends:
 //! - every job state change after the claim is fenced on `(id, lease_owner, attempt)` ([`Lease`]);
 //!   a stale worker's write changes nothing and reports `false`;
-//! - claims, completions and campaign transitions run in `BEGIN IMMEDIATE` transactions, so two
-//!   writers never interleave a read-then-write;
+//! - a claim is one `UPDATE … WHERE seq = (SELECT … LIMIT 1)`: atomic on SQLite's single writer
+//!   connection, and `FOR UPDATE SKIP LOCKED` on PostgreSQL, so concurrent claimers on any number
+//!   of machines never take the same job;
+//! - SQLite: claims, completions and campaign transitions run in `BEGIN IMMEDIATE` transactions,
+//!   so two writers never interleave a read-then-write. PostgreSQL (read committed): every
+//!   conditional `UPDATE` re-checks its `WHERE` on the latest row version after waiting for a
+//!   concurrent writer's lock, a read-then-write locks the row (`FOR UPDATE`), and a
+//!   read-then-insert of a row that does not exist yet (an idempotency key, a parameter set's next
+//!   version) serialises on a transaction-scoped advisory lock;
 //! - a job's result row is inserted in the same transaction that marks the job `succeeded`, and a
 //!   `succeeded` job is never claimed again: a stored result is never recomputed;
+//! - exactly one process drives campaigns: it holds the `campaign_driver` role lease
+//!   ([`Store::hold_role`]), which another process takes over once it expires;
 //! - SQLite runs in WAL mode with a busy timeout; `synchronous = NORMAL` keeps every committed
 //!   transaction across a process crash (SIGKILL) — only an OS crash or power loss can drop the
 //!   last commits;
@@ -32,13 +49,14 @@
 mod campaigns;
 mod jobs;
 mod params;
+mod roles;
 mod tokens;
 
-use std::str::FromStr;
 use std::time::Duration;
 
-use sqlx::SqlitePool;
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::any::{AnyConnectOptions, AnyPoolOptions};
+use sqlx::sqlite::SqliteConnectOptions;
+use sqlx::{Any, AnyPool, ConnectOptions, Executor, Transaction};
 use thiserror::Error;
 
 pub use campaigns::{
@@ -69,14 +87,49 @@ pub enum StoreError {
     IdempotencyConflict,
     #[error("unknown value {value:?} in column {column}")]
     BadEnum { column: &'static str, value: String },
+    /// `--db` / `server.database_url` names a database this build cannot open.
+    #[error("database URL {url:?}: {reason}")]
+    BadUrl { url: String, reason: String },
+}
+
+/// Which database engine a [`Store`] talks to. The SQL is shared (`$n` placeholders, `RETURNING`,
+/// `ON CONFLICT`, which both engines accept); the few statements that differ (how a write
+/// transaction starts, `FOR UPDATE SKIP LOCKED` in the claim, advisory locks) branch on this.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Backend {
+    /// An embedded file: one machine, one writer connection (see the module header).
+    Sqlite,
+    /// A PostgreSQL server shared by the API server and any number of `demcal worker`s.
+    Postgres,
+}
+
+impl Backend {
+    /// The back end a URL names: `postgres://` or `postgresql://` is PostgreSQL, everything else
+    /// (a plain path, `sqlite:`) SQLite.
+    pub fn of_url(url: &str) -> Backend {
+        if url.starts_with("postgres://") || url.starts_with("postgresql://") {
+            Backend::Postgres
+        } else {
+            Backend::Sqlite
+        }
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Backend::Sqlite => "sqlite",
+            Backend::Postgres => "postgres",
+        }
+    }
 }
 
 /// Connection settings of the store.
 #[derive(Debug, Clone)]
 pub struct StoreOptions {
-    /// A plain file path (`./demcal.db`) or a sqlx URL (`sqlite://path?mode=rwc`, `sqlite::memory:`).
+    /// A plain file path (`./demcal.db`), a sqlx SQLite URL (`sqlite://path?mode=rwc`,
+    /// `sqlite::memory:`) or a PostgreSQL URL (`postgres://user@host:5432/db`).
     pub url: String,
-    /// Connections of the read pool (the write side always has exactly one).
+    /// Connections of the read pool (SQLite; the write side always has exactly one), or of the one
+    /// pool (PostgreSQL, where readers and writers share it).
     pub max_connections: u32,
     pub busy_timeout: Duration,
 }
@@ -94,50 +147,142 @@ impl StoreOptions {
 /// The database handle shared by the API, the worker pool and the campaign driver (cheap to clone).
 #[derive(Clone)]
 pub struct Store {
-    /// The single writer connection: every `INSERT`/`UPDATE` and every `BEGIN IMMEDIATE`.
-    pool: SqlitePool,
-    /// Read-only queries (the same pool as `pool` for an in-memory database, which a second pool
-    /// would not share).
-    read: SqlitePool,
+    /// The writer: for SQLite the single writer connection (every `INSERT`/`UPDATE` and every
+    /// `BEGIN IMMEDIATE`), for PostgreSQL the one pool.
+    pool: AnyPool,
+    /// Read-only queries (the same pool as `pool` for an in-memory SQLite database, which a second
+    /// pool would not share, and for PostgreSQL).
+    read: AnyPool,
+    backend: Backend,
+    /// The URL it was opened with (a PostgreSQL listener opens its own connection from it).
+    url: String,
 }
 
 /// Period of the background WAL checkpoint (see the module header).
 pub const CHECKPOINT_EVERY: Duration = Duration::from_secs(2);
 
-static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations");
+static SQLITE_MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations");
+static POSTGRES_MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations/postgres");
 
 impl Store {
-    /// Open (creating the file if needed) and apply the migrations.
+    /// Open (creating a SQLite file if needed) and apply the migrations of the URL's back end.
     pub async fn open(opts: &StoreOptions) -> Result<Store, StoreError> {
-        let base = if opts.url.starts_with("sqlite:") {
-            SqliteConnectOptions::from_str(&opts.url)?
+        sqlx::any::install_default_drivers();
+        match Backend::of_url(&opts.url) {
+            Backend::Sqlite => Self::open_sqlite(opts).await,
+            Backend::Postgres => Self::open_postgres(opts).await,
+        }
+    }
+
+    async fn open_sqlite(opts: &StoreOptions) -> Result<Store, StoreError> {
+        // The Any driver connects from a URL; a plain path becomes one through sqlx's own encoder
+        // (percent-encoding, `mode=rwc` to create the file).
+        let url = if opts.url.starts_with("sqlite:") {
+            opts.url.clone()
         } else {
-            SqliteConnectOptions::new().filename(&opts.url)
+            SqliteConnectOptions::new()
+                .filename(&opts.url)
+                .create_if_missing(true)
+                .to_url_lossy()
+                .to_string()
         };
-        let connect = base
-            .create_if_missing(true)
-            .journal_mode(SqliteJournalMode::Wal)
-            .synchronous(SqliteSynchronous::Normal)
-            .busy_timeout(opts.busy_timeout)
-            .foreign_keys(true);
-        let pool = SqlitePoolOptions::new()
+        let url = if url.contains(":memory:") || url.contains("mode=") {
+            url
+        } else if url.contains('?') {
+            format!("{url}&mode=rwc")
+        } else {
+            format!("{url}?mode=rwc")
+        };
+        let connect: AnyConnectOptions = url.parse().map_err(|e: sqlx::Error| StoreError::BadUrl {
+            url: opts.url.clone(),
+            reason: e.to_string(),
+        })?;
+        let busy_ms = opts.busy_timeout.as_millis();
+        let pragmas = format!(
+            "PRAGMA journal_mode = WAL; PRAGMA synchronous = NORMAL; \
+             PRAGMA busy_timeout = {busy_ms}; PRAGMA foreign_keys = ON;"
+        );
+        let writer_pragmas = format!("{pragmas} PRAGMA wal_autocheckpoint = 0;");
+        let pool = AnyPoolOptions::new()
             .max_connections(1)
-            .connect_with(connect.clone().pragma("wal_autocheckpoint", "0"))
+            .after_connect(move |conn, _| {
+                let sql = writer_pragmas.clone();
+                Box::pin(async move {
+                    conn.execute(sql.as_str()).await?;
+                    Ok(())
+                })
+            })
+            .connect_with(connect.clone())
             .await?;
-        MIGRATOR.run(&pool).await?;
+        SQLITE_MIGRATOR.run(&pool).await?;
         let in_memory = opts.url.contains(":memory:") || opts.url.contains("mode=memory");
         let read = if in_memory {
             pool.clone()
         } else {
-            SqlitePoolOptions::new()
+            AnyPoolOptions::new()
                 .max_connections(opts.max_connections.max(1))
+                .after_connect(move |conn, _| {
+                    let sql = pragmas.clone();
+                    Box::pin(async move {
+                        conn.execute(sql.as_str()).await?;
+                        Ok(())
+                    })
+                })
                 .connect_with(connect)
                 .await?
         };
         if !in_memory {
             tokio::spawn(checkpoint_loop(read.clone()));
         }
-        Ok(Store { pool, read })
+        Ok(Store {
+            pool,
+            read,
+            backend: Backend::Sqlite,
+            url: opts.url.clone(),
+        })
+    }
+
+    /// PostgreSQL: one pool for reads and writes (the server orders concurrent writers with row
+    /// locks, so the single-writer arrangement of SQLite is not needed). Migrations take
+    /// PostgreSQL's advisory lock, so a fleet starting at once applies them once.
+    async fn open_postgres(opts: &StoreOptions) -> Result<Store, StoreError> {
+        let connect: AnyConnectOptions =
+            opts.url.parse().map_err(|e: sqlx::Error| StoreError::BadUrl {
+                url: opts.url.clone(),
+                reason: e.to_string(),
+            })?;
+        let pool = AnyPoolOptions::new()
+            .max_connections(opts.max_connections.max(2))
+            .acquire_timeout(opts.busy_timeout)
+            .connect_with(connect)
+            .await?;
+        POSTGRES_MIGRATOR.run(&pool).await?;
+        Ok(Store {
+            read: pool.clone(),
+            pool,
+            backend: Backend::Postgres,
+            url: opts.url.clone(),
+        })
+    }
+
+    pub fn backend(&self) -> Backend {
+        self.backend
+    }
+
+    /// The URL the store was opened with.
+    pub fn url(&self) -> &str {
+        &self.url
+    }
+
+    /// Start a write transaction. SQLite: `BEGIN IMMEDIATE` takes the write lock up front, so a
+    /// read-then-write never interleaves with another writer. PostgreSQL: a plain (read committed)
+    /// transaction; the statements that read before they write lock what they read (`FOR UPDATE`,
+    /// advisory locks) or re-check their condition in the `UPDATE`'s `WHERE`.
+    pub(crate) async fn begin_write(&self) -> Result<Transaction<'static, Any>, StoreError> {
+        Ok(match self.backend {
+            Backend::Sqlite => self.pool.begin_with("BEGIN IMMEDIATE").await?,
+            Backend::Postgres => self.pool.begin().await?,
+        })
     }
 
     pub async fn close(&self) {
@@ -153,7 +298,7 @@ impl Store {
 }
 
 /// Passive WAL checkpoints until the store is closed (see the module header).
-async fn checkpoint_loop(read: SqlitePool) {
+async fn checkpoint_loop(read: AnyPool) {
     loop {
         tokio::time::sleep(CHECKPOINT_EVERY).await;
         if read.is_closed() {
@@ -188,13 +333,19 @@ pub(crate) struct SeenKey {
 }
 
 /// The resource `key` created, read inside the caller's write transaction.
+///
+/// On PostgreSQL the transaction first takes an advisory lock on the key, so two racing requests
+/// with one key serialise here (SQLite's `BEGIN IMMEDIATE` already did) and the second sees the
+/// first's key row instead of failing on the unique index.
 pub(crate) async fn seen_key(
-    conn: &mut sqlx::SqliteConnection,
+    conn: &mut sqlx::AnyConnection,
+    backend: Backend,
     key: &str,
 ) -> Result<Option<SeenKey>, StoreError> {
     use sqlx::Row;
+    lock_in_tx(conn, backend, "idempotency", key).await?;
     let row = sqlx::query(
-        "SELECT resource, resource_id, request_hash FROM idempotency_keys WHERE key = ?",
+        "SELECT resource, resource_id, request_hash FROM idempotency_keys WHERE key = $1",
     )
     .bind(key)
     .fetch_optional(&mut *conn)
@@ -211,7 +362,7 @@ pub(crate) async fn seen_key(
 
 /// Record that `key` created `resource` `id`, in the transaction that creates it.
 pub(crate) async fn record_key(
-    conn: &mut sqlx::SqliteConnection,
+    conn: &mut sqlx::AnyConnection,
     key: &str,
     resource: &str,
     id: &str,
@@ -220,7 +371,7 @@ pub(crate) async fn record_key(
 ) -> Result<(), StoreError> {
     sqlx::query(
         "INSERT INTO idempotency_keys (key, resource, resource_id, request_hash, created_at) \
-         VALUES (?, ?, ?, ?, ?)",
+         VALUES ($1, $2, $3, $4, $5)",
     )
     .bind(key)
     .bind(resource)
@@ -229,5 +380,24 @@ pub(crate) async fn record_key(
     .bind(now)
     .execute(&mut *conn)
     .await?;
+    Ok(())
+}
+
+/// PostgreSQL: a transaction-scoped advisory lock on `(scope, name)`, released at commit or
+/// rollback; serialises read-then-insert sequences that no row lock covers (a row that does not
+/// exist yet cannot be locked). SQLite: nothing to do, the transaction holds the write lock.
+pub(crate) async fn lock_in_tx(
+    conn: &mut sqlx::AnyConnection,
+    backend: Backend,
+    scope: &str,
+    name: &str,
+) -> Result<(), StoreError> {
+    if backend == Backend::Postgres {
+        sqlx::query("SELECT pg_advisory_xact_lock(hashtext($1), hashtext($2))")
+            .bind(scope)
+            .bind(name)
+            .execute(&mut *conn)
+            .await?;
+    }
     Ok(())
 }

@@ -4,7 +4,7 @@
 use serde::Serialize;
 use serde_json::Value;
 use sqlx::Row;
-use sqlx::sqlite::SqliteRow;
+use sqlx::any::AnyRow;
 
 use super::{Store, StoreError, now_ms, parse_json};
 
@@ -59,7 +59,7 @@ pub struct MeasurementRow {
     pub created_at: i64,
 }
 
-fn set_from_row(row: &SqliteRow) -> Result<ParameterSetRow, StoreError> {
+fn set_from_row(row: &AnyRow) -> Result<ParameterSetRow, StoreError> {
     let params: String = row.try_get("params")?;
     Ok(ParameterSetRow {
         id: row.try_get("id")?,
@@ -75,13 +75,17 @@ fn set_from_row(row: &SqliteRow) -> Result<ParameterSetRow, StoreError> {
 }
 
 pub(super) async fn insert_parameter_set_in(
-    conn: &mut sqlx::SqliteConnection,
+    conn: &mut sqlx::AnyConnection,
+    backend: super::Backend,
     p: &NewParameterSet,
     now: i64,
 ) -> Result<i64, StoreError> {
+    // The next version number is read and inserted in one statement; on PostgreSQL two
+    // transactions could still read the same MAX, so they serialise on the set's name first.
+    super::lock_in_tx(conn, backend, "parameter_set", &p.name).await?;
     let id: i64 = sqlx::query_scalar(
         "INSERT INTO parameter_sets (name, version, parent_id, source, campaign_id, params, note, created_at) \
-         VALUES (?, (SELECT COALESCE(MAX(version), 0) + 1 FROM parameter_sets WHERE name = ?), ?, ?, ?, ?, ?, ?) \
+         VALUES ($1, (SELECT COALESCE(MAX(version), 0) + 1 FROM parameter_sets WHERE name = $2), $3, $4, $5, $6, $7, $8) \
          RETURNING id",
     )
     .bind(&p.name)
@@ -104,9 +108,9 @@ impl Store {
         &self,
         p: &NewParameterSet,
     ) -> Result<ParameterSetRow, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let id = insert_parameter_set_in(&mut tx, p, now_ms()).await?;
-        let row = sqlx::query("SELECT * FROM parameter_sets WHERE id = ?")
+        let mut tx = self.begin_write().await?;
+        let id = insert_parameter_set_in(&mut tx, self.backend, p, now_ms()).await?;
+        let row = sqlx::query("SELECT * FROM parameter_sets WHERE id = $1")
             .bind(id)
             .fetch_one(&mut *tx)
             .await?;
@@ -115,7 +119,7 @@ impl Store {
     }
 
     pub async fn parameter_set(&self, id: i64) -> Result<Option<ParameterSetRow>, StoreError> {
-        let row = sqlx::query("SELECT * FROM parameter_sets WHERE id = ?")
+        let row = sqlx::query("SELECT * FROM parameter_sets WHERE id = $1")
             .bind(id)
             .fetch_optional(&self.read)
             .await?;
@@ -128,7 +132,7 @@ impl Store {
         name: &str,
     ) -> Result<Option<ParameterSetRow>, StoreError> {
         let row = sqlx::query(
-            "SELECT * FROM parameter_sets WHERE name = ? ORDER BY version DESC LIMIT 1",
+            "SELECT * FROM parameter_sets WHERE name = $1 ORDER BY version DESC LIMIT 1",
         )
         .bind(name)
         .fetch_optional(&self.read)
@@ -141,7 +145,7 @@ impl Store {
         name: Option<&str>,
     ) -> Result<Vec<ParameterSetRow>, StoreError> {
         let rows = sqlx::query(
-            "SELECT * FROM parameter_sets WHERE (? IS NULL OR name = ?) ORDER BY name, version",
+            "SELECT * FROM parameter_sets WHERE ($1 IS NULL OR name = $2) ORDER BY name, version",
         )
         .bind(name)
         .bind(name)
@@ -153,7 +157,7 @@ impl Store {
     /// The chain of ancestors of a set, the set itself first.
     pub async fn lineage(&self, id: i64) -> Result<Vec<ParameterSetRow>, StoreError> {
         let rows = sqlx::query(
-            "WITH RECURSIVE chain(id, depth) AS (SELECT ?, 0 UNION ALL \
+            "WITH RECURSIVE chain(id, depth) AS (SELECT $1, 0 UNION ALL \
              SELECT p.parent_id, chain.depth + 1 FROM parameter_sets p JOIN chain ON p.id = chain.id \
              WHERE p.parent_id IS NOT NULL AND chain.depth < 1000) \
              SELECT s.* FROM chain JOIN parameter_sets s ON s.id = chain.id ORDER BY chain.depth",
@@ -165,13 +169,13 @@ impl Store {
     }
 
     pub async fn insert_measurements(&self, ms: &[NewMeasurement]) -> Result<Vec<i64>, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write().await?;
         let now = now_ms();
         let mut ids = Vec::with_capacity(ms.len());
         for m in ms {
             let id: i64 = sqlx::query_scalar(
                 "INSERT INTO measurements (experiment, quantity, value, unit, sd, n, condition, source, created_at) \
-                 VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9) RETURNING id",
             )
             .bind(&m.experiment)
             .bind(&m.quantity)
@@ -196,7 +200,7 @@ impl Store {
         quantity: Option<&str>,
     ) -> Result<Vec<MeasurementRow>, StoreError> {
         let rows = sqlx::query(
-            "SELECT * FROM measurements WHERE (? IS NULL OR experiment = ?) AND (? IS NULL OR quantity = ?) ORDER BY id",
+            "SELECT * FROM measurements WHERE ($1 IS NULL OR experiment = $2) AND ($3 IS NULL OR quantity = $4) ORDER BY id",
         )
         .bind(experiment)
         .bind(experiment)

@@ -56,7 +56,7 @@ impl Store {
         let token = format!("dmc_{}", hex::encode(bytes));
         let now = now_ms();
         let id: i64 = sqlx::query_scalar(
-            "INSERT INTO api_tokens (name, role, token_hash, created_at) VALUES (?, ?, ?, ?) RETURNING id",
+            "INSERT INTO api_tokens (name, role, token_hash, created_at) VALUES ($1, $2, $3, $4) RETURNING id",
         )
         .bind(name)
         .bind(role.as_str())
@@ -79,7 +79,7 @@ impl Store {
     /// The role of an unrevoked token, if it is one of ours.
     pub async fn token_role(&self, token: &str) -> Result<Option<Role>, StoreError> {
         let role: Option<String> = sqlx::query_scalar(
-            "SELECT role FROM api_tokens WHERE token_hash = ? AND revoked_at IS NULL",
+            "SELECT role FROM api_tokens WHERE token_hash = $1 AND revoked_at IS NULL",
         )
         .bind(hash_token(token))
         .fetch_optional(&self.read)
@@ -121,7 +121,7 @@ impl Store {
     /// Revoke a token by id; `false` if there was no such active token.
     pub async fn revoke_token(&self, id: i64) -> Result<bool, StoreError> {
         let done =
-            sqlx::query("UPDATE api_tokens SET revoked_at = ? WHERE id = ? AND revoked_at IS NULL")
+            sqlx::query("UPDATE api_tokens SET revoked_at = $1 WHERE id = $2 AND revoked_at IS NULL")
                 .bind(now_ms())
                 .bind(id)
                 .execute(&self.pool)

@@ -605,7 +605,17 @@ pub async fn advance(queue: &Queue, id: &str, limits: &Limits) -> Result<bool, C
     Ok(applied)
 }
 
+/// The role lease under which one process at a time drives campaigns (`role_leases`).
+pub const DRIVER_ROLE: &str = "campaign_driver";
+
 /// The driver task: on every campaign job completion (and every `poll_ms`) advance running campaigns.
+///
+/// Every process that runs a driver (each `serve`, each `demcal worker`) first takes or renews
+/// the [`DRIVER_ROLE`] lease (`queue.lease_ms` long) and drives only while it holds it, so one
+/// process advances campaigns at a time; when it dies its lease runs out and the next sweep of
+/// another process takes the role over. A holder paused past its lease that wakes mid-sweep
+/// can still compute a transition, but [`crate::store::Store::advance_campaign`] is fenced on the
+/// campaign's stage, so a transition is applied once.
 pub fn spawn_driver(
     queue: Arc<Queue>,
     limits: Limits,
@@ -614,8 +624,22 @@ pub fn spawn_driver(
 ) -> JoinHandle<()> {
     tokio::spawn(async move {
         let poll = Duration::from_millis(poll_ms.max(10));
+        let owner = format!("{}-driver", queue.instance());
+        let lease_ms = queue.config.lease_ms as i64;
         while !*shutdown.borrow() {
-            match queue.store.running_campaign_ids().await {
+            let held = match queue.store.hold_role(DRIVER_ROLE, &owner, lease_ms).await {
+                Ok(held) => held,
+                Err(e) => {
+                    error!(error = %e, "renewing the campaign driver lease failed");
+                    false
+                }
+            };
+            let ids = if held {
+                queue.store.running_campaign_ids().await
+            } else {
+                Ok(Vec::new())
+            };
+            match ids {
                 Ok(ids) => {
                     for id in ids {
                         // A transition may complete the next stage at once (nothing to run), so loop.
@@ -638,6 +662,9 @@ pub fn spawn_driver(
                 _ = tokio::time::sleep(poll) => {}
                 _ = shutdown.changed() => {}
             }
+        }
+        if let Err(e) = queue.store.release_role(DRIVER_ROLE, &owner).await {
+            warn!(error = %e, "could not release the campaign driver lease");
         }
     })
 }

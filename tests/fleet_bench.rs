@@ -32,7 +32,9 @@ fn trivial(seed: u64) -> Value {
 
 fn prefill(url: &str, n: u64) {
     rt().block_on(async {
-        let store = Store::open(&StoreOptions::new(url.to_string())).await.unwrap();
+        let store = Store::open(&StoreOptions::new(url.to_string()))
+            .await
+            .unwrap();
         for i in 0..n {
             let spec = trivial(i);
             let hash = demcal::provenance::input_hash(&spec);

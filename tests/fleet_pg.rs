@@ -16,6 +16,19 @@ use fleet_common::{Api, Proc, long_scene, rt, scene, snapshot, worker, write_con
 use pg_common::{PrivatePg, TestDb, wait_for};
 use serde_json::{Value, json};
 
+/// A result as text without its one wall-clock field (`wall_time_s`, how long the run took on its
+/// machine): everything else must match bit for bit across back ends.
+fn physics(result: &Value) -> String {
+    let mut r = result.clone();
+    if let Some(o) = r.as_object_mut() {
+        assert!(
+            o.remove("wall_time_s").is_some(),
+            "a scene result names its wall time"
+        );
+    }
+    r.to_string()
+}
+
 fn results_on_sqlite(specs: &[Value], dir: &Path) -> Vec<Value> {
     let db = dir.join("reference.db").display().to_string();
     let config = write_config(dir, 5_000, 3);
@@ -51,7 +64,10 @@ fn three_workers_drain_300_jobs_exactly_once_with_the_sqlite_results() {
         .map(|_| worker(&db.url, &config, &["--exit-when-idle", "2"]))
         .collect();
     for w in &mut workers {
-        assert!(w.wait_exit(Duration::from_secs(300)).success(), "worker exit status");
+        assert!(
+            w.wait_exit(Duration::from_secs(300)).success(),
+            "worker exit status"
+        );
     }
     let snap = snapshot(&db.url);
     assert_eq!(snap.len(), 300);
@@ -64,7 +80,11 @@ fn three_workers_drain_300_jobs_exactly_once_with_the_sqlite_results() {
         *per_worker.entry(owner).or_default() += 1;
     }
     eprintln!("jobs per worker: {per_worker:?}");
-    assert_eq!(per_worker.len(), 3, "all three workers took jobs: {per_worker:?}");
+    assert_eq!(
+        per_worker.len(),
+        3,
+        "all three workers took jobs: {per_worker:?}"
+    );
     // Bit for bit the results of the embedded SQLite server, same specs and seeds.
     let by_id: BTreeMap<&str, &RunRow> = snap
         .iter()
@@ -78,8 +98,8 @@ fn three_workers_drain_300_jobs_exactly_once_with_the_sqlite_results() {
     for (k, &i) in sample.iter().enumerate() {
         let pg = &by_id[ids[i].as_str()].result;
         assert_eq!(
-            pg.to_string(),
-            reference[k].to_string(),
+            physics(pg),
+            physics(&reference[k]),
             "job {i}: PostgreSQL and SQLite results differ"
         );
     }
@@ -89,7 +109,10 @@ fn three_workers_drain_300_jobs_exactly_once_with_the_sqlite_results() {
 fn wait_running(url: &str, id: &str, attempt: i64) -> String {
     wait_for(Duration::from_secs(60), "job to run", || {
         snapshot(url).into_iter().find_map(|(j, _)| {
-            (j.id == id && j.status == JobStatus::Running && j.attempt == attempt && j.progress > 0.0)
+            (j.id == id
+                && j.status == JobStatus::Running
+                && j.attempt == attempt
+                && j.progress > 0.0)
                 .then(|| j.lease_owner.clone().unwrap_or_default())
         })
     })
@@ -108,7 +131,9 @@ fn a_sigkilled_worker_s_job_runs_elsewhere_after_its_lease_expires() {
     a.signal(libc::SIGKILL);
     drop(a);
     let _b = worker(&db.url, &config, &[]);
-    let j = api.wait_job(&id, Duration::from_secs(120), |j| j["status"] == "succeeded");
+    let j = api.wait_job(&id, Duration::from_secs(120), |j| {
+        j["status"] == "succeeded"
+    });
     assert_eq!(j["attempt"], 2, "{j}");
     assert_eq!(j["crash_count"], 1, "{j}");
     let snap = snapshot(&db.url);
@@ -129,7 +154,9 @@ fn a_worker_paused_past_its_lease_does_not_overwrite_the_rerun() {
     let owner_a = wait_running(&db.url, &id, 1);
     a.signal(libc::SIGSTOP);
     let _b = worker(&db.url, &config, &[]);
-    api.wait_job(&id, Duration::from_secs(120), |j| j["status"] == "succeeded");
+    api.wait_job(&id, Duration::from_secs(120), |j| {
+        j["status"] == "succeeded"
+    });
     let before = snapshot(&db.url);
     let (row_b, run_b) = &before[0];
     assert_eq!(row_b.attempt, 2);
@@ -142,12 +169,26 @@ fn a_worker_paused_past_its_lease_does_not_overwrite_the_rerun() {
     let (row, run) = &after[0];
     let run = run.clone().unwrap();
     assert_eq!(
-        (row.status, row.attempt, row.finished_at, row.lease_owner.clone()),
-        (row_b.status, 2, row_b.finished_at, row_b.lease_owner.clone())
+        (
+            row.status,
+            row.attempt,
+            row.finished_at,
+            row.lease_owner.clone()
+        ),
+        (
+            row_b.status,
+            2,
+            row_b.finished_at,
+            row_b.lease_owner.clone()
+        )
     );
     assert_eq!(
         (run.created_at, run.wall_time_s, run.result.to_string()),
-        (run_b.created_at, run_b.wall_time_s, run_b.result.to_string()),
+        (
+            run_b.created_at,
+            run_b.wall_time_s,
+            run_b.result.to_string()
+        ),
         "the paused worker overwrote the rerun's result"
     );
 }
@@ -236,7 +277,7 @@ fn campaign_results(api: &Api, c: &Value) -> BTreeMap<(String, i64), String> {
                     r["stage"].as_str().unwrap().to_string(),
                     r["run_order"].as_i64().unwrap(),
                 ),
-                api.get(&format!("/api/v1/jobs/{job}/result")).to_string(),
+                physics(&api.get(&format!("/api/v1/jobs/{job}/result"))),
             )
         })
         .collect()
@@ -256,7 +297,10 @@ fn a_postgres_restart_mid_campaign_loses_nothing_and_repeats_nothing() {
     assert_eq!(c["runs_planned"], 21);
     wait_for(Duration::from_secs(300), "some runs done", || {
         let snap = snapshot(&db.url);
-        let done = snap.iter().filter(|(j, _)| j.status == JobStatus::Succeeded).count();
+        let done = snap
+            .iter()
+            .filter(|(j, _)| j.status == JobStatus::Succeeded)
+            .count();
         (done >= 6).then_some(())
     });
     pg.restart(Duration::from_secs(2));

@@ -22,7 +22,9 @@ enum Guard {
 async fn sqlite() -> (Store, Guard) {
     let dir = tempfile::tempdir().expect("tempdir");
     let path = dir.path().join("demcal.db").display().to_string();
-    let store = Store::open(&StoreOptions::new(path)).await.expect("open sqlite");
+    let store = Store::open(&StoreOptions::new(path))
+        .await
+        .expect("open sqlite");
     (store, Guard::Sqlite(dir))
 }
 
@@ -135,7 +137,11 @@ async fn racing_submissions_with_one_key_create_one_job(store: &Store) {
 
 async fn every_write_after_the_claim_is_fenced_on_the_lease(store: &Store) {
     store.submit_job(&job("k", 1, None)).await.unwrap();
-    let a = store.claim_next("A", 60_000, None).await.unwrap().expect("claim");
+    let a = store
+        .claim_next("A", 60_000, None)
+        .await
+        .unwrap()
+        .expect("claim");
     assert_eq!(a.attempt, 1);
     let la = lease_of(&a, "A");
     assert_eq!(
@@ -147,7 +153,11 @@ async fn every_write_after_the_claim_is_fenced_on_the_lease(store: &Store) {
     // A's lease runs out; the job goes back to the queue and B claims it.
     let r = store.recover_orphans(3, after_leases()).await.unwrap();
     assert_eq!(r.requeued, 1);
-    let b = store.claim_next("B", 60_000, None).await.unwrap().expect("reclaim");
+    let b = store
+        .claim_next("B", 60_000, None)
+        .await
+        .unwrap()
+        .expect("reclaim");
     assert_eq!((b.id.as_str(), b.attempt), (a.id.as_str(), 2));
     let lb = lease_of(&b, "B");
     // Every write of the stale attempt changes nothing.
@@ -155,7 +165,12 @@ async fn every_write_after_the_claim_is_fenced_on_the_lease(store: &Store) {
         store.heartbeat(&la, 0.9, 60_000).await.unwrap(),
         HeartbeatOutcome::Lost
     );
-    assert!(!store.complete_job(&la, &json!({"by": "A"}), 1.0).await.unwrap());
+    assert!(
+        !store
+            .complete_job(&la, &json!({"by": "A"}), 1.0)
+            .await
+            .unwrap()
+    );
     assert!(
         !store
             .finish_job(&la, JobStatus::Failed, Some("stale"))
@@ -168,12 +183,25 @@ async fn every_write_after_the_claim_is_fenced_on_the_lease(store: &Store) {
         attempt: 1,
         ..lb.clone()
     };
-    assert!(!store.complete_job(&stale_b, &json!({"by": "B1"}), 1.0).await.unwrap());
-    assert!(store.complete_job(&lb, &json!({"by": "B"}), 2.0).await.unwrap());
+    assert!(
+        !store
+            .complete_job(&stale_b, &json!({"by": "B1"}), 1.0)
+            .await
+            .unwrap()
+    );
+    assert!(
+        store
+            .complete_job(&lb, &json!({"by": "B"}), 2.0)
+            .await
+            .unwrap()
+    );
     let run = store.run(&a.id).await.unwrap().expect("run row");
     assert_eq!(run.result, json!({"by": "B"}));
     let j = store.job(&a.id).await.unwrap().unwrap();
-    assert_eq!((j.status, j.attempt, j.crash_count), (JobStatus::Succeeded, 2, 1));
+    assert_eq!(
+        (j.status, j.attempt, j.crash_count),
+        (JobStatus::Succeeded, 2, 1)
+    );
 }
 
 async fn a_result_is_stored_with_the_completion_and_never_recomputed(store: &Store) {
@@ -187,9 +215,16 @@ async fn a_result_is_stored_with_the_completion_and_never_recomputed(store: &Sto
             .await
             .unwrap()
     );
-    let run = store.run(&j.id).await.unwrap().expect("result stored with the completion");
+    let run = store
+        .run(&j.id)
+        .await
+        .unwrap()
+        .expect("result stored with the completion");
     assert_eq!(run.result, result);
-    assert_eq!(run.result["x"].as_f64().unwrap().to_bits(), (0.1f64 + 0.2).to_bits());
+    assert_eq!(
+        run.result["x"].as_f64().unwrap().to_bits(),
+        (0.1f64 + 0.2).to_bits()
+    );
     assert_eq!(run.seed, Some(42));
     assert_eq!(run.wall_time_s, 0.25);
     assert!(store.claim_next("B", 60_000, None).await.unwrap().is_none());
@@ -231,7 +266,10 @@ async fn cancel_stops_queued_jobs_and_flags_running_ones(store: &Store) {
         Some(CancelOutcome::Requested(_))
     ));
     assert_eq!(
-        store.heartbeat(&lease_of(&r, "A"), 0.1, 60_000).await.unwrap(),
+        store
+            .heartbeat(&lease_of(&r, "A"), 0.1, 60_000)
+            .await
+            .unwrap(),
         HeartbeatOutcome::Held {
             cancel_requested: true
         }
@@ -244,11 +282,25 @@ async fn a_claim_can_be_restricted_to_kinds(store: &Store) {
     store.submit_job(&job("beta", 2, None)).await.unwrap();
     store.submit_job(&job("gamma", 3, None)).await.unwrap();
     let kinds = ["gamma".to_string(), "beta".to_string()];
-    let a = store.claim_next("A", 60_000, Some(&kinds)).await.unwrap().unwrap();
+    let a = store
+        .claim_next("A", 60_000, Some(&kinds))
+        .await
+        .unwrap()
+        .unwrap();
     assert_eq!(a.kind, "beta", "oldest job of an allowed kind");
-    let b = store.claim_next("A", 60_000, Some(&kinds)).await.unwrap().unwrap();
+    let b = store
+        .claim_next("A", 60_000, Some(&kinds))
+        .await
+        .unwrap()
+        .unwrap();
     assert_eq!(b.kind, "gamma");
-    assert!(store.claim_next("A", 60_000, Some(&kinds)).await.unwrap().is_none());
+    assert!(
+        store
+            .claim_next("A", 60_000, Some(&kinds))
+            .await
+            .unwrap()
+            .is_none()
+    );
     let c = store.claim_next("A", 60_000, None).await.unwrap().unwrap();
     assert_eq!(c.kind, "alpha");
 }
@@ -283,10 +335,7 @@ async fn concurrent_claimers_take_each_job_exactly_once(store: &Store) {
     let unique: BTreeSet<_> = all.iter().collect();
     assert_eq!(all.len() as u64, N, "every job claimed once");
     assert_eq!(unique.len() as u64, N);
-    let (rows, total) = store
-        .list_jobs(&Default::default(), 500, 0)
-        .await
-        .unwrap();
+    let (rows, total) = store.list_jobs(&Default::default(), 500, 0).await.unwrap();
     assert_eq!(total as u64, N);
     assert!(
         rows.iter()
@@ -297,7 +346,10 @@ async fn concurrent_claimers_take_each_job_exactly_once(store: &Store) {
 async fn a_role_has_one_holder_until_its_lease_expires(store: &Store) {
     assert!(store.hold_role("driver", "A", 300).await.unwrap());
     assert!(!store.hold_role("driver", "B", 300).await.unwrap());
-    assert!(store.hold_role("driver", "A", 300).await.unwrap(), "renewal");
+    assert!(
+        store.hold_role("driver", "A", 300).await.unwrap(),
+        "renewal"
+    );
     assert_eq!(store.role_holder("driver").await.unwrap().unwrap().0, "A");
     tokio::time::sleep(Duration::from_millis(400)).await;
     assert!(

@@ -76,7 +76,10 @@ pub fn script(args: &SlurmArgs, demcal: &str) -> anyhow::Result<String> {
         "--time {:?}: expected a Slurm time such as 30:00, 02:00:00 or 1-00:00:00",
         args.time
     );
-    for (flag, v) in [("--output", Some(args.output.as_str())), ("--partition", args.partition.as_deref())] {
+    for (flag, v) in [
+        ("--output", Some(args.output.as_str())),
+        ("--partition", args.partition.as_deref()),
+    ] {
         if let Some(v) = v {
             anyhow::ensure!(
                 !v.is_empty() && !v.chars().any(|c| c.is_whitespace() || c == '\''),
@@ -86,7 +89,9 @@ pub fn script(args: &SlurmArgs, demcal: &str) -> anyhow::Result<String> {
     }
     let mut s = String::new();
     s.push_str("#!/bin/bash\n");
-    s.push_str("# demcal pilot jobs: each array task is one `demcal worker` that takes jobs from the\n");
+    s.push_str(
+        "# demcal pilot jobs: each array task is one `demcal worker` that takes jobs from the\n",
+    );
     s.push_str("# shared database until it has been idle for --exit-when-idle seconds.\n");
     s.push_str("#SBATCH --job-name=demcal-pilot\n");
     s.push_str(&format!("#SBATCH --array=0-{}\n", args.pilots - 1));
@@ -128,7 +133,11 @@ pub fn run(args: SlurmArgs) -> anyhow::Result<()> {
     match &args.out {
         Some(path) => {
             std::fs::write(path, &text).with_context(|| format!("writing {}", path.display()))?;
-            eprintln!("wrote {}; submit it with `sbatch {}`", path.display(), path.display());
+            eprintln!(
+                "wrote {}; submit it with `sbatch {}`",
+                path.display(),
+                path.display()
+            );
         }
         None => print!("{text}"),
     }

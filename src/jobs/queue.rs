@@ -332,7 +332,9 @@ impl Queue {
                     Ok(()) => break l,
                     Err(e) => warn!(error = %e, "LISTEN failed; polling only until it works"),
                 },
-                Err(e) => warn!(error = %e, "listener connection failed; polling only until it works"),
+                Err(e) => {
+                    warn!(error = %e, "listener connection failed; polling only until it works")
+                }
             }
             tokio::select! {
                 _ = tokio::time::sleep(retry) => {}

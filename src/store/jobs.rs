@@ -3,8 +3,8 @@
 
 use serde::Serialize;
 use serde_json::Value;
-use sqlx::any::AnyRow;
 use sqlx::Row;
+use sqlx::any::AnyRow;
 
 use super::Backend;
 
@@ -523,8 +523,9 @@ impl Store {
         let now = now_ms();
         let cutoff = expired_before.unwrap_or(i64::MAX);
         // `$n` is the cutoff's placeholder in each statement.
-        let orphan =
-            |n: usize| format!("status = 'running' AND (lease_expires_at IS NULL OR lease_expires_at < ${n})");
+        let orphan = |n: usize| {
+            format!("status = 'running' AND (lease_expires_at IS NULL OR lease_expires_at < ${n})")
+        };
         let cancelled = sqlx::query(&format!(
             "UPDATE jobs SET status = 'cancelled', crash_count = crash_count + 1, lease_expires_at = NULL, \
              error = 'cancelled (its worker stopped)', finished_at = $1, updated_at = $2 WHERE {} AND cancel_requested = 1",

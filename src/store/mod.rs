@@ -193,10 +193,11 @@ impl Store {
         } else {
             format!("{url}?mode=rwc")
         };
-        let connect: AnyConnectOptions = url.parse().map_err(|e: sqlx::Error| StoreError::BadUrl {
-            url: opts.url.clone(),
-            reason: e.to_string(),
-        })?;
+        let connect: AnyConnectOptions =
+            url.parse().map_err(|e: sqlx::Error| StoreError::BadUrl {
+                url: opts.url.clone(),
+                reason: e.to_string(),
+            })?;
         let busy_ms = opts.busy_timeout.as_millis();
         let pragmas = format!(
             "PRAGMA journal_mode = WAL; PRAGMA synchronous = NORMAL; \
@@ -247,10 +248,12 @@ impl Store {
     /// PostgreSQL's advisory lock, so a fleet starting at once applies them once.
     async fn open_postgres(opts: &StoreOptions) -> Result<Store, StoreError> {
         let connect: AnyConnectOptions =
-            opts.url.parse().map_err(|e: sqlx::Error| StoreError::BadUrl {
-                url: opts.url.clone(),
-                reason: e.to_string(),
-            })?;
+            opts.url
+                .parse()
+                .map_err(|e: sqlx::Error| StoreError::BadUrl {
+                    url: opts.url.clone(),
+                    reason: e.to_string(),
+                })?;
         let pool = AnyPoolOptions::new()
             .max_connections(opts.max_connections.max(2))
             .acquire_timeout(opts.busy_timeout)

@@ -124,7 +124,11 @@ impl Api {
 
     /// GET, `None` on a transport error or a non-2xx answer (the database may be restarting).
     pub fn try_get(&self, path: &str) -> Option<Value> {
-        let r = self.client.get(format!("{}{path}", self.base)).send().ok()?;
+        let r = self
+            .client
+            .get(format!("{}{path}", self.base))
+            .send()
+            .ok()?;
         r.status().is_success().then(|| r.json().ok()).flatten()
     }
 
@@ -204,4 +208,3 @@ pub fn scene(seed: u64, count: u64, duration_s: f64) -> Value {
 pub fn long_scene() -> Value {
     scene(11, 60, 6.0)
 }
-

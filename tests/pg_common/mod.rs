@@ -38,12 +38,14 @@ pub struct TestDb {
 impl TestDb {
     pub async fn create_on(admin: &str) -> TestDb {
         let name = format!("demcal_t_{}", uuid::Uuid::new_v4().simple());
-        let mut conn = sqlx::PgConnection::connect(admin).await.unwrap_or_else(|e| {
-            panic!(
-                "PostgreSQL at {admin} is not reachable ({e}); start one (see README, \
+        let mut conn = sqlx::PgConnection::connect(admin)
+            .await
+            .unwrap_or_else(|e| {
+                panic!(
+                    "PostgreSQL at {admin} is not reachable ({e}); start one (see README, \
                  \"Scaling out\") or set DEMCAL_TEST_PG to a database URL"
-            )
-        });
+                )
+            });
         sqlx::query(&format!("CREATE DATABASE {name}"))
             .execute(&mut conn)
             .await
@@ -106,7 +108,9 @@ fn pg_tool(tool: &str, args: &[&str]) -> std::process::Output {
     } else {
         Command::new(tool)
     };
-    cmd.args(args).output().unwrap_or_else(|e| panic!("running {tool}: {e}"))
+    cmd.args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("running {tool}: {e}"))
 }
 
 /// A private PostgreSQL server in a temporary directory, on its own port, so a test can restart
@@ -131,7 +135,10 @@ impl PrivatePg {
                 .arg(dir.path())
                 .status()
                 .expect("chown");
-            assert!(st.success(), "chown of the private PostgreSQL directory failed");
+            assert!(
+                st.success(),
+                "chown of the private PostgreSQL directory failed"
+            );
         }
         let out = pg_tool(
             "initdb",
@@ -195,7 +202,14 @@ impl PrivatePg {
     pub fn stop(&self) {
         let out = pg_tool(
             "pg_ctl",
-            &["-D", &self.data.display().to_string(), "-m", "fast", "-w", "stop"],
+            &[
+                "-D",
+                &self.data.display().to_string(),
+                "-m",
+                "fast",
+                "-w",
+                "stop",
+            ],
         );
         assert!(
             out.status.success(),
@@ -220,7 +234,14 @@ impl Drop for PrivatePg {
     fn drop(&mut self) {
         let _ = pg_tool(
             "pg_ctl",
-            &["-D", &self.data.display().to_string(), "-m", "immediate", "-w", "stop"],
+            &[
+                "-D",
+                &self.data.display().to_string(),
+                "-m",
+                "immediate",
+                "-w",
+                "stop",
+            ],
         );
     }
 }
@@ -232,7 +253,10 @@ pub fn wait_for<T>(timeout: Duration, what: &str, mut f: impl FnMut() -> Option<
         if let Some(v) = f() {
             return v;
         }
-        assert!(t0.elapsed() < timeout, "timed out after {timeout:?}: {what}");
+        assert!(
+            t0.elapsed() < timeout,
+            "timed out after {timeout:?}: {what}"
+        );
         std::thread::sleep(Duration::from_millis(50));
     }
 }

@@ -119,8 +119,9 @@ PLAN=$(jq -n '{
   box_behnken: {centre_points: 3},
   verification: {replicates: 2},
   seed: 5}')
-CID=$(curl -sf -X POST http://127.0.0.1:$PORT/api/v1/campaigns -H 'Content-Type: application/json' -d "$PLAN" | jq -r .id)
-say "campaign $CID submitted ($(curl -sf http://127.0.0.1:$PORT/api/v1/campaigns/$CID | jq .runs_planned) runs planned); nothing runs until pilots start"
+CREATED=$(curl -sf -X POST http://127.0.0.1:$PORT/api/v1/campaigns -H 'Content-Type: application/json' -d "$PLAN")
+CID=$(jq -r .id <<<"$CREATED")
+say "campaign $CID submitted ($(jq .runs_planned <<<"$CREATED") runs planned); nothing runs until pilots start"
 
 # --- the pilots ---------------------------------------------------------------------------------
 "$DEMCAL" slurm-script --db "$DB" --pilots "$PILOTS" --threads 1 --exit-when-idle "$IDLE" \
@@ -139,9 +140,9 @@ while :; do
 done
 say "pilots drained the campaign in $(( $(date +%s) - T0 )) s (idle exit after ${IDLE} s included)"
 for t in $(seq 0 $((PILOTS - 1))); do
-    scontrol show job "${JOBID}_$t" 2>/dev/null | grep -oE 'JobId=[^ ]+|JobState=[^ ]+|ExitCode=[^ ]+|RunTime=[^ ]+|NodeList=[^ ]+' | tr '\n' ' '; echo
+    echo "scontrol: $(scontrol show job -o "${JOBID}_$t" 2>/dev/null |
+        grep -oE ' (ArrayJobId|ArrayTaskId|JobState|ExitCode|RunTime|NodeList)=[^ ]+' | tr -d '\n')"
 done
-grep -h "JobId=$JOBID" /var/log/slurm/jobcomp.log 2>/dev/null | grep -oE 'JobId=[^ ]+ |JobState=[^ ]+ |ExitCode=[^ ]+ ' | paste -sd' ' | fold -w 200 || true
 FINAL=$(curl -sf http://127.0.0.1:$PORT/api/v1/campaigns/$CID)
 [ "$(jq -r .status <<<"$FINAL")" = succeeded ] || { echo "campaign did not succeed: $(jq .error <<<"$FINAL")" >&2; exit 1; }
 OWNERS=$(psql "$DB" -Atc "SELECT split_part(lease_owner, '-', 1), count(*), max(attempt) FROM jobs GROUP BY 1 ORDER BY 1")

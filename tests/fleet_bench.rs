@@ -6,7 +6,7 @@
 //!
 //! For PostgreSQL (`serve --no-local-workers` + k `demcal worker --threads 1`) and for SQLite
 //! (`serve --workers k`), k = 1, 2, 4, on loopback:
-//! - **claims/s**: a queue pre-filled with 1000 near-empty jobs (a one-sphere scene of 1 ms) is
+//! - **claims/s**: a queue pre-filled with 500 near-empty jobs (a one-sphere scene of 1 ms) is
 //!   drained; rate = jobs / (last finish − first start), from the stored timestamps;
 //! - **claim-to-start latency**: 100 jobs submitted one at a time (`POST /jobs`, 25 ms apart) into
 //!   an idle fleet; latency = `started_at − created_at` (the wake-up: NOTIFY or in-process
@@ -61,17 +61,26 @@ fn percentile(sorted: &[i64], p: f64) -> i64 {
     sorted[i]
 }
 
+/// Every job once all `n` have succeeded (polled once a second, so the polling itself costs the
+/// fleet little).
 fn all_done(url: &str, n: usize) -> Vec<demcal::store::JobRow> {
-    wait_for(Duration::from_secs(600), "jobs to finish", || {
+    let t0 = Instant::now();
+    loop {
         let snap = snapshot(url);
-        (snap.len() == n && snap.iter().all(|(j, _)| j.status == JobStatus::Succeeded))
-            .then(|| snap.into_iter().map(|(j, _)| j).collect())
-    })
+        if snap.len() == n && snap.iter().all(|(j, _)| j.status == JobStatus::Succeeded) {
+            return snap.into_iter().map(|(j, _)| j).collect();
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(600),
+            "jobs did not finish"
+        );
+        std::thread::sleep(Duration::from_secs(1));
+    }
 }
 
 fn measure(label: &str, url: &str, k: usize, dir: &Path) {
     let config = write_config(dir, 30_000, 3);
-    const PREFILL: u64 = 1000;
+    const PREFILL: u64 = 500;
     prefill(url, PREFILL);
     // PostgreSQL: an API-only server and k worker processes; SQLite: the server's own k slots.
     let (api, _workers): (Api, Vec<Proc>) = if url.starts_with("postgres") {

@@ -184,7 +184,7 @@ pub fn snapshot(url: &str) -> Vec<(JobRow, Option<RunRow>)> {
         let store = Store::open(&StoreOptions::new(url.to_string()))
             .await
             .expect("open store");
-        let (jobs, _) = store.list_jobs(&Default::default(), 1000, 0).await.unwrap();
+        let (jobs, _) = store.list_jobs(&Default::default(), 5000, 0).await.unwrap();
         let mut out = Vec::new();
         for j in jobs {
             let run = store.run(&j.id).await.unwrap();

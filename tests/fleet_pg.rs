@@ -328,3 +328,59 @@ fn a_postgres_restart_mid_campaign_loses_nothing_and_repeats_nothing() {
     let ids: BTreeSet<&str> = snap.iter().map(|(j, _)| j.id.as_str()).collect();
     assert_eq!(ids.len(), 21);
 }
+
+#[test]
+fn when_the_server_dies_a_worker_takes_over_driving_the_campaign() {
+    let _serial = fleet_common::serial();
+    let dir = tempfile::tempdir().unwrap();
+    let db = rt().block_on(TestDb::create());
+    let config = write_config(dir.path(), 2_000, 3);
+    let api = Api::start(&db.url, &config, false);
+    let store_holder = |url: &str| {
+        rt().block_on(async {
+            let s = demcal::store::Store::open(&demcal::store::StoreOptions::new(url.to_string()))
+                .await
+                .unwrap();
+            let h = s.role_holder("campaign_driver").await.unwrap();
+            s.close().await;
+            h.map(|(owner, _)| owner)
+        })
+    };
+    // The server starts first, so it holds the driver role before any worker asks.
+    let server_driver = wait_for(Duration::from_secs(10), "the server to drive", || {
+        store_holder(&db.url)
+    });
+    let _workers: Vec<Proc> = (0..2).map(|_| worker(&db.url, &config, &[])).collect();
+    let c = api.post("/api/v1/campaigns", &campaign_plan());
+    let id = c["id"].as_str().unwrap().to_string();
+    // Kill the server once the path stage is done (the server advanced it).
+    wait_for(Duration::from_secs(300), "the path stage done", || {
+        let snap = snapshot(&db.url);
+        (snap.len() > 4).then_some(())
+    });
+    assert_eq!(
+        store_holder(&db.url).as_deref(),
+        Some(server_driver.as_str())
+    );
+    drop(api); // SIGKILL
+    // Workers alone finish the campaign: one of them takes the role once the lease expires.
+    let status = wait_for(Duration::from_secs(300), "the campaign to finish", || {
+        rt().block_on(async {
+            let s = demcal::store::Store::open(&demcal::store::StoreOptions::new(db.url.clone()))
+                .await
+                .unwrap();
+            let c = s.campaign(&id).await.unwrap().unwrap();
+            s.close().await;
+            (c.status != demcal::store::CampaignStatus::Running).then_some(c.status)
+        })
+    });
+    assert_eq!(status, demcal::store::CampaignStatus::Succeeded);
+    let holder = store_holder(&db.url).expect("a worker drives");
+    assert_ne!(holder, server_driver, "the role moved to a worker");
+    let snap = snapshot(&db.url);
+    assert_eq!(snap.len(), 21);
+    assert!(
+        snap.iter()
+            .all(|(j, r)| j.status == JobStatus::Succeeded && j.attempt == 1 && r.is_some())
+    );
+}

@@ -88,6 +88,7 @@ pub fn run(args: WorkerArgs) -> anyhow::Result<()> {
             slots: 1,
             pool_threads: args.threads,
             kinds: (!args.kinds.is_empty()).then(|| args.kinds.clone()),
+            exclusive: false,
         };
         let queue = Queue::with_shape(store.clone(), registry, queue_config, shape)?;
         queue.recover().await?;

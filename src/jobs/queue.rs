@@ -102,6 +102,9 @@ pub struct Shape {
     pub pool_threads: usize,
     /// Claim only jobs of these kinds (`None` = any kind).
     pub kinds: Option<Vec<String>>,
+    /// This process is the only one that runs jobs on its store (a `serve` with local workers);
+    /// only then may start-up recovery take back jobs whose lease has not yet expired.
+    pub exclusive: bool,
 }
 
 impl Shape {
@@ -111,6 +114,7 @@ impl Shape {
             slots: if config.local_workers { n } else { 0 },
             pool_threads: n,
             kinds: None,
+            exclusive: config.local_workers,
         }
     }
 }
@@ -222,11 +226,11 @@ impl Queue {
     ///
     /// A server running its own workers on an embedded SQLite file is the only process that can
     /// have been running them, so every `running` job is an orphan of its previous life. On a
-    /// shared PostgreSQL store (or for an API-only server) other live processes may hold leases,
-    /// so only jobs whose lease has expired are taken back.
+    /// shared PostgreSQL store, for an API-only server or for a `demcal worker`, other live
+    /// processes may hold leases, so only jobs whose lease has expired are taken back.
     pub async fn recover(&self) -> Result<RecoveryReport, StoreError> {
         let sole_runner =
-            self.store.backend() == crate::store::Backend::Sqlite && self.config.local_workers;
+            self.store.backend() == crate::store::Backend::Sqlite && self.shape.exclusive;
         let cutoff = (!sole_runner).then(crate::store::now_ms);
         let report = self
             .store

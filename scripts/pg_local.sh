@@ -13,6 +13,7 @@ if [ ! -x "$BIN/initdb" ]; then
     DEBIAN_FRONTEND=noninteractive apt-get install -y postgresql >&2
     BIN=$(dirname "$(ls /usr/lib/postgresql/*/bin/initdb | sort -V | tail -1)")
 fi
+PSQL=$(command -v psql 2>/dev/null || echo "$BIN/psql")
 as_pg() {  # the server refuses to run as root
     if [ "$(id -u)" = 0 ]; then runuser -u postgres -- "$@"; else "$@"; fi
 }
@@ -27,9 +28,9 @@ start)
         as_pg "$BIN/pg_ctl" -D "$DIR/data" -l "$DIR/pg.log" -w \
             -o "-p $PORT -k $DIR -c listen_addresses=127.0.0.1" start >&2
     fi
-    as_pg "$BIN/psql" -h 127.0.0.1 -p "$PORT" -U postgres -d postgres -Atqc \
+    as_pg "$PSQL" -h 127.0.0.1 -p "$PORT" -U postgres -d postgres -Atqc \
         "SELECT 1 FROM pg_database WHERE datname = 'test'" | grep -q 1 ||
-        as_pg "$BIN/psql" -h 127.0.0.1 -p "$PORT" -U postgres -d postgres -qc "CREATE DATABASE test"
+        as_pg "$PSQL" -h 127.0.0.1 -p "$PORT" -U postgres -d postgres -qc "CREATE DATABASE test"
     echo "postgres://postgres@127.0.0.1:$PORT/test"
     ;;
 stop)

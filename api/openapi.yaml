@@ -542,6 +542,36 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
+  /api/v1/events:
+    get:
+      tags: [operations]
+      operationId: streamEvents
+      summary: Server-Sent Events of every job and campaign state or progress change (the dashboard's live feed).
+      description: |
+        A `text/event-stream` that stays open (a comment every 15 s keeps it alive). Each event is a
+        snapshot, so a repeated one is harmless: `event: job` with a `JobEvent`, `event: campaign`
+        with a `CampaignEvent`, and `event: lagged` (data: the number of events dropped) when the
+        client read too slowly — reload the view then. The feed reads the store (changed rows
+        every 300 ms), so it also reports jobs that other processes sharing the database run.
+        With `since`, the changes from that time on are sent first (at most 2000 per kind), so a
+        page read at `since` misses nothing. Needs `read`; the dashboard's login cookie
+        (`demcal_token`) is accepted here like a bearer token, because `EventSource` cannot send
+        headers (a cookie authenticates GET requests only).
+      parameters:
+        - name: since
+          in: query
+          required: false
+          description: Unix time in milliseconds; replay the changes from then on before the live ones.
+          schema: { type: integer, format: int64, minimum: 0, maximum: 9223372036854775807 }
+      responses:
+        "200":
+          description: The event stream (until the client disconnects or the server stops).
+          content:
+            text/event-stream:
+              schema: { type: string }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
 components:
   securitySchemes:
     bearer:
@@ -614,6 +644,37 @@ components:
         application/json:
           schema: { $ref: "#/components/schemas/Error" }
   schemas:
+    JobEvent:
+      description: "Data of an `event: job` of `GET /api/v1/events`."
+      type: object
+      required: [id, kind, status, progress, cancel_requested, created_at, updated_at]
+      properties:
+        id: { type: string }
+        kind: { type: string }
+        status: { type: string, enum: [queued, running, succeeded, failed, cancelled] }
+        progress: { type: number, minimum: 0, maximum: 1 }
+        campaign_id: { type: [string, "null"] }
+        cancel_requested: { type: boolean }
+        error: { type: [string, "null"] }
+        created_at: { type: integer, description: Unix time in milliseconds. }
+        updated_at: { type: integer, description: Unix time in milliseconds. }
+    CampaignEvent:
+      description: "Data of an `event: campaign` of `GET /api/v1/events`; runs counted by their jobs' state."
+      type: object
+      required: [id, name, kind, status, stage, created_at, updated_at, runs_total, runs_succeeded, runs_running, runs_unsuccessful]
+      properties:
+        id: { type: string }
+        name: { type: string }
+        kind: { type: string }
+        status: { type: string, enum: [running, succeeded, failed, cancelled] }
+        stage: { type: string, enum: [steepest, box_behnken, verification, done] }
+        error: { type: [string, "null"] }
+        created_at: { type: integer }
+        updated_at: { type: integer }
+        runs_total: { type: integer }
+        runs_succeeded: { type: integer }
+        runs_running: { type: integer }
+        runs_unsuccessful: { type: integer, description: Failed or cancelled. }
     Error:
       type: object
       required: [error]

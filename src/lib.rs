@@ -29,3 +29,4 @@ pub mod lab;
 pub mod plot;
 pub mod provenance;
 pub mod store;
+pub mod web;

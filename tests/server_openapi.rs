@@ -164,7 +164,16 @@ async fn every_documented_operation_is_served() {
         }
         let resp = req.send().await.unwrap();
         let code = resp.status().as_u16();
-        let body: Value = resp.json().await.unwrap_or(Value::Null);
+        // The event feed's body never ends; its status and content type are the answer.
+        let streaming = resp
+            .headers()
+            .get("content-type")
+            .is_some_and(|v| v.as_bytes().starts_with(b"text/event-stream"));
+        let body: Value = if streaming {
+            Value::Null
+        } else {
+            resp.json().await.unwrap_or(Value::Null)
+        };
         assert_ne!(code, 405, "{method} {path} answered 405");
         let fell_through = code == 404
             && body["error"]["message"]

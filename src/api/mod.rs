@@ -11,6 +11,7 @@ pub mod auth;
 pub mod campaigns;
 pub mod config;
 pub mod error;
+pub mod events;
 pub mod extract;
 pub mod gap_report;
 pub mod jobs;
@@ -53,6 +54,7 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("POST", "/api/v1/tokens"),
     ("GET", "/api/v1/tokens"),
     ("DELETE", "/api/v1/tokens/{id}"),
+    ("GET", "/api/v1/events"),
 ];
 
 fn handler(method: &str, path: &str) -> MethodRouter<AppState> {
@@ -79,8 +81,17 @@ fn handler(method: &str, path: &str) -> MethodRouter<AppState> {
         ("POST", "/api/v1/tokens") => post(records::create_token),
         ("GET", "/api/v1/tokens") => get(records::list_tokens),
         ("DELETE", "/api/v1/tokens/{id}") => delete(records::revoke_token),
+        ("GET", "/api/v1/events") => get(events::stream),
         _ => unreachable!("ROUTES and handler() list the same routes"),
     }
+}
+
+/// The router with all routes (and the dashboard's pages, [`crate::web`]), with an event feed
+/// of its own; [`server::run_with`] uses [`app_with_events`] to close the feed's streams at
+/// shutdown.
+pub fn app(state: AppState) -> Router {
+    let hub = events::Hub::new(state.store().clone());
+    app_with_events(state, hub)
 }
 
 /// The router with all routes, auth on `/api`, the body limit and request tracing.
@@ -90,7 +101,7 @@ fn handler(method: &str, path: &str) -> MethodRouter<AppState> {
 /// path's method router gets that fallback once, after its methods are merged — axum refuses to
 /// merge two method routers that both have one), and a panic in a handler a 500
 /// ([`error::panic_response`]) that leaves the process and every other request alone.
-pub fn app(state: AppState) -> Router {
+pub fn app_with_events(state: AppState, hub: events::Hub) -> Router {
     let mut by_path: std::collections::BTreeMap<&str, MethodRouter<AppState>> =
         std::collections::BTreeMap::new();
     for (method, path) in ROUTES {
@@ -124,11 +135,15 @@ pub fn app(state: AppState) -> Router {
             open = open.route(path, methods);
         }
     }
-    let api = api.route_layer(axum::middleware::from_fn_with_state(
-        state.clone(),
-        auth::require_token,
-    ));
-    open.merge(api)
+    let api = api
+        .route_layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            auth::require_token,
+        ))
+        .layer(axum::Extension(hub));
+    let routed: Router = open.merge(api).with_state(state.clone());
+    routed
+        .merge(crate::web::router(state.clone()))
         .fallback(|uri: axum::http::Uri| async move {
             ApiError::NotFound(format!("route {}", uri.path()))
         })
@@ -137,5 +152,4 @@ pub fn app(state: AppState) -> Router {
             error::panic_response,
         ))
         .layer(tower_http::trace::TraceLayer::new_for_http())
-        .with_state(state)
 }

@@ -2,14 +2,72 @@
 //! tables of every stored run, fit, ANOVA, optimum and verification, and inline SVG plots drawn with
 //! [`crate::plot`]. Everything shown is read from the store; nothing is recomputed except the
 //! response surface drawn from the stored Box–Behnken runs.
+//!
+//! The same sections are the body of the dashboard's campaign page ([`render_body`] with
+//! [`Links::Dashboard`]), so the two views never disagree; only where a run row links to differs.
 
 use std::fmt::Write;
 
 use serde_json::Value;
 
+use crate::doe::Term;
 use crate::jobs::campaign::{CampaignPlan, driver::campaign_fits};
 use crate::plot::{Chart, Contour, Plot, escape, format_value};
-use crate::store::{CampaignRow, DoeRunRow, DoeStage};
+use crate::store::{CampaignRow, DoeRunRow, DoeStage, JobStatus};
+
+/// Where a run row's links point.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Links {
+    /// The API's resources (the standalone report, `GET /campaigns/{id}/report`).
+    Api,
+    /// The dashboard's job page (`/jobs/{id}`: spec, result, plot, downloads).
+    Dashboard,
+}
+
+impl Links {
+    /// The links of one run: its job, and once it succeeded its plot (a repose run's heap
+    /// profile) and its result JSON.
+    fn run_cell(self, r: &DoeRunRow) -> String {
+        let id = escape(&r.job_id);
+        let job = match self {
+            Links::Api => format!("<a href=\"/api/v1/jobs/{id}\">job</a>"),
+            Links::Dashboard => format!("<a href=\"/jobs/{id}\">job</a>"),
+        };
+        if r.job_status != JobStatus::Succeeded {
+            return job;
+        }
+        format!(
+            "{job} · <a href=\"/api/v1/jobs/{id}/plot.svg\">plot</a> · <a href=\"/api/v1/jobs/{id}/result\">result</a>"
+        )
+    }
+}
+
+/// Factor settings as `name = value` pairs with readable numbers (stored vectors hold the
+/// raw floats, e.g. 0.10999999999999999 for a centre reached by steps of −0.02).
+fn named_values(plan: &CampaignPlan, v: &Value, prefix: &str) -> String {
+    let Some(values) = v.as_array() else {
+        return "–".into();
+    };
+    values
+        .iter()
+        .enumerate()
+        .map(|(i, x)| {
+            let name = plan
+                .factors
+                .get(i)
+                .map_or_else(|| format!("X{}", i + 1), |f| f.name.clone());
+            format!("{} = {prefix}{}", escape(&name), num(x))
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Design-Expert's order of model terms: intercept, X1…Xk, X1X2, X1X3 … X(k−1)Xk, X1²…Xk²
+/// ([`Term`]'s `Ord`). The stored fit is a JSON object, whose keys come back sorted as strings
+/// (X1, X1X2, X1^2, X2 …); terms that do not parse (none are expected) keep their place at the end.
+fn design_expert_order(rows: &mut [(String, Value)]) {
+    rows.sort_by_key(|(t, _)| t.parse::<Term>().map_or((1, None), |t| (0, Some(t))));
+}
 
 fn num(v: &Value) -> String {
     v.as_f64().map_or_else(|| "–".to_string(), format_value)
@@ -22,7 +80,13 @@ fn inline(svg: String) -> String {
     }
 }
 
-fn runs_table(out: &mut String, plan: &CampaignPlan, runs: &[&DoeRunRow], highlight: Option<i64>) {
+fn runs_table(
+    out: &mut String,
+    plan: &CampaignPlan,
+    runs: &[&DoeRunRow],
+    highlight: Option<i64>,
+    links: Links,
+) {
     let _ = write!(out, "<table><tr><th>run</th><th>label</th>");
     for f in &plan.factors {
         let _ = write!(
@@ -32,7 +96,7 @@ fn runs_table(out: &mut String, plan: &CampaignPlan, runs: &[&DoeRunRow], highli
             escape(&f.name)
         );
     }
-    let _ = write!(out, "<th>seed</th><th>job</th>");
+    let _ = write!(out, "<th>seed</th><th>status</th><th>links</th>");
     for r in &plan.responses {
         let _ = write!(out, "<th>{}</th>", escape(&r.name));
     }
@@ -57,7 +121,13 @@ fn runs_table(out: &mut String, plan: &CampaignPlan, runs: &[&DoeRunRow], highli
             };
             let _ = write!(out, "<td>{coded}</td><td>{}</td>", format_value(*a));
         }
-        let _ = write!(out, "<td>{}</td><td>{}</td>", r.seed, r.job_status.as_str());
+        let _ = write!(
+            out,
+            "<td>{}</td><td>{}</td><td class=\"links\">{}</td>",
+            r.seed,
+            r.job_status.as_str(),
+            links.run_cell(r)
+        );
         for rp in &plan.responses {
             let v = r
                 .responses
@@ -91,7 +161,9 @@ fn fit_section(out: &mut String, response: &str, fit: &Value) {
     };
     let se = pairs(&fit["coded_std_errors"]);
     let actual = pairs(&fit["actual_coefficients"]);
-    for (term, c) in pairs(&fit["coded_coefficients"]) {
+    let mut coded = pairs(&fit["coded_coefficients"]);
+    design_expert_order(&mut coded);
+    for (term, c) in coded {
         let s = se
             .iter()
             .find(|(t, _)| *t == term)
@@ -109,7 +181,9 @@ fn fit_section(out: &mut String, response: &str, fit: &Value) {
     }
     out.push_str("</table><table><tr><th>source</th><th>SS</th><th>df</th><th>MS</th><th>F</th><th>p</th></tr>");
     let mut rows: Vec<(String, Value)> = vec![("model".into(), fit["model"].clone())];
-    rows.extend(pairs(&fit["anova_terms"]));
+    let mut terms = pairs(&fit["anova_terms"]);
+    design_expert_order(&mut terms);
+    rows.extend(terms);
     for k in ["residual", "lack_of_fit", "pure_error", "total"] {
         if !fit[k].is_null() {
             rows.push((k.replace('_', " "), fit[k].clone()));
@@ -146,7 +220,7 @@ pub fn render(c: &CampaignRow, runs: &[DoeRunRow], fits: &[(String, Value)]) -> 
         "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>demcal campaign {}</title><style>\
          body{{font-family:sans-serif;margin:2em;max-width:80em}}table{{border-collapse:collapse;margin:0.6em 0}}\
          td,th{{border:1px solid #bbb;padding:2px 6px;text-align:right}}tr.best{{background:#ffe9a8}}\
-         svg{{display:block;margin:0.6em 0}}</style></head><body>",
+         svg{{display:block;margin:0.6em 0;max-width:100%;height:auto}}</style></head><body>",
         escape(&c.name)
     );
     let _ = write!(
@@ -161,8 +235,22 @@ pub fn render(c: &CampaignRow, runs: &[DoeRunRow], fits: &[(String, Value)]) -> 
     if let Some(e) = &c.error {
         let _ = write!(out, "<p><b>error:</b> {}</p>", escape(e));
     }
+    out.push_str(&render_body(c, runs, fits, Links::Api));
+    out.push_str("</body></html>");
+    out
+}
+
+/// The report's sections after the title (targets, path, design, fits with ANOVA, plots,
+/// optimum, verification), as an HTML fragment.
+pub fn render_body(
+    c: &CampaignRow,
+    runs: &[DoeRunRow],
+    fits: &[(String, Value)],
+    links: Links,
+) -> String {
+    let mut out = String::new();
     let Ok(plan) = serde_json::from_value::<CampaignPlan>(c.plan.clone()) else {
-        out.push_str("<p>stored plan unreadable</p></body></html>");
+        out.push_str("<p>stored plan unreadable</p>");
         return out;
     };
     out.push_str("<h2>Targets</h2><ul>");
@@ -180,7 +268,7 @@ pub fn render(c: &CampaignRow, runs: &[DoeRunRow], fits: &[(String, Value)]) -> 
     if !path.is_empty() {
         let best = c.state["steepest"]["best_point"].as_i64().map(|b| b - 1);
         out.push_str("<h2>Steepest path</h2>");
-        runs_table(&mut out, &plan, &path, best);
+        runs_table(&mut out, &plan, &path, best, links);
         for rp in &plan.responses {
             let pts: Vec<(f64, f64)> = path
                 .iter()
@@ -203,10 +291,11 @@ pub fn render(c: &CampaignRow, runs: &[DoeRunRow], fits: &[(String, Value)]) -> 
     if !bbd.is_empty() {
         let _ = write!(
             out,
-            "<h2>Box–Behnken design</h2><p>centre {} · half range {}</p>",
-            c.state["box_behnken"]["centre"], c.state["box_behnken"]["half_range"]
+            "<h2>Box–Behnken design</h2><p>centre: {} · half ranges: {}</p>",
+            named_values(&plan, &c.state["box_behnken"]["centre"], ""),
+            named_values(&plan, &c.state["box_behnken"]["half_range"], "±")
         );
-        runs_table(&mut out, &plan, &bbd, None);
+        runs_table(&mut out, &plan, &bbd, None, links);
     }
     if !fits.is_empty() {
         out.push_str("<h2>Response surfaces</h2>");
@@ -298,7 +387,7 @@ pub fn render(c: &CampaignRow, runs: &[DoeRunRow], fits: &[(String, Value)]) -> 
     let ver = of(DoeStage::Verification);
     if !ver.is_empty() {
         out.push_str("<h2>Verification</h2>");
-        runs_table(&mut out, &plan, &ver, None);
+        runs_table(&mut out, &plan, &ver, None, links);
         if let Some(checks) = c.state["verification"].as_array() {
             out.push_str("<table><tr><th>response</th><th>n</th><th>mean</th><th>sd</th><th>predicted</th><th>prediction interval</th><th>within</th><th>vs prediction %</th><th>target</th><th>vs target %</th></tr>");
             for v in checks {
@@ -326,6 +415,5 @@ pub fn render(c: &CampaignRow, runs: &[DoeRunRow], fits: &[(String, Value)]) -> 
             }
         }
     }
-    out.push_str("</body></html>");
     out
 }

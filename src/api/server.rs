@@ -80,7 +80,15 @@ pub async fn run_with(
         stop_rx,
     ));
     info!(%addr, workers = queue.config.worker_count(), "demcal server listening");
-    let served = axum::serve(listener, super::app(state))
+    // Event streams never end by themselves; closing the feed when shutdown begins lets the
+    // graceful shutdown finish instead of waiting for every open dashboard.
+    let hub = super::events::Hub::new(store.clone());
+    let feed = hub.clone();
+    let shutdown = async move {
+        shutdown.await;
+        feed.close();
+    };
+    let served = axum::serve(listener, super::app_with_events(state, hub))
         .with_graceful_shutdown(shutdown)
         .await;
     info!("shutting down: stopping workers");

@@ -379,7 +379,39 @@ fn truncate(s: &str, max: usize) -> String {
     }
 }
 
+/// Width of an average character of the bold 15 px title, generously estimated (sans-serif
+/// bold runs at 0.55–0.6 em), so that a title estimated to fit does fit.
+const TITLE_CHAR_PX: f64 = 9.0;
+/// Space kept between the title and the figure's edges.
+const TITLE_MARGIN_PX: f64 = 6.0;
+
 impl Frame {
+    /// Where the title goes and its attributes: centred over the plot area when it fits there,
+    /// moved towards the figure's centre when centring over the plot area (left of a legend or
+    /// colour bar) would push it past an edge, and set smaller and held to the figure's width
+    /// by `textLength` when it is wider than the whole figure. Long contour titles ("angle_deg
+    /// over surface_energy_j_m2 and restitution …") used to start left of x = 0 and lose their
+    /// first words.
+    pub(crate) fn title_placement(&self, title: &str) -> (f64, String) {
+        let avail = (self.width - 2.0 * TITLE_MARGIN_PX).max(10.0);
+        let est = title.chars().count() as f64 * TITLE_CHAR_PX;
+        if est <= avail {
+            let half = est / 2.0;
+            let x = (self.left + self.plot_w() / 2.0)
+                .clamp(TITLE_MARGIN_PX + half, self.width - TITLE_MARGIN_PX - half);
+            return (x, " font-size=\"15\" font-weight=\"bold\"".to_string());
+        }
+        let size = (15.0 * avail / est).max(10.0);
+        (
+            self.width / 2.0,
+            format!(
+                " font-size=\"{}\" font-weight=\"bold\" textLength=\"{}\" lengthAdjust=\"spacingAndGlyphs\"",
+                n(size),
+                n(avail)
+            ),
+        )
+    }
+
     /// Axes box, grid, tick labels, title and axis labels.
     pub(crate) fn draw_axes(
         &self,
@@ -436,14 +468,8 @@ impl Frame {
                 &format_tick(v, yt.step),
             );
         }
-        text(
-            out,
-            self.left + self.plot_w() / 2.0,
-            self.offset_top + 20.0,
-            "middle",
-            " font-size=\"15\" font-weight=\"bold\"",
-            title,
-        );
+        let (x, attrs) = self.title_placement(title);
+        text(out, x, self.offset_top + 20.0, "middle", &attrs, title);
         text(
             out,
             self.left + self.plot_w() / 2.0,

@@ -31,6 +31,7 @@
 
 mod campaigns;
 mod jobs;
+mod listing;
 mod params;
 mod tokens;
 
@@ -49,6 +50,7 @@ pub use jobs::{
     CancelOutcome, HeartbeatOutcome, JobFilter, JobRow, JobStatus, Lease, NewJob, RecoveryReport,
     RunRow,
 };
+pub use listing::{CampaignBrief, JobBrief, RunCounts};
 pub use params::{MeasurementRow, NewMeasurement, NewParameterSet, ParameterSetRow};
 pub use tokens::{Role, TokenRow};
 

@@ -550,11 +550,12 @@ paths:
       description: |
         A `text/event-stream` that stays open (a comment every 15 s keeps it alive). Each event is a
         snapshot, so a repeated one is harmless: `event: job` with a `JobEvent`, `event: campaign`
-        with a `CampaignEvent`, and `event: lagged` (data: the number of events dropped) when the
-        client read too slowly — reload the view then. The feed reads the store (changed rows
-        every 300 ms), so it also reports jobs that other processes sharing the database run.
-        With `since`, the changes from that time on are sent first (at most 2000 per kind), so a
-        page read at `since` misses nothing. Needs `read`; the dashboard's login cookie
+        with a `CampaignEvent`, and `event: lagged` when the client read too slowly (data: the
+        number of events dropped) or more changed since `since` than a replay holds (data:
+        `replay`) — reload the view then. The feed reads the store (changed rows every 300 ms),
+        so it also reports jobs that other processes sharing the database run. With `since`, the
+        changes from that time on are sent first (up to 2000 per kind), so a page read at
+        `since` misses nothing. Needs `read`; the dashboard's login cookie
         (`demcal_token`) is accepted here like a bearer token, because `EventSource` cannot send
         headers (a cookie authenticates GET requests only).
       parameters:

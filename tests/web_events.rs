@@ -7,8 +7,41 @@ mod server_common;
 
 use std::time::{Duration, Instant};
 
+use demcal::jobs::JobKind;
+use demcal::lab::{LabError, RunContext};
 use serde_json::{Value, json};
-use server_common::TestServer;
+use server_common::{TestServer, surface_truth, test_config, test_registry};
+
+/// The `surface` experiment of the other server tests, taking 150 ms per run, so that a
+/// campaign lasts several polls of the feed and its stages can be seen one by one.
+fn slow_surface_kind() -> JobKind {
+    let mut k = JobKind::new(
+        "slow_surface",
+        |spec: &Value| match spec.get("x").and_then(Value::as_array) {
+            Some(a) if a.len() == 3 && a.iter().all(|v| v.as_f64().is_some()) => Ok(()),
+            _ => Err(LabError::invalid("x", "must be an array of 3 numbers")),
+        },
+        |spec: &Value, ctx: &RunContext| {
+            let x: Vec<f64> = spec["x"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .filter_map(Value::as_f64)
+                .collect();
+            let seed = spec.get("seed").and_then(Value::as_u64).unwrap_or(0);
+            std::thread::sleep(Duration::from_millis(150));
+            ctx.progress(1.0);
+            Ok(
+                json!({"y": surface_truth(&x) + 1e-4 * (seed % 7) as f64, "seed": seed,
+                      "input_hash": demcal::provenance::input_hash(spec),
+                      "engine_version": demcal::provenance::ENGINE_VERSION}),
+            )
+        },
+        |_| None,
+    );
+    k.experiment_field = true;
+    k
+}
 
 /// Reads `event:`/`data:` pairs from an open SSE response.
 struct Events {
@@ -174,11 +207,16 @@ async fn since_replays_changes_after_a_page_was_read() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn campaign_progress_and_stage_changes_are_sent() {
-    let s = TestServer::start().await;
+    let dir = tempfile::tempdir().unwrap();
+    let s = TestServer::start_with(
+        test_config(&dir.path().join("demcal.db")),
+        test_registry().with(slow_surface_kind()),
+    )
+    .await;
     let mut ev = Events::open(&s, "").await;
     let plan = json!({
         "name": "events-surface",
-        "template": {"experiment": "surface", "x": [0.0, 0.0, 0.0]},
+        "template": {"experiment": "slow_surface", "x": [0.0, 0.0, 0.0]},
         "factors": [{"name": "a", "path": "/x/0"}, {"name": "b", "path": "/x/1"}, {"name": "c", "path": "/x/2"}],
         "responses": [{"name": "y", "target": 45.0}],
         "steepest": {"start": [0.0, 0.1, 0.0], "step": [0.2, 0.05, 0.1], "points": 3},

@@ -117,8 +117,8 @@ fn coefficient_and_anova_rows_follow_design_expert_order() {
         })
         .collect();
     assert_eq!(
-        coefficients.keys().nth(2).map(String::as_str),
-        Some("X1^2"),
+        coefficients.keys().take(4).collect::<Vec<_>>(),
+        ["X1", "X1X2", "X1X3", "X1^2"],
         "the premise: object keys come back in string order"
     );
     let fit = json!({

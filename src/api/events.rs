@@ -147,7 +147,11 @@ fn campaign_signature(c: &CampaignBrief) -> String {
 async fn poll_loop(inner: Arc<Inner>) {
     let mut closed = inner.closed.subscribe();
     let mut sent: HashMap<String, Sent> = HashMap::new();
-    let mut cursor = now_ms() - OVERLAP_MS;
+    // Rows last changed before the poller started are only remembered, not sent: a subscriber
+    // got them from its page (or its `since` replay), and sending them again on every start
+    // would make a quiet feed noisy.
+    let floor = now_ms();
+    let mut cursor = floor - OVERLAP_MS;
     loop {
         tokio::select! {
             _ = tokio::time::sleep(inner.period) => {}
@@ -161,7 +165,7 @@ async fn poll_loop(inner: Arc<Inner>) {
             }
         }
         let started = now_ms();
-        match poll_once(&inner.store, cursor, &mut sent).await {
+        match poll_once(&inner.store, cursor, floor, &mut sent).await {
             Ok((changes, full)) => {
                 for c in changes {
                     let _ = inner.tx.send(Arc::new(c));
@@ -181,6 +185,7 @@ async fn poll_loop(inner: Arc<Inner>) {
 async fn poll_once(
     store: &Store,
     cursor: i64,
+    floor: i64,
     sent: &mut HashMap<String, Sent>,
 ) -> Result<(Vec<Change>, Option<i64>), crate::store::StoreError> {
     let jobs = store.job_briefs_changed_since(cursor, POLL_LIMIT).await?;
@@ -195,11 +200,6 @@ async fn poll_once(
         if sent.get(&key).is_some_and(|s| s.signature == signature) {
             continue;
         }
-        if let Some(c) = &j.campaign_id
-            && !touched.contains(c)
-        {
-            touched.push(c.clone());
-        }
         sent.insert(
             key,
             Sent {
@@ -207,6 +207,14 @@ async fn poll_once(
                 updated_at: j.updated_at,
             },
         );
+        if j.updated_at < floor {
+            continue;
+        }
+        if let Some(c) = &j.campaign_id
+            && !touched.contains(c)
+        {
+            touched.push(c.clone());
+        }
         out.push(Change::Job(j));
     }
     for c in store
@@ -220,6 +228,7 @@ async fn poll_once(
         }
         // A campaign whose row did not move (only its runs did) is remembered as of now, so it
         // stays in the window as long as its runs keep changing.
+        let quiet_before_start = c.updated_at < floor && !touched.contains(&c.id);
         sent.insert(
             key,
             Sent {
@@ -227,6 +236,9 @@ async fn poll_once(
                 updated_at: c.updated_at.max(now_ms()),
             },
         );
+        if quiet_before_start {
+            continue;
+        }
         out.push(Change::Campaign(c));
     }
     Ok((out, full))
@@ -257,17 +269,24 @@ pub async fn stream(
         .transpose()?;
     // Subscribe before reading the replay, so that nothing falls between the two.
     let rx = hub.subscribe();
-    let mut replay = VecDeque::new();
+    let mut replay: VecDeque<Event> = VecDeque::new();
     if let Some(since) = since {
         let store = &hub.inner.store;
-        for j in store.job_briefs_changed_since(since, REPLAY_LIMIT).await? {
-            replay.push_back(Change::Job(j));
-        }
-        for c in store
+        let jobs = store.job_briefs_changed_since(since, REPLAY_LIMIT).await?;
+        let campaigns = store
             .campaign_briefs(Some(since), &[], REPLAY_LIMIT)
-            .await?
-        {
-            replay.push_back(Change::Campaign(c));
+            .await?;
+        if jobs.len() as i64 >= REPLAY_LIMIT || campaigns.len() as i64 >= REPLAY_LIMIT {
+            // More changed than a replay holds: the oldest would come without the newest, so
+            // the client is told to reload its view instead (and reconnects from then).
+            replay.push_back(Event::default().event("lagged").data("replay"));
+        } else {
+            replay.extend(jobs.into_iter().map(|j| Change::Job(j).to_event()));
+            replay.extend(
+                campaigns
+                    .into_iter()
+                    .map(|c| Change::Campaign(c).to_event()),
+            );
         }
     }
     let closed = hub.inner.closed.subscribe();
@@ -275,7 +294,7 @@ pub async fn stream(
     let events =
         futures_util::stream::unfold(state, |(mut replay, mut rx, mut closed)| async move {
             if let Some(c) = replay.pop_front() {
-                return Some((Ok(c.to_event()), (replay, rx, closed)));
+                return Some((Ok(c), (replay, rx, closed)));
             }
             if *closed.borrow() {
                 return None;

@@ -39,6 +39,7 @@ fn env() -> &'static Environment<'static> {
     static ENV: OnceLock<Environment<'static>> = OnceLock::new();
     ENV.get_or_init(|| {
         let mut env = Environment::new();
+        env.set_formatter(format_value);
         for (name, source) in TEMPLATES {
             // The templates are part of the source tree; a syntax error in one is a bug that
             // the web tests catch (every page is rendered there), and the page says so.
@@ -48,6 +49,26 @@ fn env() -> &'static Environment<'static> {
         }
         env
     })
+}
+
+/// How a value is written into a page: nothing for `none`/undefined (a missing error or note is an
+/// empty cell, not the word "none"), and in HTML templates every value not marked safe escaped
+/// with [`crate::plot::escape`] (`& < > " '`). minijinja's own HTML escaping also turns `/` into
+/// `&#x2f;`, which is harmless but makes every path in the served markup unreadable.
+fn format_value(
+    out: &mut minijinja::Output<'_>,
+    state: &minijinja::State<'_, '_>,
+    value: &minijinja::Value,
+) -> Result<(), minijinja::Error> {
+    if value.is_none() || value.is_undefined() {
+        return Ok(());
+    }
+    if matches!(state.auto_escape(), minijinja::AutoEscape::Html) && !value.is_safe() {
+        out.write_str(&crate::plot::escape(&value.to_string()))
+            .map_err(|e| minijinja::Error::new(minijinja::ErrorKind::WriteFailure, e.to_string()))
+    } else {
+        minijinja::escape_formatter(out, state, value)
+    }
 }
 
 /// Render template `name` with `ctx`.

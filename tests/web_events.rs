@@ -351,12 +351,7 @@ async fn events_need_a_read_token_when_tokens_are_on_and_shutdown_ends_streams()
         .expect("shutdown with open event streams");
     assert!(started.elapsed() < Duration::from_secs(10));
     let end = tokio::time::timeout(Duration::from_secs(5), async {
-        loop {
-            match open.chunk().await {
-                Ok(Some(_)) => continue,
-                _ => break,
-            }
-        }
+        while let Ok(Some(_)) = open.chunk().await {}
     })
     .await;
     assert!(end.is_ok(), "the stream ended");

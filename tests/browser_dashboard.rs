@@ -406,7 +406,8 @@ async fn dashboard_in_chromium() {
     );
     // A run's job page: the heap profile.
     let job_href = b
-        .js("const a = [...document.querySelectorAll('.report td.links a')].find(a => a.textContent === 'job'); return a ? a.getAttribute('href') : null;", json!([]))
+        .js("const td = [...document.querySelectorAll('.report td.links')].find(td => [...td.querySelectorAll('a')].some(a => a.textContent === 'plot')); \
+             return td ? td.querySelector('a').getAttribute('href') : null;", json!([]))
         .await;
     let job_href = job_href
         .as_str()

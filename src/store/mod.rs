@@ -48,6 +48,7 @@
 
 mod campaigns;
 mod jobs;
+mod listing;
 mod params;
 mod roles;
 mod tokens;
@@ -67,6 +68,7 @@ pub use jobs::{
     CancelOutcome, HeartbeatOutcome, JobFilter, JobRow, JobStatus, Lease, NewJob, RecoveryReport,
     RunRow,
 };
+pub use listing::{CampaignBrief, JobBrief, RunCounts};
 pub use params::{MeasurementRow, NewMeasurement, NewParameterSet, ParameterSetRow};
 pub use tokens::{Role, TokenRow};
 

@@ -72,7 +72,11 @@ async fn fill(db: &std::path::Path) -> (Vec<String>, usize) {
     // then the standalone jobs, all but the newest QUEUED ones.
     let total_claims = campaign_jobs + ids.len() - QUEUED;
     for n in 0..total_claims {
-        let job = store.claim_next("bench", 60_000, None).await.unwrap().unwrap();
+        let job = store
+            .claim_next("bench", 60_000, None)
+            .await
+            .unwrap()
+            .unwrap();
         let lease = Lease {
             id: job.id.clone(),
             owner: "bench".into(),

@@ -441,20 +441,30 @@ async fn login_cookie_with_tokens_on() {
     )
     .await;
     assert_eq!(r.status, 303, "{}", r.body);
-    let status = s
-        .client
-        .get(s.url(&format!("/api/v1/jobs/{job}")))
-        .bearer_auth(&read)
-        .send()
-        .await
-        .unwrap()
-        .json::<Value>()
-        .await
-        .unwrap();
+    // A queued job is cancelled at once; one a worker already runs stops at its next progress
+    // check (design.md, "Queue rules"), so wait for that, within 5 s.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
+    let status = loop {
+        let v = s
+            .client
+            .get(s.url(&format!("/api/v1/jobs/{job}")))
+            .bearer_auth(&read)
+            .send()
+            .await
+            .unwrap()
+            .json::<Value>()
+            .await
+            .unwrap();
+        if v["status"] == "cancelled" || std::time::Instant::now() > deadline {
+            break v;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    };
     assert!(
         matches!(status["status"].as_str(), Some("cancelled")),
         "{status}"
     );
+    assert_eq!(status["cancel_requested"], true);
     // Logging out clears the cookie.
     let out = post_form(&s, "/logout", Some(&read_cookie), &[("csrf", &token)]).await;
     assert_eq!(out.status, 303);

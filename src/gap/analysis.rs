@@ -192,17 +192,7 @@ pub fn analyze(
     }
     say(0.25, "recalibrating baseline");
     let nuisance: Vec<usize> = (0..p.layout.slots.len()).collect();
-    let iters = model.analysis.refit_iterations;
-    let recal = refit(
-        &p,
-        &base,
-        &FitVars {
-            slots: nuisance.clone(),
-            mechanism: None,
-        },
-        &all,
-        iters,
-    )?;
+    let recal = recalibrate(&p, &base, &nuisance, &all)?;
     let significant: Vec<usize> = candidates
         .iter()
         .enumerate()
@@ -456,6 +446,20 @@ pub fn analyze(
     Ok(report)
 }
 
+/// The recalibrated baseline: the calibrated parameters (`nuisance` slots) refitted, no mechanism.
+fn recalibrate(
+    p: &Problem,
+    base: &Point,
+    nuisance: &[usize],
+    all: &[usize],
+) -> Result<FitResult, GapError> {
+    let vars = FitVars {
+        slots: nuisance.to_vec(),
+        mechanism: None,
+    };
+    refit(p, base, &vars, all, p.model.analysis.refit_iterations)
+}
+
 /// The refit of one candidate together with the calibrated parameters (`nuisance` slots), the
 /// best of three starts.
 ///
@@ -552,16 +556,7 @@ pub fn estimate_mechanism(
             )
         })?;
     let nuisance: Vec<usize> = (0..p.layout.slots.len()).collect();
-    let recal = refit(
-        &p,
-        &base,
-        &FitVars {
-            slots: nuisance.clone(),
-            mechanism: None,
-        },
-        &all,
-        model.analysis.refit_iterations,
-    )?;
+    let recal = recalibrate(&p, &base, &nuisance, &all)?;
     let fit = refit_mechanism(&p, &base, &recal, c, &nuisance, &all)?;
     let vars = FitVars {
         slots: nuisance,

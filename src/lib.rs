@@ -17,10 +17,11 @@
 //! | [`store`] | SQLite persistence through sqlx |
 //! | [`api`] | axum HTTP routes |
 //! | [`plot`] | dependency-free SVG charts shared by every layer |
-//! | [`cli`] | the `demcal` command line |
+//!
+//! The `demcal` command line belongs to the binary (`src/main.rs` and `src/cli/`), which turns
+//! the library's typed errors into `anyhow` reports; the library itself uses `thiserror` only.
 
 pub mod api;
-pub mod cli;
 pub mod dem;
 pub mod doe;
 pub mod gap;

@@ -1,7 +1,12 @@
 //! The `demcal` command line. With no subcommand it starts the job server (`demcal serve`).
+//!
+//! The subcommands live in [`cli`], part of the binary, not the library: they are where flags
+//! are parsed, errors become `anyhow` reports and results are printed, so the library keeps
+//! typed (`thiserror`) errors only.
 
 use clap::{Parser, Subcommand};
-use demcal::cli;
+
+mod cli;
 
 #[derive(Parser)]
 #[command(

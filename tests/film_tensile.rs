@@ -287,7 +287,7 @@ fn result_json_and_plot_contract() {
 #[ignore]
 fn resolution_study_default_config_within_3_percent_of_paper_resolution() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/tensile.toml");
-    let spec = demcal::cli::run::read_spec(&path).expect("configs/tensile.toml");
+    let spec = demcal::lab::spec::read_spec_file(&path).expect("configs/tensile.toml");
     let default_h = f(&spec, "h");
     let hs: Vec<f64> = std::env::var("DEMCAL_STUDY_H")
         .unwrap_or_else(|_| "1,2,4".into())

@@ -361,7 +361,9 @@ fn check_one_job(registry: &Registry, kind: &str, spec: &Value) -> Result<(), Te
             "tensile" => demcal::lab::tensile::parse_spec(spec).map(|_| ()),
             "mixture_repose" => demcal::lab::mixture::MixtureConfig::from_spec(spec).map(|_| ()),
             "scene" => demcal::lab::scene::budget(spec).map(|_| ()),
-            "gap" => demcal::gap::job::parse_spec(spec).map(|_| ()),
+            "gap" => demcal::gap::GapJob::parse(spec)
+                .map(|_| ())
+                .map_err(|e| demcal::lab::LabError::Other(e.to_string())),
             _ => Ok(()),
         };
     });

@@ -4,8 +4,9 @@
 //! and the extended parameter set are stored with lineage baseline → extended
 //! (`GET /parameter-sets/{id}` shows the chain). Bad specs are refused with the field named (422).
 //!
-//! In CI the job runs the real gap pipeline (`gap::job::run_job_with`: spec parsing, analysis,
-//! lineage storage in the queue, report page) on the closed-form simulator of tests/gap_common
+//! In CI the job runs the real gap pipeline (`jobs::GapKind::with_simulator`: spec parsing,
+//! analysis, lineage storage in the kind's `on_success`, report page) on the closed-form
+//! simulator of tests/gap_common
 //! (seconds), with the four-condition tensile plan of tests/gap_statistics.rs: bond plasticity
 //! hidden at ε_p = 0.2 must be named and recovered within 15 %, and data from the baseline itself
 //! must name no cause and store no parameter set. The same over the real lab simulator
@@ -23,7 +24,7 @@ use std::time::Duration;
 
 use demcal::gap::synth::{Plan, parse_noise, synthesize};
 use demcal::gap::{LabSimulator, Model, Simulator};
-use demcal::jobs::JobKind;
+use demcal::jobs::GapKind;
 use gap_common::{Toy, toy_model};
 use serde_json::{Value, json};
 use server_common::{TestServer, test_config, test_registry};
@@ -43,14 +44,7 @@ fn with(base: &Model, mech: &str, value: f64) -> Model {
 /// The standard server kinds with `gap` running on the closed-form simulator.
 async fn toy_server() -> (TestServer, tempfile::TempDir) {
     let dir = tempfile::tempdir().expect("tempdir");
-    let registry = test_registry().with(JobKind::new(
-        "gap",
-        demcal::gap::job::validate_job,
-        |spec: &Value, ctx: &demcal::lab::RunContext| {
-            demcal::gap::job::run_job_with(spec, ctx, Some(&Toy))
-        },
-        demcal::gap::job::plot_job,
-    ));
+    let registry = test_registry().with(GapKind::with_simulator(std::sync::Arc::new(Toy)));
     let s = TestServer::start_with(test_config(&dir.path().join("demcal.db")), registry).await;
     (s, dir)
 }

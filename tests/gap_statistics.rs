@@ -9,7 +9,7 @@ mod gap_common;
 
 use demcal::gap::synth::{Plan, parse_noise, synthesize};
 use demcal::gap::{
-    GapError, MeasurementsFile, Model, Report, SimCase, SimOutput, Simulator, analyze,
+    GapError, MeasurementsFile, Model, Report, SimCase, SimOutput, Simulator, Unobserved, analyze,
 };
 use gap_common::{Toy, toy_model};
 
@@ -92,7 +92,7 @@ fn bond_plasticity_hidden_in_tensile_curves_is_found() {
         gap_common::TENSILE_NOISE,
         7,
     );
-    let r = analyze(&base, &d, &Toy, None, None).unwrap();
+    let r = analyze(&base, &d, &Toy, &Unobserved).unwrap();
     assert_found(&r, "bond_plasticity", 0.2);
     assert_eq!(r.candidates[0].mechanism, "bond_plasticity");
     // The curve residual says where: the strip carries force beyond the baseline's break.
@@ -118,7 +118,7 @@ fn bond_viscosity_hidden_at_two_speeds_is_found() {
         gap_common::TENSILE_NOISE,
         11,
     );
-    let r = analyze(&base, &d, &Toy, None, None).unwrap();
+    let r = analyze(&base, &d, &Toy, &Unobserved).unwrap();
     assert_found(&r, "bond_viscosity", 0.01);
     let t = r
         .discrepancy
@@ -162,7 +162,7 @@ fn hidden_adhesion(base: &Model) -> MeasurementsFile {
 fn soil_film_adhesion_hidden_in_mixture_angles_is_found() {
     let base = toy_model("");
     let d = hidden_adhesion(&base);
-    let r = analyze(&base, &d, &Toy, None, None).unwrap();
+    let r = analyze(&base, &d, &Toy, &Unobserved).unwrap();
     assert_found(&r, "soil_film_adhesion", 0.5);
 }
 
@@ -175,14 +175,14 @@ fn soil_film_adhesion_hidden_in_mixture_angles_is_found() {
 fn heldout_phase_runs_on_the_heldout_seeds() {
     let base = toy_model("");
     let d = hidden_adhesion(&base);
-    let r = analyze(&base, &d, &Toy, None, None).unwrap();
+    let r = analyze(&base, &d, &Toy, &Unobserved).unwrap();
     let g = r.gain.as_ref().unwrap();
     assert!(g.seed_noise_shared_p.is_some_and(|p| p < 0.05), "{g:?}");
     assert_eq!(g.heldout_seeds, base.seeds);
     assert_eq!(g.rmse_after_heldout_seeds, g.rmse_after);
     let mut more = base.clone();
     more.analysis.heldout_seeds = Some(4 * base.seeds);
-    let r4 = analyze(&more, &d, &Toy, None, None).unwrap();
+    let r4 = analyze(&more, &d, &Toy, &Unobserved).unwrap();
     let folds = 2 * d.measurements.len();
     // Each fold: 12 seeds' simulations instead of 3, at a fold point no fit simulated.
     assert!(
@@ -212,7 +212,7 @@ fn heldout_phase_runs_on_the_heldout_seeds() {
 fn expected_heldout_error_follows_the_folds_leverage() {
     let base = toy_model("");
     let d = hidden_adhesion(&base);
-    let r = analyze(&base, &d, &Toy, None, None).unwrap();
+    let r = analyze(&base, &d, &Toy, &Unobserved).unwrap();
     assert_eq!(
         r.cause.as_ref().map(|c| c.mechanism.as_str()),
         Some("soil_film_adhesion")
@@ -272,7 +272,7 @@ responses = ["angle_deg"]
         "angle_deg=0.3",
         5,
     );
-    let r = analyze(&base, &d, &Toy, None, None).unwrap();
+    let r = analyze(&base, &d, &Toy, &Unobserved).unwrap();
     assert_found(&r, "moisture_cohesion", 4.0);
     let t = r
         .discrepancy
@@ -292,7 +292,7 @@ fn negative_control_names_no_cause_for_any_seed() {
             (MIXTURE_PLAN, "angle_deg=0.3"),
         ] {
             let d = data(&base, plan, noise, seed);
-            let r = analyze(&base, &d, &Toy, None, None).unwrap();
+            let r = analyze(&base, &d, &Toy, &Unobserved).unwrap();
             assert!(
                 r.cause.is_none(),
                 "false alarm at seed {seed}: {}",
@@ -341,7 +341,7 @@ responses = ["angle_deg"]
         "angle_deg=0.3",
         9,
     );
-    let r = analyze(&base, &d, &Toy, None, None).unwrap();
+    let r = analyze(&base, &d, &Toy, &Unobserved).unwrap();
     assert!(r.discrepancy.significant);
     assert!(r.cause.is_none(), "{}", r.verdict);
     let mut pair = vec![r.candidates[0].mechanism.clone()];
@@ -365,8 +365,8 @@ responses = ["angle_deg"]
 fn same_input_gives_the_same_report() {
     let base = toy_model("");
     let d = hidden_adhesion(&base);
-    let a = serde_json::to_string(&analyze(&base, &d, &Toy, None, None).unwrap()).unwrap();
-    let b = serde_json::to_string(&analyze(&base, &d, &Toy, None, None).unwrap()).unwrap();
+    let a = serde_json::to_string(&analyze(&base, &d, &Toy, &Unobserved).unwrap()).unwrap();
+    let b = serde_json::to_string(&analyze(&base, &d, &Toy, &Unobserved).unwrap()).unwrap();
     assert_eq!(a, b);
 }
 
@@ -393,7 +393,7 @@ fn bad_inputs_name_the_field() {
         r#"{"measurements": [{"experiment": "repose", "responses": {"angle_deg": [44.0]}}]}"#,
     )
     .unwrap();
-    let e = analyze(&base, &d, &Toy, None, None)
+    let e = analyze(&base, &d, &Toy, &Unobserved)
         .unwrap_err()
         .to_string();
     assert!(e.contains("noise.angle_deg"), "{e}");
@@ -402,7 +402,7 @@ fn bad_inputs_name_the_field() {
     let mut m = base.clone();
     m.analysis.candidates = vec!["telepathy".into()];
     let d = data(&base, MIXTURE_PLAN, "angle_deg=0.3", 1);
-    let e = analyze(&m, &d, &Toy, None, None).unwrap_err().to_string();
+    let e = analyze(&m, &d, &Toy, &Unobserved).unwrap_err().to_string();
     assert!(e.contains("analysis.candidates"), "{e}");
 }
 
@@ -453,7 +453,7 @@ fn chord_iterations_bring_linearised_folds_to_the_exact_ones() {
         let mut m = base.clone();
         m.analysis.heldout = heldout.into();
         m.analysis.fold_iterations = iterations;
-        let r = analyze(&m, &d, &Saturating, None, None).unwrap();
+        let r = analyze(&m, &d, &Saturating, &Unobserved).unwrap();
         assert_eq!(
             r.cause.as_ref().map(|c| c.mechanism.as_str()),
             Some("soil_film_adhesion"),
@@ -519,7 +519,7 @@ fn a_registered_and_an_unregistered_effect_give_a_partial_explanation() {
         &SlippingJaws { slip_mm: 2.0 },
     )
     .unwrap();
-    let r = analyze(&base, &d, &Toy, None, None).unwrap();
+    let r = analyze(&base, &d, &Toy, &Unobserved).unwrap();
     if std::env::var("GAP_DEBUG").is_ok() {
         eprintln!("{}", r.verdict);
     }
@@ -559,7 +559,7 @@ fn a_registered_and_an_unregistered_effect_give_a_partial_explanation() {
         gap_common::TENSILE_NOISE,
         7,
     );
-    let r1 = analyze(&base, &only, &Toy, None, None).unwrap();
+    let r1 = analyze(&base, &only, &Toy, &Unobserved).unwrap();
     let c1 = r1.cause.as_ref().unwrap();
     assert!(c1.complete, "{}", r1.verdict);
 }

@@ -6,7 +6,7 @@ mod server_common;
 
 use std::time::Duration;
 
-use demcal::jobs::JobKind;
+use demcal::jobs::FnKind;
 use demcal::lab::LabError;
 use serde_json::{Value, json};
 use server_common::{TestServer, test_config, test_registry, tiny_scene};
@@ -579,8 +579,8 @@ async fn migration_gives_existing_keys_to_their_first_resource() {
 }
 
 /// A kind that exists only in this test: its validation panics inside the request handler.
-fn panicking_validation_kind() -> JobKind {
-    JobKind::new(
+fn panicking_validation_kind() -> FnKind {
+    FnKind::new(
         "panic_in_handler",
         |_spec: &Value| -> Result<(), LabError> { panic!("deliberate panic in validation") },
         |_spec: &Value, _ctx: &demcal::lab::RunContext| Ok(json!({})),
@@ -589,8 +589,8 @@ fn panicking_validation_kind() -> JobKind {
 }
 
 /// A kind whose budget function panics (the budget runs before validation).
-fn panicking_budget_kind() -> JobKind {
-    JobKind::new(
+fn panicking_budget_kind() -> FnKind {
+    FnKind::new(
         "panic_in_budget",
         |_spec: &Value| Ok(()),
         |_spec: &Value, _ctx: &demcal::lab::RunContext| Ok(json!({})),

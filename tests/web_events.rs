@@ -7,15 +7,15 @@ mod server_common;
 
 use std::time::{Duration, Instant};
 
-use demcal::jobs::JobKind;
+use demcal::jobs::FnKind;
 use demcal::lab::{LabError, RunContext};
 use serde_json::{Value, json};
 use server_common::{TestServer, surface_truth, test_config, test_registry};
 
 /// The `surface` experiment of the other server tests, taking 150 ms per run, so that a
 /// campaign lasts several polls of the feed and its stages can be seen one by one.
-fn slow_surface_kind() -> JobKind {
-    let mut k = JobKind::new(
+fn slow_surface_kind() -> FnKind {
+    FnKind::new(
         "slow_surface",
         |spec: &Value| match spec.get("x").and_then(Value::as_array) {
             Some(a) if a.len() == 3 && a.iter().all(|v| v.as_f64().is_some()) => Ok(()),
@@ -38,9 +38,8 @@ fn slow_surface_kind() -> JobKind {
             )
         },
         |_| None,
-    );
-    k.experiment_field = true;
-    k
+    )
+    .with_experiment_field()
 }
 
 /// Reads `event:`/`data:` pairs from an open SSE response.

@@ -410,7 +410,7 @@ pub fn render(job_id: &str, r: &Value) -> String {
             names.join(", ")
         );
     }
-    if let Some(svg) = crate::gap::job::plot_job(r) {
+    if let Some(svg) = crate::gap::svg::report_svg_from_json(r) {
         out.push_str("<h2>Measured vs simulated, residuals, candidates</h2>");
         out.push_str(match svg.find("<svg") {
             Some(i) => &svg[i..],

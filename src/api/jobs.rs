@@ -51,7 +51,7 @@ pub async fn submit(
 ) -> Result<Response, ApiError> {
     let key = idempotency_key(&headers)?;
     let body = submission_body(&headers, body, state.config.limits.max_body_bytes)?;
-    if body.get("kind").and_then(Value::as_str) == Some("campaign") {
+    if body.get("kind").and_then(Value::as_str) == Some(crate::jobs::campaign::KIND) {
         return super::campaigns::create_from_job_body(&state, key, &body).await;
     }
     let checked = match checked_off_runtime(&state, body).await? {
@@ -211,7 +211,8 @@ pub async fn plot(
         .registry
         .get(&job.kind)
         .ok_or_else(|| ApiError::NotFound(format!("plot for kind {}", job.kind)))?;
-    let svg = (kind.plot)(&run.result)
+    let svg = kind
+        .plot(&run.result)
         .ok_or_else(|| ApiError::NotFound(format!("plot for job {id} (its kind draws none)")))?;
     Ok(([(header::CONTENT_TYPE, "image/svg+xml")], svg).into_response())
 }

@@ -51,6 +51,15 @@ pub fn standard_registry(config: &ServerConfig) -> Result<Registry, ServerError>
     Ok(Registry::standard_cached(cache))
 }
 
+/// The handlers' state on `config`'s store, with no worker, campaign driver or listener
+/// started: what [`super::app`] needs to answer requests in-process (the `oneshot` tests). Jobs
+/// submitted through it stay queued.
+pub async fn open_state(config: ServerConfig, registry: Registry) -> Result<AppState, ServerError> {
+    let store = Store::open(&StoreOptions::new(config.server.database_url.clone())).await?;
+    let queue = Queue::new(store, registry, config.queue.clone())?;
+    Ok(AppState::new(queue, config))
+}
+
 /// Serve with a given registry of job kinds (tests add their own).
 pub async fn run_with(
     config: ServerConfig,

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 
-use crate::dem::benchmark::{self, BenchConfig, Variant};
+use demcal::dem::benchmark::{self, BenchConfig, Variant};
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum VariantArg {

@@ -14,9 +14,9 @@ use clap::Args;
 use serde::Serialize;
 use serde_json::{Value, json};
 
-use crate::doe::{self, Dataset, Fit, FitReport, optimize};
-use crate::plot::{self, Plot};
-use crate::provenance;
+use demcal::doe::{self, Dataset, Fit, FitReport, optimize};
+use demcal::plot::{self, Plot};
+use demcal::provenance;
 
 #[derive(Args, Debug)]
 pub struct FitArgs {

@@ -6,9 +6,9 @@ use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::gap::mechanism::Registry;
-use crate::gap::synth::{Plan, parse_noise, synthesize};
-use crate::gap::{LabSimulator, MeasurementsFile, Model, SimCache, analyze, svg};
+use demcal::gap::mechanism::Registry;
+use demcal::gap::synth::{Plan, parse_noise, synthesize};
+use demcal::gap::{LabSimulator, MeasurementsFile, Model, OnProgress, SimCache, analyze, svg};
 
 #[derive(Args)]
 pub struct GapArgs {
@@ -90,7 +90,7 @@ pub fn run(args: GapArgs) -> anyhow::Result<()> {
         pb.set_position((f * 1000.0) as u64);
         pb.set_message(stage.to_string());
     };
-    let report = analyze(&model, &data, &sim, Some(&progress), None)?;
+    let report = analyze(&model, &data, &sim, &OnProgress(progress))?;
     pb.finish_and_clear();
     eprintln!("{}", report.verdict);
     eprint!("{}", summary_table(&report));
@@ -106,7 +106,7 @@ pub fn run(args: GapArgs) -> anyhow::Result<()> {
 }
 
 /// The candidates and the cause as a plain-text table (stderr, beside the JSON on stdout).
-fn summary_table(r: &crate::gap::Report) -> String {
+fn summary_table(r: &demcal::gap::Report) -> String {
     use std::fmt::Write as _;
     let mut t = String::new();
     let _ = writeln!(

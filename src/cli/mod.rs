@@ -1,5 +1,5 @@
-//! Subcommands of the `demcal` binary. Each module parses its flags, calls the library, and
-//! prints; `anyhow` lives only here.
+//! Subcommands of the `demcal` binary (a module of the binary, not of the library). Each module
+//! parses its flags, calls the library, and prints; `anyhow` lives only here and in `main.rs`.
 
 pub mod bench;
 pub mod fit;

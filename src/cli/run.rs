@@ -1,5 +1,5 @@
 //! `demcal run FILE [--out FILE] [--plot FILE.svg] [--threads N]`: read a TOML or JSON spec (by
-//! extension), run it through [`crate::lab::run_experiment`], print the result JSON.
+//! extension), run it through [`demcal::lab::run_experiment`], print the result JSON.
 
 use std::path::PathBuf;
 use std::sync::Mutex;
@@ -7,10 +7,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use clap::Args;
+use demcal::lab::spec::read_spec_file;
 use indicatif::{ProgressBar, ProgressStyle};
-use serde_json::Value;
 
-use crate::lab::{self, ExperimentKind, RunContext};
+use demcal::lab::{self, ExperimentKind, RunContext};
 
 #[derive(Args)]
 pub struct RunArgs {
@@ -27,32 +27,11 @@ pub struct RunArgs {
     pub threads: usize,
 }
 
-/// Read a spec file as a JSON value (TOML is converted).
-pub fn read_spec(path: &std::path::Path) -> anyhow::Result<Value> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    match path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(|e| e.to_ascii_lowercase())
-        .as_deref()
-    {
-        Some("json") => serde_json::from_str(&text)
-            .with_context(|| format!("parsing {} as JSON", path.display())),
-        Some("toml") => {
-            let t: toml::Value = toml::from_str(&text)
-                .with_context(|| format!("parsing {} as TOML", path.display()))?;
-            serde_json::to_value(t).context("converting TOML to JSON")
-        }
-        _ => bail!("{}: expected a .toml or .json file", path.display()),
-    }
-}
-
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
     if args.threads == 0 {
         bail!("--threads must be >= 1");
     }
-    let spec = read_spec(&args.file)?;
+    let spec = read_spec_file(&args.file)?;
     let kind = lab::validate_spec(&spec)?;
     let started = Instant::now();
     let bar: Mutex<Option<ProgressBar>> = Mutex::new(None);

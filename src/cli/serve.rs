@@ -7,8 +7,8 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 
-use crate::api::ServerConfig;
-use crate::store::{Role, Store, StoreOptions};
+use demcal::api::ServerConfig;
+use demcal::store::{Role, Store, StoreOptions};
 
 #[derive(Args, Default, Debug)]
 pub struct ServeArgs {
@@ -92,7 +92,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
         let listener = tokio::net::TcpListener::bind(config.server.bind)
             .await
             .with_context(|| format!("binding {}", config.server.bind))?;
-        crate::api::server::run(config, listener, shutdown_signal()).await?;
+        demcal::api::server::run(config, listener, shutdown_signal()).await?;
         Ok(())
     })
 }

@@ -13,8 +13,8 @@ use clap::Args;
 use tokio::sync::watch;
 use tracing::info;
 
-use crate::jobs::{Queue, Shape};
-use crate::store::{Backend, Store, StoreOptions};
+use demcal::jobs::{Queue, Shape};
+use demcal::store::{Backend, Store, StoreOptions};
 
 #[derive(Args, Debug)]
 pub struct WorkerArgs {
@@ -62,7 +62,7 @@ pub fn run(args: WorkerArgs) -> anyhow::Result<()> {
     };
     let config = super::serve::resolve_config(&serve_args)?;
     super::serve::init_logging(config.server.json_logs);
-    let registry = crate::api::server::standard_registry(&config)?;
+    let registry = demcal::api::server::standard_registry(&config)?;
     let known: Vec<String> = registry.names().map(str::to_string).collect();
     for k in &args.kinds {
         anyhow::ensure!(
@@ -94,7 +94,7 @@ pub fn run(args: WorkerArgs) -> anyhow::Result<()> {
         queue.recover().await?;
         let (stop_tx, stop_rx) = watch::channel(false);
         let mut tasks = queue.spawn(stop_rx.clone());
-        tasks.push(crate::jobs::campaign::spawn_driver(
+        tasks.push(demcal::jobs::campaign::spawn_driver(
             queue.clone(),
             config.limits.clone(),
             config.server.campaign_poll_ms,

@@ -4,7 +4,7 @@
 //! the extension predicts held-out conditions better, and no other candidate explains the data
 //! as well (otherwise: confounded, with the measurement that would separate them).
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -13,6 +13,7 @@ use super::attribution::{self, Candidate, CandidateFit, Discriminator};
 use super::discrepancy::{self, Discrepancy};
 use super::gain::{self, Gain, GainInputs};
 use super::measurements::MeasurementsFile;
+use super::observer::{Observer, Unobserved};
 use super::params::Point;
 use super::problem::{Prediction, Problem};
 use super::profile::{self, ProfileInterval};
@@ -99,21 +100,15 @@ pub struct PlotCurve {
     pub extended: Option<Vec<[f64; 2]>>,
 }
 
-/// Progress: fraction done and the stage's name.
-pub type Progress<'a> = &'a (dyn Fn(f64, &str) + Sync);
-
+/// Run the whole analysis on `data`, reporting progress to `observer` and stopping with
+/// [`GapError::Cancelled`] when it asks to ([`Observer`]).
 pub fn analyze(
     model: &Model,
     data: &MeasurementsFile,
     sim: &dyn Simulator,
-    progress: Option<Progress>,
-    cancel: Option<&AtomicBool>,
+    observer: &dyn Observer,
 ) -> Result<Report, GapError> {
-    let say = |f: f64, s: &str| {
-        if let Some(p) = progress {
-            p(f, s)
-        }
-    };
+    let say = |f: f64, s: &str| observer.progress(f, s);
     let kept: MeasurementsFile;
     let mut skipped: Vec<String> = Vec::new();
     let data = if model.analysis.experiments.is_empty() {
@@ -146,7 +141,7 @@ pub fn analyze(
         &kept
     };
     say(0.0, "baseline");
-    let p = Problem::new(model, data, sim, cancel)?;
+    let p = Problem::new(model, data, sim, observer)?;
     let base = p.layout.baseline(model);
     let all = p.all();
     let base_pred = p.predict(&base, &all)?;
@@ -540,7 +535,7 @@ pub fn estimate_mechanism(
     mechanism: &str,
     all_intervals: bool,
 ) -> Result<MechanismEstimate, GapError> {
-    let p = Problem::new(model, data, sim, None)?;
+    let p = Problem::new(model, data, sim, &Unobserved)?;
     let base = p.layout.baseline(model);
     let all = p.all();
     let base_pred = p.predict(&base, &all)?;

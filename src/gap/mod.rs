@@ -18,7 +18,8 @@
 //! | [`analysis`] | the pipeline and the report |
 //! | [`synth`] | synthetic measurements from any model |
 //! | [`svg`] | the report plot |
-//! | [`job`] | the server's `gap` job kind and the stored parameter sets (lineage) |
+//! | [`observer`] | what the analysis reports to its runner (progress) and asks of it (stop?) |
+//! | [`job`] | a gap job's spec parsed and checked once, and its run (the server's kind is `jobs::kinds::gap`) |
 //!
 //! The method and its statistics are described in `docs/gap.md`.
 
@@ -32,6 +33,7 @@ pub mod korla;
 pub mod measurements;
 pub mod mechanism;
 pub mod model;
+pub mod observer;
 pub mod params;
 pub mod problem;
 pub mod profile;
@@ -45,7 +47,9 @@ pub mod synth;
 
 pub use analysis::{Report, analyze};
 pub use error::GapError;
+pub use job::GapJob;
 pub use measurements::MeasurementsFile;
 pub use model::Model;
+pub use observer::{Observer, OnProgress, Unobserved};
 pub use sim_cache::SimCache;
 pub use simulator::{LabSimulator, SimCase, SimOutput, Simulator};

@@ -8,13 +8,14 @@
 //! point (common random numbers), so finite differences are not swamped by seed noise.
 
 use std::collections::{BTreeMap, HashMap};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
 use rayon::prelude::*;
 
 use super::measurements::{Measurement, MeasurementsFile};
 use super::mechanism::Registry;
+use super::observer::Observer;
 use super::params::{Layout, Point};
 use super::simulator::{SimCase, SimOutput, Simulator, bin_mean, interpolate};
 use super::{GapError, Model};
@@ -131,7 +132,7 @@ pub struct Problem<'a> {
     sim: &'a dyn Simulator,
     cache: Arc<Mutex<HashMap<CacheKey, Arc<SimOutput>>>>,
     pub simulations: Arc<AtomicUsize>,
-    cancel: Option<&'a AtomicBool>,
+    observer: &'a dyn Observer,
 }
 
 impl<'a> Problem<'a> {
@@ -139,7 +140,7 @@ impl<'a> Problem<'a> {
         model: &'a Model,
         data: &'a MeasurementsFile,
         sim: &'a dyn Simulator,
-        cancel: Option<&'a AtomicBool>,
+        observer: &'a dyn Observer,
     ) -> Result<Problem<'a>, GapError> {
         model.check_against(data)?;
         for (i, m) in data.measurements.iter().enumerate() {
@@ -169,7 +170,7 @@ impl<'a> Problem<'a> {
             sim,
             cache: Arc::new(Mutex::new(HashMap::new())),
             simulations: Arc::new(AtomicUsize::new(0)),
-            cancel,
+            observer,
         };
         let base = p.layout.baseline(model);
         let pred = p.predict(&base, &p.all())?;
@@ -202,7 +203,7 @@ impl<'a> Problem<'a> {
             sim: self.sim,
             cache: self.cache.clone(),
             simulations: self.simulations.clone(),
-            cancel: self.cancel,
+            observer: self.observer,
         }
     }
 
@@ -258,7 +259,7 @@ impl<'a> Problem<'a> {
     }
 
     fn check_cancel(&self) -> Result<(), GapError> {
-        if self.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+        if self.observer.cancelled() {
             return Err(GapError::Cancelled);
         }
         Ok(())

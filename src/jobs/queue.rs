@@ -28,16 +28,21 @@ use tokio::sync::{Notify, oneshot, watch};
 use tokio::task::JoinHandle;
 use tracing::{error, info, warn};
 
+use super::kinds::{ErasedKind, ParsedJob};
 use super::metrics::Metrics;
-use super::registry::{JobKind, Registry};
+use super::registry::Registry;
 use super::submission::CheckedJob;
 use crate::lab::{LabError, RunContext};
 use crate::store::{
     CancelOutcome, JobRow, JobStatus, Lease, NewJob, RecoveryReport, Store, StoreError,
 };
 
-/// A simulation's outcome (a panic becomes the outer `Err`) and its wall time in s.
-type RunOutcome = (Result<Result<Value, LabError>, String>, f64);
+/// A simulation's outcome — the spec as its kind parsed it with the result, or the kind's error;
+/// a panic becomes the outer `Err` — and its wall time in s.
+type RunOutcome = (
+    Result<Result<(Arc<dyn ParsedJob>, Value), LabError>, String>,
+    f64,
+);
 
 /// Worker-pool settings (`[queue]` in `configs/default.toml`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -446,7 +451,7 @@ impl Queue {
         }
         let progress = Arc::new(AtomicU64::new(0f64.to_bits()));
         let rx = self.start_simulation(
-            &kind,
+            kind,
             job.spec.clone(),
             Arc::clone(&cancel),
             Arc::clone(&progress),
@@ -465,15 +470,8 @@ impl Queue {
             return;
         }
         let label = match outcome {
-            Ok(Ok(result)) => {
-                // A gap analysis that named a cause stores its extended parameter set (lineage).
-                let result = crate::gap::job::store_parameter_sets(
-                    &self.store,
-                    &job.kind,
-                    &job.spec,
-                    result,
-                )
-                .await;
+            Ok(Ok((parsed, result))) => {
+                let result = parsed.on_success(&self.store, &job, result).await;
                 let result = with_engine_source(result);
                 let stored = self
                     .write_with_retry(|| self.store.complete_job(&lease, &result, seconds))
@@ -521,23 +519,26 @@ impl Queue {
         }
     }
 
-    /// Hand the simulation to the rayon pool; the answer (or the panic message) comes back on the channel.
+    /// Hand the job to the rayon pool: its kind parses the stored spec (once) and runs it; the
+    /// answer (or the panic message) comes back on the channel, with the parsed spec for the
+    /// kind's `on_success`.
     fn start_simulation(
         &self,
-        kind: &JobKind,
+        kind: Arc<dyn ErasedKind>,
         spec: Value,
         cancel: Arc<AtomicBool>,
         progress: Arc<AtomicU64>,
     ) -> oneshot::Receiver<RunOutcome> {
         let (tx, rx) = oneshot::channel();
-        let run = Arc::clone(&kind.run);
         let threads = self.config.threads_per_job;
         self.pool.spawn(move || {
             let started = Instant::now();
-            let outcome = catch_unwind(AssertUnwindSafe(|| {
+            let outcome = catch_unwind(AssertUnwindSafe(|| -> Result<_, LabError> {
                 let report = |f: f64| progress.store(f.to_bits(), Ordering::Relaxed);
                 let ctx = RunContext::new(threads, Some(&report), Some(&cancel));
-                run(&spec, &ctx)
+                let parsed = kind.parse(&spec)?;
+                let result = parsed.run(&ctx)?;
+                Ok((parsed, result))
             }))
             .map_err(|payload| {
                 payload
@@ -553,19 +554,14 @@ impl Queue {
 
     /// Heartbeat until the simulation answers. Returns the answer (None if the simulation thread
     /// vanished), whether the lease was lost, and whether the server is shutting down.
-    #[allow(clippy::type_complexity)]
     async fn supervise(
         &self,
         lease: &Lease,
-        mut rx: oneshot::Receiver<(Result<Result<Value, LabError>, String>, f64)>,
+        mut rx: oneshot::Receiver<RunOutcome>,
         cancel: &AtomicBool,
         progress: &AtomicU64,
         shutdown: &mut watch::Receiver<bool>,
-    ) -> (
-        Option<(Result<Result<Value, LabError>, String>, f64)>,
-        bool,
-        bool,
-    ) {
+    ) -> (Option<RunOutcome>, bool, bool) {
         let mut tick = tokio::time::interval(Duration::from_millis(
             self.config.heartbeat_ms.clamp(10, 2_000),
         ));

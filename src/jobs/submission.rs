@@ -5,7 +5,9 @@
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
-use super::registry::{JobKind, Registry};
+use super::campaign::KIND as CAMPAIGN;
+use super::kinds::ErasedKind;
+use super::registry::Registry;
 use crate::lab::{Budget, LabError};
 
 /// One problem with a submission.
@@ -33,7 +35,7 @@ pub struct Limits {
     pub max_particles: u64,
     /// Longest simulated time of one run (s), as its kind states it ([`Budget::simulated_s`]).
     pub max_simulated_s: f64,
-    /// Most time steps of one run where the spec fixes the step (a scene's `time_step_s`).
+    /// Most time steps of one run where the spec fixes the step (`time_step_s`).
     pub max_steps: u64,
     /// Largest `replicates` of one job.
     pub max_replicates: u64,
@@ -95,7 +97,7 @@ pub fn check_job(
         None => {
             errors.push(FieldError::new(
                 "kind",
-                format!("required; one of {}, campaign", known()),
+                format!("required; one of {}, {CAMPAIGN}", known()),
             ));
             None
         }
@@ -104,7 +106,7 @@ pub fn check_job(
             None => {
                 errors.push(FieldError::new(
                     "kind",
-                    format!("unknown kind {k:?}; one of {}, campaign", known()),
+                    format!("unknown kind {k:?}; one of {}, {CAMPAIGN}", known()),
                 ));
                 None
             }
@@ -144,17 +146,17 @@ pub fn check_job(
     let (Some(kind), Some(mut spec)) = (kind, spec) else {
         return Err(errors);
     };
-    if kind.experiment_field {
+    if kind.experiment_field() {
         match spec.get("experiment") {
             None => {
-                spec.insert("experiment".into(), Value::String(kind.name.clone()));
+                spec.insert("experiment".into(), Value::String(kind.name().to_string()));
             }
-            Some(Value::String(e)) if *e == kind.name => {}
+            Some(Value::String(e)) if e == kind.name() => {}
             Some(other) => errors.push(FieldError::new(
                 "spec.experiment",
                 format!(
                     "is {other} but kind is {:?}; leave it out or make them equal",
-                    kind.name
+                    kind.name()
                 ),
             )),
         }
@@ -163,13 +165,13 @@ pub fn check_job(
         return Err(errors);
     }
     let spec = Value::Object(spec);
-    check_spec(kind, &spec, limits, "spec")?;
+    check_spec(&**kind, &spec, limits, "spec")?;
     let input_hash = crate::provenance::input_hash(&spec);
     let request_hash = crate::provenance::input_hash(&serde_json::json!({
-        "kind": kind.name, "spec": spec, "priority": priority,
+        "kind": kind.name(), "spec": spec, "priority": priority,
     }));
     Ok(CheckedJob {
-        kind: kind.name.clone(),
+        kind: kind.name().to_string(),
         spec,
         input_hash,
         priority,
@@ -191,11 +193,12 @@ pub fn lab_field_error(prefix: &str, e: LabError) -> FieldError {
 }
 
 /// Check a spec of `kind` completely, in the order that keeps the server safe: the replicate
-/// limit on the raw spec, then the kind's own [`Budget`] against the server limits, and only then
-/// the kind's validation — which may build the experiment (a scene's spheres), so it must never
-/// see a spec whose size was not checked first. Field names are prefixed with `prefix`.
+/// limit on the raw spec, then the kind's parse (once) and its own [`Budget`] against the server
+/// limits, and only then the kind's validation — which may build the experiment (its
+/// spheres), so it must never see a spec whose size was not checked first. Field names are
+/// prefixed with `prefix`.
 pub fn check_spec(
-    kind: &JobKind,
+    kind: &dyn ErasedKind,
     spec: &Value,
     limits: &Limits,
     prefix: &str,
@@ -207,9 +210,11 @@ pub fn check_spec(
             return Err(errors);
         }
     }
-    let budget = (kind.budget)(spec).map_err(|e| vec![lab_field_error(prefix, e)])?;
+    let field_errors = |e| vec![lab_field_error(prefix, e)];
+    let parsed = kind.parse(spec).map_err(field_errors)?;
+    let budget = parsed.budget().map_err(field_errors)?;
     check_budget(&budget, limits, prefix).map_err(|e| vec![e])?;
-    (kind.validate)(spec).map_err(|e| vec![lab_field_error(prefix, e)])
+    parsed.validate().map_err(field_errors)
 }
 
 /// The server's `max_replicates`, on the raw spec (every lab kind reads `replicates` the same way).

@@ -78,3 +78,57 @@ pub fn plot_svg(kind: ExperimentKind, result: &Value) -> Option<String> {
         ExperimentKind::MixtureRepose => super::mixture::plot_svg(result),
     }
 }
+
+/// Why a spec file could not be read ([`read_spec_file`]).
+#[derive(Debug, thiserror::Error)]
+pub enum SpecFileError {
+    #[error("reading {path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("parsing {path} as JSON: {source}")]
+    Json {
+        path: String,
+        source: serde_json::Error,
+    },
+    #[error("parsing {path} as TOML: {source}")]
+    Toml {
+        path: String,
+        source: toml::de::Error,
+    },
+    #[error("{path}: expected a .toml or .json file")]
+    Extension { path: String },
+}
+
+/// Read a spec file (`.toml` or `.json`, by extension) as the JSON value every experiment takes;
+/// TOML is converted, so both spell the same spec.
+pub fn read_spec_file(path: &std::path::Path) -> Result<Value, SpecFileError> {
+    let name = || path.display().to_string();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    let text = std::fs::read_to_string(path).map_err(|source| SpecFileError::Io {
+        path: name(),
+        source,
+    })?;
+    match ext.as_deref() {
+        Some("json") => {
+            return serde_json::from_str(&text).map_err(|source| SpecFileError::Json {
+                path: name(),
+                source,
+            });
+        }
+        Some("toml") => {}
+        _ => return Err(SpecFileError::Extension { path: name() }),
+    }
+    let t: toml::Value = toml::from_str(&text).map_err(|source| SpecFileError::Toml {
+        path: name(),
+        source,
+    })?;
+    serde_json::to_value(t).map_err(|source| SpecFileError::Json {
+        path: name(),
+        source,
+    })
+}

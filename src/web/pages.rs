@@ -320,7 +320,8 @@ pub async fn job(
     };
     let plot = run.as_ref().and_then(|r| {
         let kind = web.app.queue.registry.get(&j.kind)?;
-        (kind.plot)(&r.result).map(|svg| minijinja::Value::from_safe_string(inline_svg(&svg)))
+        kind.plot(&r.result)
+            .map(|svg| minijinja::Value::from_safe_string(inline_svg(&svg)))
     });
     let run_view = run.as_ref().map(|r| {
         let text = serde_json::to_string_pretty(&r.result).unwrap_or_default();

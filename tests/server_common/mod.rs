@@ -6,7 +6,7 @@
 use std::time::Duration;
 
 use demcal::api::ServerConfig;
-use demcal::jobs::{JobKind, Registry};
+use demcal::jobs::{FnKind, Registry};
 use demcal::lab::{LabError, RunContext};
 use serde_json::{Value, json};
 
@@ -33,8 +33,8 @@ pub fn test_config(db: &std::path::Path) -> ServerConfig {
 }
 
 /// `{"steps": n, "step_ms": m, "value": x, "panic": bool}` → `{"value": 2x, "steps": n}`.
-pub fn sleep_kind() -> JobKind {
-    JobKind::new(
+pub fn sleep_kind() -> FnKind {
+    FnKind::new(
         "sleep",
         |spec: &Value| {
             let steps = spec
@@ -98,8 +98,8 @@ pub fn surface_noise(seed: u64) -> f64 {
 
 /// `{"experiment": "surface", "x": [a, b, c], "seed": s}` → `{"y": surface_truth(x) + noise(s)}`:
 /// a campaign on it must recover the known quadratic.
-pub fn surface_kind() -> JobKind {
-    let mut k = JobKind::new(
+pub fn surface_kind() -> FnKind {
+    FnKind::new(
         "surface",
         |spec: &Value| match spec.get("x").and_then(Value::as_array) {
             Some(a) if a.len() == 3 && a.iter().all(|v| v.as_f64().is_some_and(f64::is_finite)) => {
@@ -125,9 +125,8 @@ pub fn surface_kind() -> JobKind {
             )
         },
         |_| None,
-    );
-    k.experiment_field = true;
-    k
+    )
+    .with_experiment_field()
 }
 
 pub fn test_registry() -> Registry {

@@ -570,7 +570,7 @@ pub async fn advance(queue: &Queue, id: &str, limits: &Limits) -> Result<bool, C
         let Some(kind) = &kind else {
             return Err(format!("kind {:?} is not registered", plan.kind()));
         };
-        crate::jobs::submission::check_spec(kind, spec, limits, "template").map_err(|errors| {
+        crate::jobs::submission::check_spec(&**kind, spec, limits, "template").map_err(|errors| {
             errors
                 .iter()
                 .map(|e| format!("{}: {}", e.field, e.message))

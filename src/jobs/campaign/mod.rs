@@ -7,5 +7,9 @@
 pub mod driver;
 pub mod plan;
 
+/// The `kind` that makes `POST /api/v1/jobs` create a campaign (its `spec` the plan) instead of
+/// a job; no registered kind may take this name.
+pub const KIND: &str = "campaign";
+
 pub use driver::{CampaignError, advance, new_campaign, response_value, spawn_driver};
 pub use plan::{CampaignPlan, check_plan};

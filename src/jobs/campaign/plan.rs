@@ -231,7 +231,7 @@ pub fn check_plan(
     }
     let kind = plan.kind().to_string();
     match registry.get(&kind) {
-        Some(k) if k.experiment_field => {}
+        Some(k) if k.experiment_field() => {}
         _ => err(
             &mut errors,
             "template.experiment".into(),
@@ -479,7 +479,7 @@ pub fn check_plan(
     }
     for (label, p) in &certain {
         let spec = plan.spec_at(p, plan.seed);
-        if let Err(errors) = check_spec(job_kind, &spec, limits, "template") {
+        if let Err(errors) = check_spec(&**job_kind, &spec, limits, "template") {
             return Err(errors
                 .into_iter()
                 .map(|fe| {
@@ -516,7 +516,7 @@ pub fn check_plan(
         }
         for (label, p) in points {
             let spec = plan.spec_at(&p, plan.seed);
-            let Ok(budget) = (job_kind.budget)(&spec) else {
+            let Ok(budget) = job_kind.parse(&spec).and_then(|p| p.budget()) else {
                 continue;
             };
             if let Err(fe) = check_budget(&budget, limits, "template") {

@@ -19,7 +19,7 @@
 //! | [`plot`] | dependency-free SVG charts shared by every layer |
 //!
 //! The `demcal` command line belongs to the binary (`src/main.rs` and `src/cli/`), which turns
-//! the library's typed errors into `anyhow` reports; the library itself uses `thiserror` only.
+//! the library's typed (`thiserror`) errors into reports for the terminal.
 
 pub mod api;
 pub mod dem;

@@ -28,11 +28,10 @@ use tokio::sync::{Notify, oneshot, watch};
 use tokio::task::JoinHandle;
 use tracing::{error, info, warn};
 
-use super::kinds::{ErasedKind, ParsedJob};
+use super::kinds::{ErasedKind, LabError, ParsedJob, RunContext};
 use super::metrics::Metrics;
 use super::registry::Registry;
 use super::submission::CheckedJob;
-use crate::lab::{LabError, RunContext};
 use crate::store::{
     CancelOutcome, JobRow, JobStatus, Lease, NewJob, RecoveryReport, Store, StoreError,
 };

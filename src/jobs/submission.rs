@@ -6,9 +6,8 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
 use super::campaign::KIND as CAMPAIGN;
-use super::kinds::ErasedKind;
+use super::kinds::{Budget, ErasedKind, LabError};
 use super::registry::Registry;
-use crate::lab::{Budget, LabError};
 
 /// One problem with a submission.
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -26,8 +26,11 @@ use std::sync::Arc;
 
 use serde_json::Value;
 
-use crate::lab::{Budget, LabError, RunContext};
 use crate::store::{JobRow, Store};
+
+/// The types every kind's hooks speak, shared with the lab: the cost of a job, its error (bad
+/// input names the field), and the run context (threads, progress, cancellation).
+pub use crate::lab::{Budget, LabError, RunContext};
 
 pub use closures::FnKind;
 pub use gap::GapKind;

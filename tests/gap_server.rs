@@ -49,6 +49,20 @@ async fn toy_server() -> (TestServer, tempfile::TempDir) {
     (s, dir)
 }
 
+/// [`Toy`] at 30 ms per simulation, so that an analysis lasts long enough to be cancelled.
+struct SlowToy;
+
+impl Simulator for SlowToy {
+    fn simulate(
+        &self,
+        case: &demcal::gap::SimCase,
+        seed: u64,
+    ) -> Result<demcal::gap::SimOutput, demcal::gap::GapError> {
+        std::thread::sleep(Duration::from_millis(30));
+        Toy.simulate(case, seed)
+    }
+}
+
 async fn html(s: &TestServer, path: &str) -> (u16, String, String) {
     let r = s.client.get(s.url(path)).send().await.expect("get");
     let code = r.status().as_u16();
@@ -404,5 +418,60 @@ async fn gap_jobs_reuse_the_server_simulation_cache() {
     let (_, r2) = run_gap(&s, json!(text), data, Duration::from_secs(300)).await;
     assert_eq!(entries(), n1, "the second job simulated again");
     assert_eq!(r1["discrepancy"], r2["discrepancy"]);
+    s.stop().await;
+}
+
+/// The analysis observes the job's own run context: a running gap job reports progress, and a
+/// cancel stops it at its next simulation (no flag copied by a polling thread), storing nothing.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_running_gap_job_reports_progress_and_stops_when_cancelled() {
+    let base = toy_model("");
+    let model = serde_json::to_value(&base).expect("model json");
+    let data = synth_json(
+        &with(&base, "bond_plasticity", 0.2),
+        gap_common::TENSILE_PLAN,
+        7,
+        &Toy,
+    );
+    let dir = tempfile::tempdir().expect("tempdir");
+    let registry = test_registry().with(GapKind::with_simulator(std::sync::Arc::new(SlowToy)));
+    let s = TestServer::start_with(test_config(&dir.path().join("demcal.db")), registry).await;
+    let (code, job) = s
+        .post(
+            "/api/v1/jobs",
+            &json!({"kind": "gap", "spec": {"model": model, "measurements": data}}),
+        )
+        .await;
+    assert_eq!(code, 201, "{job}");
+    let id = job["id"].as_str().expect("id").to_string();
+    let started = std::time::Instant::now();
+    loop {
+        let (_, j) = s.get(&format!("/api/v1/jobs/{id}")).await;
+        if j["status"] == "running" && j["progress"].as_f64().is_some_and(|p| p > 0.0) {
+            break;
+        }
+        assert_ne!(
+            j["status"], "succeeded",
+            "finished before it could be cancelled: {j}"
+        );
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "no progress: {j}"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let (code, c) = s.delete(&format!("/api/v1/jobs/{id}")).await;
+    assert_eq!(code, 202, "{c}");
+    let cancelled_at = std::time::Instant::now();
+    let done = s.wait_job(&id, Duration::from_secs(30)).await;
+    assert_eq!(done["status"], "cancelled", "{done}");
+    assert!(
+        cancelled_at.elapsed() < Duration::from_secs(5),
+        "took {:?} to stop",
+        cancelled_at.elapsed()
+    );
+    let (code, sets) = s.get("/api/v1/parameter-sets").await;
+    assert_eq!(code, 200, "{sets}");
+    assert_eq!(sets["items"].as_array().map(Vec::len), Some(0), "{sets}");
     s.stop().await;
 }

@@ -360,7 +360,7 @@ fn check_one_job(registry: &Registry, kind: &str, spec: &Value) -> Result<(), Te
             "repose" => demcal::lab::repose::ReposeConfig::from_spec(spec).map(|_| ()),
             "tensile" => demcal::lab::tensile::parse_spec(spec).map(|_| ()),
             "mixture_repose" => demcal::lab::mixture::MixtureConfig::from_spec(spec).map(|_| ()),
-            "scene" => demcal::lab::scene::budget(spec).map(|_| ()),
+            "scene" => demcal::lab::scene::SceneConfig::from_spec(spec).map(|_| ()),
             "gap" => demcal::gap::job::parse_spec(spec).map(|_| ()),
             _ => Ok(()),
         };

@@ -226,13 +226,7 @@ fn budgets_are_the_experiments_own_numbers() {
     // Tensile: the lattice of the strip; 100 mm of travel at 5 mm/s × 200 = 0.1 s.
     let t = demcal::lab::spec_budget(&json!({"experiment": "tensile", "h": 4.0})).unwrap();
     let c = demcal::lab::tensile::parse_spec(&json!({"experiment": "tensile", "h": 4.0})).unwrap();
-    let n: u64 = c
-        .sheet_spec(0)
-        .unwrap()
-        .counts()
-        .iter()
-        .map(|&k| k as u64)
-        .product();
+    let n: u64 = c.sheet_spec(0).counts().iter().map(|&k| k as u64).product();
     assert_eq!(t.particles, n);
     assert!((t.simulated_s - 0.1).abs() < 1e-12, "{t:?}");
     // Mixture: soil grains of every layer plus the film spheres (8 per small piece at 2.5 mm).

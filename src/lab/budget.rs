@@ -15,7 +15,7 @@ use serde::Serialize;
 use serde_json::Value;
 
 use super::LabError;
-use super::spec::ExperimentKind;
+use super::spec::Experiment;
 
 /// The size of one job, as its experiment states it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -93,17 +93,10 @@ pub fn saturating_count(x: f64) -> u64 {
     }
 }
 
-/// The budget of a lab spec, dispatched on its `experiment` field. An error is the same
-/// validation error the experiment's own parse gives (a spec that cannot be parsed has no size).
+/// The budget of a lab spec ([`Experiment::parse`], then [`Experiment::budget`]). An error is the
+/// experiment's own parse error (a spec that cannot be parsed has no size).
 pub fn spec_budget(spec: &Value) -> Result<Budget, LabError> {
-    match ExperimentKind::of_spec(spec)? {
-        ExperimentKind::Scene => super::scene::budget(spec),
-        ExperimentKind::Repose => super::repose::ReposeConfig::from_spec(spec).map(|c| c.budget()),
-        ExperimentKind::Tensile => super::tensile::parse_spec(spec).map(|c| c.budget()),
-        ExperimentKind::MixtureRepose => {
-            super::mixture::MixtureConfig::from_spec(spec).map(|c| c.budget())
-        }
-    }
+    Experiment::parse(spec).map(|e| e.budget())
 }
 
 #[cfg(test)]

@@ -8,15 +8,19 @@
 use std::collections::BTreeMap;
 use std::time::Instant;
 
-use serde::Deserialize;
-use serde::de::DeserializeOwned;
+use serde::de::Error as _;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use serde_json::{Map, Value, json};
 
+use super::budget::{Budget, saturating_count};
 use super::generate::{self, RadiusDistribution, Region};
+use super::kernel::range::{self, check_count};
+use super::kernel::runner::{Progress, Span, engine_err, run_phase};
+use super::kernel::spec::parse_over;
 use super::{LabError, RunContext};
 use crate::dem::{
-    self, Control, Interaction, InteractionTable, Material, ParticleInit, StopReason, TimeStepRule,
-    Vec3, Wall, WallShape, World, WorldConfig,
+    self, Control, Interaction, InteractionTable, Material, ParticleInit, TimeStepRule, Vec3, Wall,
+    WallShape, World, WorldConfig,
 };
 use crate::provenance;
 
@@ -31,381 +35,505 @@ pub const DEFAULT_MAX_INITIAL_OVERLAP: f64 = 0.05;
 /// contact launches its particles, so the input is refused whatever the setting.
 pub const MAX_INITIAL_OVERLAP_RANGE: std::ops::RangeInclusive<f64> = 0.0..=0.15;
 
-const TOP_LEVEL: [&str; 16] = [
-    "experiment",
-    "seed",
-    "duration_s",
-    "gravity_m_s2",
-    "time_step_fraction",
-    "time_step_s",
-    "skin_m",
-    "max_speed_m_s",
-    "materials",
-    "interactions",
-    "particles",
-    "generators",
-    "walls",
-    "probes",
-    "threads",
-    "max_initial_overlap",
-];
-
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct ParticleSpec {
-    material: String,
-    radius_m: f64,
-    position_m: [f64; 3],
+pub struct ParticleSpec {
+    pub material: String,
+    pub radius_m: f64,
+    pub position_m: [f64; 3],
     #[serde(default)]
-    velocity_m_s: [f64; 3],
+    pub velocity_m_s: [f64; 3],
     #[serde(default)]
-    angular_velocity_rad_s: [f64; 3],
+    pub angular_velocity_rad_s: [f64; 3],
     #[serde(default)]
-    kinematic: bool,
+    pub kinematic: bool,
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct GeneratorSpec {
-    material: String,
-    count: usize,
-    region: Region,
-    radius: RadiusDistribution,
+pub struct GeneratorSpec {
+    pub material: String,
+    pub count: usize,
+    pub region: Region,
+    pub radius: RadiusDistribution,
     /// Default: the scene seed plus the generator's index.
-    seed: Option<u64>,
+    pub seed: Option<u64>,
     #[serde(default)]
-    velocity_m_s: [f64; 3],
+    pub velocity_m_s: [f64; 3],
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
-enum ProbeKind {
+pub enum ProbeKind {
     Particle,
     Wall,
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct ProbeSpec {
-    kind: ProbeKind,
-    index: usize,
-    every_s: f64,
+pub struct ProbeSpec {
+    pub kind: ProbeKind,
+    pub index: usize,
+    pub every_s: f64,
 }
 
-/// A checked scene, ready to build.
-pub struct Scene {
+/// One `[[interactions]]` entry: `pair = [a, b]` and the pair's [`Interaction`] fields beside it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InteractionEntry {
+    pub pair: [String; 2],
+    pub interaction: Interaction,
+}
+
+/// One `[[walls]]` entry: `material`, `velocity_m_s` and the [`WallShape`] fields beside them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WallEntry {
+    pub material: String,
+    pub velocity_m_s: [f64; 3],
+    pub shape: WallShape,
+}
+
+/// Take `key` out of an entry's table (the rest is the flattened part).
+fn take<'de, D: Deserializer<'de>, T: serde::de::DeserializeOwned>(
+    map: &mut Map<String, Value>,
+    key: &str,
+) -> Result<Option<T>, D::Error> {
+    map.remove(key)
+        .map(|v| serde_json::from_value(v).map_err(|e| D::Error::custom(format!("{key}: {e}"))))
+        .transpose()
+}
+
+fn rest<'de, D: Deserializer<'de>, T: serde::de::DeserializeOwned>(
+    map: Map<String, Value>,
+) -> Result<T, D::Error> {
+    serde_json::from_value(Value::Object(map)).map_err(D::Error::custom)
+}
+
+impl<'de> Deserialize<'de> for InteractionEntry {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let mut map = Map::deserialize(d)?;
+        let pair = take::<D, _>(&mut map, "pair")?
+            .ok_or_else(|| D::Error::custom("missing field `pair`"))?;
+        Ok(InteractionEntry {
+            pair,
+            interaction: rest::<D, _>(map)?,
+        })
+    }
+}
+
+impl Serialize for InteractionEntry {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut v = serde_json::to_value(&self.interaction).map_err(serde::ser::Error::custom)?;
+        if let Some(o) = v.as_object_mut() {
+            o.insert("pair".into(), json!(self.pair));
+        }
+        v.serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for WallEntry {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let mut map = Map::deserialize(d)?;
+        let material = take::<D, _>(&mut map, "material")?
+            .ok_or_else(|| D::Error::custom("missing field `material`"))?;
+        let velocity_m_s = take::<D, _>(&mut map, "velocity_m_s")?.unwrap_or([0.0; 3]);
+        Ok(WallEntry {
+            material,
+            velocity_m_s,
+            shape: rest::<D, _>(map)?,
+        })
+    }
+}
+
+impl Serialize for WallEntry {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut v = serde_json::to_value(&self.shape).map_err(serde::ser::Error::custom)?;
+        if let Some(o) = v.as_object_mut() {
+            o.insert("material".into(), json!(self.material));
+            o.insert("velocity_m_s".into(), json!(self.velocity_m_s));
+        }
+        v.serialize(s)
+    }
+}
+
+/// The scene spec as written (`deny_unknown_fields`; `duration_s` and `materials` required).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneSpec {
+    /// `"scene"` or absent.
+    pub experiment: Option<String>,
+    pub seed: u64,
+    pub duration_s: Option<f64>,
+    pub gravity_m_s2: [f64; 3],
+    pub time_step_fraction: Option<f64>,
+    pub time_step_s: Option<f64>,
+    pub skin_m: Option<f64>,
+    pub max_speed_m_s: Option<f64>,
+    /// Materials by name (ids are the names' sorted order).
+    pub materials: Option<BTreeMap<String, Material>>,
+    pub interactions: Vec<InteractionEntry>,
+    pub particles: Vec<ParticleSpec>,
+    pub generators: Vec<GeneratorSpec>,
+    pub walls: Vec<WallEntry>,
+    pub probes: Vec<ProbeSpec>,
+    /// Engine threads (default: the caller's).
+    pub threads: Option<usize>,
+    pub max_initial_overlap: Option<f64>,
+}
+
+impl Default for SceneSpec {
+    fn default() -> Self {
+        SceneSpec {
+            experiment: None,
+            seed: 0,
+            duration_s: None,
+            gravity_m_s2: [0.0, 0.0, -9.81],
+            time_step_fraction: None,
+            time_step_s: None,
+            skin_m: None,
+            max_speed_m_s: None,
+            materials: None,
+            interactions: Vec::new(),
+            particles: Vec::new(),
+            generators: Vec::new(),
+            walls: Vec::new(),
+            probes: Vec::new(),
+            threads: None,
+            max_initial_overlap: None,
+        }
+    }
+}
+
+/// A checked scene, ready to build ([`SceneConfig::build`]).
+#[derive(Debug, Clone)]
+pub struct SceneConfig {
     pub seed: u64,
     pub duration_s: f64,
+    pub max_initial_overlap: f64,
+    pub time_step: TimeStepRule,
+    pub gravity_m_s2: [f64; 3],
+    pub skin_m: Option<f64>,
+    pub max_speed_m_s: f64,
+    pub threads: Option<usize>,
+    /// Material names in id order, and the materials.
+    pub names: Vec<String>,
+    pub materials: Vec<Material>,
+    pub interactions: Vec<InteractionEntry>,
+    pub particles: Vec<ParticleSpec>,
+    pub generators: Vec<GeneratorSpec>,
+    pub walls: Vec<WallEntry>,
+    pub probes: Vec<ProbeSpec>,
     pub input_hash: String,
-    world: World,
+}
+
+fn finite(field: &str, v: Option<f64>) -> Result<Option<f64>, LabError> {
+    match v {
+        Some(x) if !x.is_finite() => Err(LabError::invalid(field, "must be a finite number")),
+        other => Ok(other),
+    }
+}
+
+/// A scene's world, built, with its probes.
+pub struct Scene {
+    pub world: World,
     probes: Vec<(ProbeSpec, u64)>,
     probe_names: Vec<String>,
 }
 
-fn parse<T: DeserializeOwned>(v: &Value, field: &str) -> Result<T, LabError> {
-    serde_json::from_value(v.clone()).map_err(|e| LabError::invalid(field, e.to_string()))
-}
-
-fn v3(a: [f64; 3]) -> Vec3 {
-    Vec3::new(a[0], a[1], a[2])
-}
-
-fn engine_err(e: dem::DemError) -> LabError {
-    match e {
-        dem::DemError::Invalid { field, message } => LabError::Invalid { field, message },
-        other => LabError::Engine(other),
-    }
-}
-
-fn finite_number(obj: &Map<String, Value>, key: &str) -> Result<Option<f64>, LabError> {
-    match obj.get(key) {
-        None => Ok(None),
-        Some(v) => match v.as_f64() {
-            Some(x) if x.is_finite() => Ok(Some(x)),
-            _ => Err(LabError::invalid(key, "must be a finite number")),
-        },
-    }
-}
-
-/// Parse and check a scene spec and build its world (nothing runs).
-pub fn build(spec: &Value, threads: usize) -> Result<Scene, LabError> {
-    let obj = spec
-        .as_object()
-        .ok_or_else(|| LabError::invalid("", "a scene must be an object"))?;
-    for k in obj.keys() {
-        if !TOP_LEVEL.contains(&k.as_str()) {
+impl SceneConfig {
+    /// Read and check a scene spec without building it: types, ranges, material names, pairs
+    /// given twice, probe indices. Errors name the dotted field.
+    pub fn from_spec(spec: &Value) -> Result<SceneConfig, LabError> {
+        let s = parse_over(spec, &SceneSpec::default(), &[])?.value;
+        let duration_s = finite("duration_s", s.duration_s)?
+            .ok_or_else(|| LabError::invalid("duration_s", "required"))?;
+        if duration_s <= 0.0 {
             return Err(LabError::invalid(
-                k,
-                format!("unknown field; expected one of {}", TOP_LEVEL.join(", ")),
+                "duration_s",
+                format!("must be > 0, got {duration_s}"),
             ));
         }
-    }
-    let seed = match obj.get("seed") {
-        None => 0,
-        Some(v) => v
-            .as_u64()
-            .ok_or_else(|| LabError::invalid("seed", "must be a non-negative integer"))?,
-    };
-    let duration_s = finite_number(obj, "duration_s")?
-        .ok_or_else(|| LabError::invalid("duration_s", "required"))?;
-    if duration_s <= 0.0 {
-        return Err(LabError::invalid(
-            "duration_s",
-            format!("must be > 0, got {duration_s}"),
-        ));
-    }
-    let max_initial_overlap =
-        finite_number(obj, "max_initial_overlap")?.unwrap_or(DEFAULT_MAX_INITIAL_OVERLAP);
-    if !MAX_INITIAL_OVERLAP_RANGE.contains(&max_initial_overlap) {
-        return Err(LabError::invalid(
-            "max_initial_overlap",
-            format!(
-                "{max_initial_overlap} outside [{}, {}] (a fraction of the smaller radius)",
-                MAX_INITIAL_OVERLAP_RANGE.start(),
-                MAX_INITIAL_OVERLAP_RANGE.end()
-            ),
-        ));
-    }
-    let gravity: [f64; 3] = match obj.get("gravity_m_s2") {
-        None => [0.0, 0.0, -9.81],
-        Some(v) => parse(v, "gravity_m_s2")?,
-    };
-    let time_step = match (
-        finite_number(obj, "time_step_fraction")?,
-        finite_number(obj, "time_step_s")?,
-    ) {
-        (Some(_), Some(_)) => {
+        let max_initial_overlap = finite("max_initial_overlap", s.max_initial_overlap)?
+            .unwrap_or(DEFAULT_MAX_INITIAL_OVERLAP);
+        if !MAX_INITIAL_OVERLAP_RANGE.contains(&max_initial_overlap) {
             return Err(LabError::invalid(
-                "time_step_s",
-                "give either time_step_fraction or time_step_s, not both",
+                "max_initial_overlap",
+                format!(
+                    "{max_initial_overlap} outside [{}, {}] (a fraction of the smaller radius)",
+                    MAX_INITIAL_OVERLAP_RANGE.start(),
+                    MAX_INITIAL_OVERLAP_RANGE.end()
+                ),
             ));
         }
-        (Some(f), None) => TimeStepRule::Fraction(f),
-        (None, Some(dt)) => TimeStepRule::Fixed(dt),
-        (None, None) => TimeStepRule::Fraction(0.2),
-    };
-    let config = WorldConfig {
-        gravity_m_s2: v3(gravity),
-        time_step,
-        skin_m: finite_number(obj, "skin_m")?,
-        max_speed_m_s: finite_number(obj, "max_speed_m_s")?
-            .unwrap_or(WorldConfig::default().max_speed_m_s),
-        threads: threads.max(1),
-    };
-
-    // Materials, by name (sorted: ids are the BTreeMap order).
-    let mats: BTreeMap<String, Value> = match obj.get("materials") {
-        Some(v) => parse(v, "materials")?,
-        None => return Err(LabError::invalid("materials", "required")),
-    };
-    let mut names: Vec<String> = Vec::new();
-    let mut materials: Vec<Material> = Vec::new();
-    for (name, v) in &mats {
-        let m: Material = parse(v, &format!("materials.{name}"))?;
-        m.validate(&format!("materials.{name}"))
-            .map_err(engine_err)?;
-        names.push(name.clone());
-        materials.push(m);
+        let time_step = match (
+            finite("time_step_fraction", s.time_step_fraction)?,
+            finite("time_step_s", s.time_step_s)?,
+        ) {
+            (Some(_), Some(_)) => {
+                return Err(LabError::invalid(
+                    "time_step_s",
+                    "give either time_step_fraction or time_step_s, not both",
+                ));
+            }
+            (Some(f), None) => TimeStepRule::Fraction(f),
+            (None, Some(dt)) => TimeStepRule::Fixed(dt),
+            (None, None) => TimeStepRule::Fraction(0.2),
+        };
+        let skin_m = finite("skin_m", s.skin_m)?;
+        let max_speed_m_s = finite("max_speed_m_s", s.max_speed_m_s)?
+            .unwrap_or(WorldConfig::default().max_speed_m_s);
+        let threads = s
+            .threads
+            .map(|t| check_count("threads", t, range::THREADS))
+            .transpose()?;
+        let mats = s
+            .materials
+            .ok_or_else(|| LabError::invalid("materials", "required"))?;
+        let mut names = Vec::new();
+        let mut materials = Vec::new();
+        for (name, m) in mats {
+            m.validate(&format!("materials.{name}"))
+                .map_err(engine_err)?;
+            names.push(name);
+            materials.push(m);
+        }
+        let cfg = SceneConfig {
+            seed: s.seed,
+            duration_s,
+            max_initial_overlap,
+            time_step,
+            gravity_m_s2: s.gravity_m_s2,
+            skin_m,
+            max_speed_m_s,
+            threads,
+            names,
+            materials,
+            interactions: s.interactions,
+            particles: s.particles,
+            generators: s.generators,
+            walls: s.walls,
+            probes: s.probes,
+            input_hash: provenance::input_hash(spec),
+        };
+        cfg.check_names()?;
+        Ok(cfg)
     }
-    let id_of = |name: &str, field: &str| -> Result<usize, LabError> {
-        names.iter().position(|n| n == name).ok_or_else(|| {
+
+    fn id_of(&self, name: &str, field: &str) -> Result<usize, LabError> {
+        self.names.iter().position(|n| n == name).ok_or_else(|| {
             LabError::invalid(
                 field,
-                format!("unknown material {name:?}; defined: {}", names.join(", ")),
+                format!(
+                    "unknown material {name:?}; defined: {}",
+                    self.names.join(", ")
+                ),
             )
         })
-    };
-
-    let mut table = InteractionTable::new(materials.len());
-    let mut seen = vec![false; materials.len() * materials.len()];
-    let empty = Vec::new();
-    let interactions = match obj.get("interactions") {
-        Some(Value::Array(a)) => a,
-        Some(_) => return Err(LabError::invalid("interactions", "must be an array")),
-        None => &empty,
-    };
-    for (k, v) in interactions.iter().enumerate() {
-        let field = format!("interactions[{k}]");
-        let mut o = v
-            .as_object()
-            .cloned()
-            .ok_or_else(|| LabError::invalid(&field, "must be an object"))?;
-        let pair: [String; 2] = parse(
-            &o.remove("pair")
-                .ok_or_else(|| LabError::invalid(format!("{field}.pair"), "required"))?,
-            &format!("{field}.pair"),
-        )?;
-        let (a, b) = (
-            id_of(&pair[0], &format!("{field}.pair[0]"))?,
-            id_of(&pair[1], &format!("{field}.pair[1]"))?,
-        );
-        let it: Interaction = parse(&Value::Object(o), &field)?;
-        it.validate(&field).map_err(engine_err)?;
-        if seen[a * materials.len() + b] {
-            return Err(LabError::invalid(
-                format!("{field}.pair"),
-                format!("pair ({}, {}) given twice", pair[0], pair[1]),
-            ));
-        }
-        seen[a * materials.len() + b] = true;
-        seen[b * materials.len() + a] = true;
-        table.set(a, b, it);
     }
 
-    let mut world = World::new(materials, table, config).map_err(engine_err)?;
-    let missing = |e: dem::DemError| match e {
-        dem::DemError::Invalid { field, message } if field == "interactions" => {
-            let named = names.iter().enumerate().fold(message, |m, (k, n)| {
-                m.replace(&format!("({k},"), &format!("({n},"))
-                    .replace(&format!(" {k})"), &format!(" {n})"))
-            });
-            LabError::Invalid {
-                field,
-                message: named,
+    /// Material names, pairs given twice, probe indices and intervals.
+    fn check_names(&self) -> Result<(), LabError> {
+        let n = self.materials.len();
+        let mut seen = vec![false; n * n];
+        for (k, e) in self.interactions.iter().enumerate() {
+            let field = format!("interactions[{k}]");
+            let a = self.id_of(&e.pair[0], &format!("{field}.pair[0]"))?;
+            let b = self.id_of(&e.pair[1], &format!("{field}.pair[1]"))?;
+            e.interaction.validate(&field).map_err(engine_err)?;
+            if seen[a * n + b] {
+                return Err(LabError::invalid(
+                    format!("{field}.pair"),
+                    format!("pair ({}, {}) given twice", e.pair[0], e.pair[1]),
+                ));
+            }
+            seen[a * n + b] = true;
+            seen[b * n + a] = true;
+        }
+        for (k, p) in self.particles.iter().enumerate() {
+            self.id_of(&p.material, &format!("particles[{k}].material"))?;
+        }
+        for (k, g) in self.generators.iter().enumerate() {
+            self.id_of(&g.material, &format!("generators[{k}].material"))?;
+        }
+        for (k, w) in self.walls.iter().enumerate() {
+            self.id_of(&w.material, &format!("walls[{k}].material"))?;
+        }
+        let particles = self
+            .generators
+            .iter()
+            .fold(self.particles.len(), |n, g| n.saturating_add(g.count));
+        for (k, p) in self.probes.iter().enumerate() {
+            let field = format!("probes[{k}]");
+            let limit = match p.kind {
+                ProbeKind::Particle => particles,
+                ProbeKind::Wall => self.walls.len(),
+            };
+            if p.index >= limit {
+                return Err(LabError::invalid(
+                    format!("{field}.index"),
+                    format!("must be < {limit} (the number of {:?}s)", p.kind).to_lowercase(),
+                ));
+            }
+            if !(p.every_s.is_finite() && p.every_s > 0.0) {
+                return Err(LabError::invalid(
+                    format!("{field}.every_s"),
+                    format!("must be > 0, got {}", p.every_s),
+                ));
             }
         }
-        other => engine_err(other),
-    };
-    // Explicit particles.
-    let particles: Vec<Value> = match obj.get("particles") {
-        Some(v) => parse(v, "particles")?,
-        None => vec![],
-    };
-    let mut spheres: Vec<(Vec3, f64)> = Vec::new();
-    for (k, v) in particles.iter().enumerate() {
-        let field = format!("particles[{k}]");
-        let p: ParticleSpec = parse(v, &field)?;
-        let material = id_of(&p.material, &format!("{field}.material"))?;
-        world
-            .add_particle(ParticleInit {
-                material,
-                radius_m: p.radius_m,
-                position_m: v3(p.position_m),
-                velocity_m_s: v3(p.velocity_m_s),
-                angular_velocity_rad_s: v3(p.angular_velocity_rad_s),
-                kinematic: p.kinematic,
-            })
-            .map_err(missing)?;
-        spheres.push((v3(p.position_m), p.radius_m));
+        Ok(())
     }
-    let explicit = particles.len();
 
-    // Generators.
-    let gens: Vec<Value> = match obj.get("generators") {
-        Some(v) => parse(v, "generators")?,
-        None => vec![],
-    };
-    for (k, v) in gens.iter().enumerate() {
-        let field = format!("generators[{k}]");
-        let g: GeneratorSpec = parse(v, &field)?;
-        let material = id_of(&g.material, &format!("{field}.material"))?;
-        let placed = generate::fill(
-            &g.region,
-            &g.radius,
-            g.count,
-            g.seed.unwrap_or(seed.wrapping_add(k as u64)),
-            &spheres,
-            &field,
-        )?;
-        for &(c, r) in &placed {
+    /// What a scene costs ([`super::budget`]), from the config without building anything
+    /// (building is where a scene's memory goes): its explicit particles plus every generator's
+    /// `count` (saturating), `duration_s`, and with a fixed `time_step_s` the steps.
+    pub fn budget(&self) -> Budget {
+        let mut parts: Vec<(String, u64)> = Vec::new();
+        if !self.particles.is_empty() {
+            parts.push(("particles".into(), self.particles.len() as u64));
+        }
+        for (k, g) in self.generators.iter().enumerate() {
+            parts.push((format!("generators[{k}].count"), g.count as u64));
+        }
+        let particles = parts.iter().fold(0u64, |n, (_, k)| n.saturating_add(*k));
+        let particles_field = parts
+            .iter()
+            .max_by_key(|(_, k)| *k)
+            .map(|(f, _)| f.clone())
+            .unwrap_or_else(|| "particles".into());
+        let steps = match self.time_step {
+            TimeStepRule::Fixed(dt) if dt.is_finite() && dt > 0.0 => {
+                Some(saturating_count(self.duration_s / dt))
+            }
+            _ => None,
+        };
+        Budget {
+            particles,
+            particles_field,
+            simulated_s: self.duration_s,
+            simulated_field: "duration_s".into(),
+            steps,
+        }
+    }
+
+    /// Build the world (particles, generators, walls, probes) and check initial overlaps.
+    pub fn build(&self, threads: usize) -> Result<Scene, LabError> {
+        let config = WorldConfig {
+            gravity_m_s2: v3(self.gravity_m_s2),
+            time_step: self.time_step,
+            skin_m: self.skin_m,
+            max_speed_m_s: self.max_speed_m_s,
+            threads: threads.max(1),
+        };
+        let mut table = InteractionTable::new(self.materials.len());
+        for (k, e) in self.interactions.iter().enumerate() {
+            let field = format!("interactions[{k}]");
+            let a = self.id_of(&e.pair[0], &format!("{field}.pair[0]"))?;
+            let b = self.id_of(&e.pair[1], &format!("{field}.pair[1]"))?;
+            table.set(a, b, e.interaction.clone());
+        }
+        let mut world = World::new(self.materials.clone(), table, config).map_err(engine_err)?;
+        let names = &self.names;
+        let missing = |e: dem::DemError| match e {
+            dem::DemError::Invalid { field, message } if field == "interactions" => {
+                let named = names.iter().enumerate().fold(message, |m, (k, n)| {
+                    m.replace(&format!("({k},"), &format!("({n},"))
+                        .replace(&format!(" {k})"), &format!(" {n})"))
+                });
+                LabError::Invalid {
+                    field,
+                    message: named,
+                }
+            }
+            other => engine_err(other),
+        };
+        let mut spheres: Vec<(Vec3, f64)> = Vec::new();
+        for (k, p) in self.particles.iter().enumerate() {
+            let material = self.id_of(&p.material, &format!("particles[{k}].material"))?;
             world
                 .add_particle(ParticleInit {
                     material,
-                    radius_m: r,
-                    position_m: c,
-                    velocity_m_s: v3(g.velocity_m_s),
-                    angular_velocity_rad_s: Vec3::zeros(),
-                    kinematic: false,
+                    radius_m: p.radius_m,
+                    position_m: v3(p.position_m),
+                    velocity_m_s: v3(p.velocity_m_s),
+                    angular_velocity_rad_s: v3(p.angular_velocity_rad_s),
+                    kinematic: p.kinematic,
+                })
+                .map_err(missing)?;
+            spheres.push((v3(p.position_m), p.radius_m));
+        }
+        let explicit = self.particles.len();
+        for (k, g) in self.generators.iter().enumerate() {
+            let field = format!("generators[{k}]");
+            let material = self.id_of(&g.material, &format!("{field}.material"))?;
+            let placed = generate::fill(
+                &g.region,
+                &g.radius,
+                g.count,
+                g.seed.unwrap_or(self.seed.wrapping_add(k as u64)),
+                &spheres,
+                &field,
+            )?;
+            for &(c, r) in &placed {
+                world
+                    .add_particle(ParticleInit {
+                        material,
+                        radius_m: r,
+                        position_m: c,
+                        velocity_m_s: v3(g.velocity_m_s),
+                        angular_velocity_rad_s: Vec3::zeros(),
+                        kinematic: false,
+                    })
+                    .map_err(missing)?;
+            }
+            spheres.extend(placed);
+        }
+        for (k, w) in self.walls.iter().enumerate() {
+            let material = self.id_of(&w.material, &format!("walls[{k}].material"))?;
+            world
+                .add_wall(Wall {
+                    shape: w.shape.clone(),
+                    material,
+                    velocity_m_s: v3(w.velocity_m_s),
                 })
                 .map_err(missing)?;
         }
-        spheres.extend(placed);
-    }
-
-    // Walls.
-    let walls: Vec<Value> = match obj.get("walls") {
-        Some(v) => parse(v, "walls")?,
-        None => vec![],
-    };
-    for (k, v) in walls.iter().enumerate() {
-        let field = format!("walls[{k}]");
-        let mut o = v
-            .as_object()
-            .cloned()
-            .ok_or_else(|| LabError::invalid(&field, "must be an object"))?;
-        let mname: String = parse(
-            &o.remove("material")
-                .ok_or_else(|| LabError::invalid(format!("{field}.material"), "required"))?,
-            &format!("{field}.material"),
-        )?;
-        let material = id_of(&mname, &format!("{field}.material"))?;
-        let velocity: [f64; 3] = match o.remove("velocity_m_s") {
-            Some(v) => parse(&v, &format!("{field}.velocity_m_s"))?,
-            None => [0.0; 3],
-        };
-        let shape: WallShape = parse(&Value::Object(o), &field)?;
+        world.prepare().map_err(engine_err)?;
+        let dt = world.time_step_s().unwrap_or(1.0);
+        let mut probes = Vec::new();
+        let mut probe_names = Vec::new();
+        for (k, p) in self.probes.iter().enumerate() {
+            let every = ((p.every_s / dt).round() as u64).max(1);
+            probe_names.push(format!("probes[{k}]"));
+            probes.push((p.clone(), every));
+        }
         world
-            .add_wall(Wall {
-                shape,
-                material,
-                velocity_m_s: v3(velocity),
+            .check_overlaps(self.max_initial_overlap, |id| {
+                if id < explicit {
+                    format!("particles[{id}]")
+                } else {
+                    format!("particle {id} (generated)")
+                }
             })
-            .map_err(missing)?;
-    }
-
-    // Probes.
-    let probes_in: Vec<Value> = match obj.get("probes") {
-        Some(v) => parse(v, "probes")?,
-        None => vec![],
-    };
-    world.prepare().map_err(engine_err)?;
-    let dt = world.time_step_s().unwrap_or(1.0);
-    let mut probes = Vec::new();
-    let mut probe_names = Vec::new();
-    for (k, v) in probes_in.iter().enumerate() {
-        let field = format!("probes[{k}]");
-        let p: ProbeSpec = parse(v, &field)?;
-        let limit = match p.kind {
-            ProbeKind::Particle => world.particle_count(),
-            ProbeKind::Wall => world.wall_count(),
-        };
-        if p.index >= limit {
-            return Err(LabError::invalid(
-                format!("{field}.index"),
-                format!("must be < {limit} (the number of {:?}s)", p.kind).to_lowercase(),
-            ));
-        }
-        if !(p.every_s.is_finite() && p.every_s > 0.0) {
-            return Err(LabError::invalid(
-                format!("{field}.every_s"),
-                format!("must be > 0, got {}", p.every_s),
-            ));
-        }
-        let every = ((p.every_s / dt).round() as u64).max(1);
-        probe_names.push(field);
-        probes.push((p, every));
-    }
-    world
-        .check_overlaps(max_initial_overlap, |id| {
-            if id < explicit {
-                format!("particles[{id}]")
-            } else {
-                format!("particle {id} (generated)")
-            }
+            .map_err(engine_err)?;
+        Ok(Scene {
+            world,
+            probes,
+            probe_names,
         })
-        .map_err(engine_err)?;
-    Ok(Scene {
-        seed,
-        duration_s,
-        input_hash: provenance::input_hash(spec),
-        world,
-        probes,
-        probe_names,
-    })
+    }
+}
+
+/// Parse and build a scene spec (nothing runs).
+pub fn build(spec: &Value, threads: usize) -> Result<Scene, LabError> {
+    SceneConfig::from_spec(spec)?.build(threads)
 }
 
 pub fn validate(spec: &Value) -> Result<(), LabError> {
     build(spec, 1).map(|_| ())
+}
+
+fn v3(a: [f64; 3]) -> Vec3 {
+    Vec3::new(a[0], a[1], a[2])
 }
 
 fn arr(v: Vec3) -> Value {
@@ -441,53 +569,42 @@ fn sample(world: &World, p: &ProbeSpec, s: &mut ProbeSeries) {
     }
 }
 
-/// Run a scene and return its result JSON.
+/// Run a scene spec (parsed here, once).
 pub fn run(spec: &Value, ctx: &RunContext) -> Result<Value, LabError> {
+    run_config(&SceneConfig::from_spec(spec)?, ctx)
+}
+
+/// Build and run a checked scene and return its result JSON.
+pub fn run_config(cfg: &SceneConfig, ctx: &RunContext) -> Result<Value, LabError> {
     let Scene {
-        seed,
-        duration_s,
-        input_hash,
         mut world,
         probes,
         probe_names,
-    } = build(spec, ctx.threads)?;
+    } = cfg.build(cfg.threads.unwrap_or(ctx.threads))?;
     let started = Instant::now();
     let mut series: Vec<ProbeSeries> = probes.iter().map(|_| ProbeSeries::default()).collect();
     for ((p, _), s) in probes.iter().zip(series.iter_mut()) {
         sample(&world, p, s);
     }
     let dt = world.time_step_s().unwrap_or(1.0);
-    let total = ((duration_s / dt).round() as u64).max(1);
-    let mut last_report = Instant::now();
-    let mut cancelled = false;
-    let stop = world
-        .run_for(duration_s, 1, |w| {
+    run_phase(
+        &mut world,
+        Span::Exactly {
+            duration_s: cfg.duration_s,
+            every_steps: 1,
+        },
+        ctx,
+        Progress::Range(0.0, 1.0),
+        |w| {
             let k = w.step_count();
             for ((p, every), s) in probes.iter().zip(series.iter_mut()) {
                 if k % every == 0 {
                     sample(w, p, s);
                 }
             }
-            if k % 64 == 0 && last_report.elapsed().as_secs_f64() > 0.5 {
-                last_report = Instant::now();
-                ctx.progress(k as f64 / total as f64);
-                if ctx.cancelled() {
-                    cancelled = true;
-                    return Control::Stop;
-                }
-            }
             Control::Continue
-        })
-        .map_err(engine_err)?;
-    match stop {
-        StopReason::Completed => {}
-        StopReason::Cancelled => {
-            if cancelled {
-                return Err(LabError::Cancelled);
-            }
-        }
-        StopReason::Diverged { error, .. } => return Err(LabError::Engine(error)),
-    }
+        },
+    )?;
     ctx.progress(1.0);
     let particles: Vec<Value> = (0..world.particle_count())
         .map(|id| {
@@ -536,61 +653,13 @@ pub fn run(spec: &Value, ctx: &RunContext) -> Result<Value, LabError> {
         "neighbour_rebuilds": world.rebuild_count(),
         "threads": world.threads(),
         "wall_time_s": started.elapsed().as_secs_f64(),
-        "seed": seed,
-        "input_hash": input_hash,
+        "seed": cfg.seed,
+        "input_hash": cfg.input_hash,
         "engine_version": provenance::ENGINE_VERSION,
     }))
 }
 
-/// SVG of the probe traces (force magnitude against time), when there are probes.
+/// SVG of the probe traces: none yet.
 pub fn plot_svg(_result: &Value) -> Option<String> {
     None
-}
-
-/// What a scene costs ([`super::budget`]), read from the spec without building anything (building
-/// is where a scene's memory goes): its explicit particles plus every generator's `count`
-/// (saturating), `duration_s`, and with a fixed `time_step_s` the steps. Fields that do not
-/// parse count as zero here; [`validate`] rejects them with their own message.
-pub fn budget(spec: &Value) -> Result<super::budget::Budget, LabError> {
-    use super::budget::saturating_count;
-    let obj = spec
-        .as_object()
-        .ok_or_else(|| LabError::invalid("", "a scene must be an object"))?;
-    let count = |v: Option<&Value>| -> u64 {
-        match v {
-            Some(Value::Number(n)) => n
-                .as_u64()
-                .unwrap_or_else(|| saturating_count(n.as_f64().unwrap_or(0.0))),
-            _ => 0,
-        }
-    };
-    let mut parts: Vec<(String, u64)> = Vec::new();
-    if let Some(Value::Array(a)) = obj.get("particles") {
-        parts.push(("particles".into(), a.len() as u64));
-    }
-    if let Some(Value::Array(gens)) = obj.get("generators") {
-        for (k, g) in gens.iter().enumerate() {
-            parts.push((format!("generators[{k}].count"), count(g.get("count"))));
-        }
-    }
-    let particles = parts.iter().fold(0u64, |n, (_, k)| n.saturating_add(*k));
-    let particles_field = parts
-        .iter()
-        .max_by_key(|(_, k)| *k)
-        .map(|(f, _)| f.clone())
-        .unwrap_or_else(|| "particles".into());
-    let positive = |key: &str| {
-        obj.get(key)
-            .and_then(Value::as_f64)
-            .filter(|x| x.is_finite() && *x > 0.0)
-    };
-    let simulated_s = positive("duration_s").unwrap_or(0.0);
-    let steps = positive("time_step_s").map(|dt| saturating_count(simulated_s / dt));
-    Ok(super::budget::Budget {
-        particles,
-        particles_field,
-        simulated_s,
-        simulated_field: "duration_s".into(),
-        steps,
-    })
 }

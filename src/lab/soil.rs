@@ -14,6 +14,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::LabError;
+use super::kernel::range::SURFACE_ENERGY_J_M2;
+use super::kernel::scaling::ParticleScaling;
 use crate::dem::{AdhesiveLoad, CdtForm, Interaction, Material, RollingModel};
 
 /// The paper's four plough layers (depth range in mm, as `korla_2024.toml` keys them).
@@ -133,12 +135,9 @@ impl SoilLayer {
             ));
         }
         check("shear_modulus_pa", self.shear_modulus_pa, 0.0, 1e12, true)?;
-        check(
-            "surface_energy_j_m2",
+        SURFACE_ENERGY_J_M2.check(
+            &format!("{field}.surface_energy_j_m2"),
             self.surface_energy_j_m2,
-            0.0,
-            100.0,
-            false,
         )?;
         check("restitution", self.restitution, 0.0, 1.0, true)?;
         check("static_friction", self.static_friction, 0.0, 10.0, false)?;
@@ -171,7 +170,7 @@ impl SoilLayer {
 
     /// Soil–soil interaction for model particles `h` times the reference size: γ scales by h (the
     /// only soil parameter that does, physics.md §6 table: JKR is invariant only with γ·h).
-    pub fn interaction(&self, scaling_factor: f64) -> Interaction {
+    pub fn interaction(&self, scaling: &ParticleScaling) -> Interaction {
         Interaction {
             restitution: self.restitution,
             static_friction: self.static_friction,
@@ -179,15 +178,25 @@ impl SoilLayer {
             rolling_model: self.rolling_model,
             cdt_form: self.cdt_form,
             rolling_damping_ratio: self.rolling_damping_ratio,
-            surface_energy_j_m2: self.surface_energy_j_m2 * scaling_factor,
+            surface_energy_j_m2: scaling.surface_energy(self.surface_energy_j_m2),
             adhesive_load: self.adhesive_load,
             ..Default::default()
         }
     }
 
+    /// Mean model radius (m): `h ·` the reference radius.
+    pub fn model_radius_m(&self, scaling: &ParticleScaling) -> f64 {
+        scaling.length(self.radius_m)
+    }
+
+    /// Mean model diameter (m).
+    pub fn model_diameter_m(&self, scaling: &ParticleScaling) -> f64 {
+        scaling.length(2.0 * self.radius_m)
+    }
+
     /// Model radius range `[min, max]` (m) at scaling factor `h`.
-    pub fn model_radius_range_m(&self, scaling_factor: f64) -> [f64; 2] {
-        let r = self.radius_m * scaling_factor;
+    pub fn model_radius_range_m(&self, scaling: &ParticleScaling) -> [f64; 2] {
+        let r = self.model_radius_m(scaling);
         [
             r * (1.0 - self.radius_spread),
             r * (1.0 + self.radius_spread),
@@ -196,8 +205,8 @@ impl SoilLayer {
 
     /// Mean mass of one model particle (kg) at scaling factor `h`: for radii uniform in
     /// `r̄[1−s, 1+s]`, `E[r³] = r̄³ (1 + s²)` exactly, so `m̄ = 4/3 π ρ r̄³ (1 + s²)`.
-    pub fn mean_particle_mass_kg(&self, scaling_factor: f64) -> f64 {
-        let r = self.radius_m * scaling_factor;
+    pub fn mean_particle_mass_kg(&self, scaling: &ParticleScaling) -> f64 {
+        let r = self.model_radius_m(scaling);
         4.0 / 3.0
             * std::f64::consts::PI
             * self.density_kg_m3
@@ -207,8 +216,8 @@ impl SoilLayer {
 
     /// Number of model particles that carry `sample_mass_kg` at scaling factor `h` (rounded, ≥ 1):
     /// the sample mass is kept, so the count falls as h⁻³.
-    pub fn particle_count(&self, sample_mass_kg: f64, scaling_factor: f64) -> usize {
-        ((sample_mass_kg / self.mean_particle_mass_kg(scaling_factor)).round() as usize).max(1)
+    pub fn particle_count(&self, sample_mass_kg: f64, scaling: &ParticleScaling) -> usize {
+        ((sample_mass_kg / self.mean_particle_mass_kg(scaling)).round() as usize).max(1)
     }
 }
 
@@ -323,8 +332,8 @@ mod tests {
     #[test]
     fn count_follows_mass_and_h_cubed() {
         let s = SoilLayer::korla("0-50").expect("layer");
-        let n1 = s.particle_count(1.0, 1.0);
-        let n2 = s.particle_count(1.0, 2.0);
+        let n1 = s.particle_count(1.0, &ParticleScaling::identity());
+        let n2 = s.particle_count(1.0, &ParticleScaling::new(2.0, "h").unwrap());
         // 2 mm, ρ = 2600, spread 0.1: m̄ = 4/3 π 2600 (2e-3)³ 1.01 = 8.80e-5 kg → 11 364 particles.
         assert_eq!(n1, 11364);
         assert!((n1 as f64 / n2 as f64 - 8.0).abs() < 0.01);
@@ -382,8 +391,12 @@ mod tests {
     #[test]
     fn surface_energy_scales_with_h_only() {
         let s = SoilLayer::korla("50-100").expect("layer");
-        assert_eq!(s.interaction(1.0).surface_energy_j_m2, 2.102);
-        let i = s.interaction(2.0);
+        assert_eq!(
+            s.interaction(&ParticleScaling::identity())
+                .surface_energy_j_m2,
+            2.102
+        );
+        let i = s.interaction(&ParticleScaling::new(2.0, "h").unwrap());
         assert!((i.surface_energy_j_m2 - 4.204).abs() < 1e-12);
         assert_eq!((i.restitution, i.rolling_friction), (0.626, 0.125));
     }

@@ -1,8 +1,19 @@
-//! Dispatch from a spec object (`experiment = "..."`) to the experiment that runs it.
+//! Dispatch from a spec object (`experiment = "..."`) to the experiment that runs it, and the
+//! typed [`Experiment`]: a spec read once into its experiment's checked config.
+//!
+//! The job layer can parse once and keep the typed value ([`Experiment::parse`], then
+//! [`Experiment::budget`], [`Experiment::check`], [`run`]); the JSON entry points
+//! ([`validate_spec`], [`crate::lab::spec_budget`], [`run_experiment`]) parse once per call and
+//! take the same path.
 
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
+use super::budget::Budget;
+use super::mixture::MixtureConfig;
+use super::repose::ReposeConfig;
+use super::scene::SceneConfig;
+use super::tensile::TensileConfig;
 use super::{LabError, RunContext};
 
 /// The experiments `demcal run` and the job server know.
@@ -48,25 +59,93 @@ impl ExperimentKind {
     }
 }
 
-/// Check a spec completely without running it (the server's 422 path).
-pub fn validate_spec(spec: &Value) -> Result<ExperimentKind, LabError> {
-    let kind = ExperimentKind::of_spec(spec)?;
-    match kind {
-        ExperimentKind::Scene => super::scene::validate(spec).map(|_| kind),
-        ExperimentKind::Tensile => super::tensile::validate(spec).map(|_| kind),
-        ExperimentKind::Repose => super::repose::validate(spec).map(|_| kind),
-        ExperimentKind::MixtureRepose => super::mixture::validate(spec).map(|_| kind),
+/// A spec read once into its experiment's checked config (nothing built yet).
+#[derive(Debug, Clone)]
+pub enum Experiment {
+    Scene(Box<SceneConfig>),
+    Repose(Box<ReposeConfig>),
+    Tensile(Box<TensileConfig>),
+    MixtureRepose(Box<MixtureConfig>),
+}
+
+impl Experiment {
+    /// Read and check a spec: every field typed, every range checked, the input hashed. Builds
+    /// nothing, so it is safe before the budget is known.
+    pub fn parse(spec: &Value) -> Result<Experiment, LabError> {
+        Ok(match ExperimentKind::of_spec(spec)? {
+            ExperimentKind::Scene => Experiment::Scene(Box::new(SceneConfig::from_spec(spec)?)),
+            ExperimentKind::Repose => Experiment::Repose(Box::new(ReposeConfig::from_spec(spec)?)),
+            ExperimentKind::Tensile => {
+                Experiment::Tensile(Box::new(TensileConfig::from_spec(spec)?))
+            }
+            ExperimentKind::MixtureRepose => {
+                Experiment::MixtureRepose(Box::new(MixtureConfig::from_spec(spec)?))
+            }
+        })
+    }
+
+    pub fn kind(&self) -> ExperimentKind {
+        match self {
+            Experiment::Scene(_) => ExperimentKind::Scene,
+            Experiment::Repose(_) => ExperimentKind::Repose,
+            Experiment::Tensile(_) => ExperimentKind::Tensile,
+            Experiment::MixtureRepose(_) => ExperimentKind::MixtureRepose,
+        }
+    }
+
+    /// What one job of this spec costs, as the experiment states it ([`crate::lab::budget`]).
+    pub fn budget(&self) -> Budget {
+        match self {
+            Experiment::Scene(c) => c.budget(),
+            Experiment::Repose(c) => c.budget(),
+            Experiment::Tensile(c) => c.budget(),
+            Experiment::MixtureRepose(c) => c.budget(),
+        }
+    }
+
+    /// The checks that need the model built: a scene's overlaps, missing material pairs and
+    /// probe indices (the scene is built and dropped). Every other experiment is fully checked by
+    /// [`Experiment::parse`]. Call it after the budget has been accepted: building is where the
+    /// memory goes.
+    pub fn check(&self) -> Result<(), LabError> {
+        match self {
+            Experiment::Scene(c) => c.build(1).map(|_| ()),
+            _ => Ok(()),
+        }
+    }
+
+    /// SHA-256 of the spec as given (the result's `input_hash`).
+    pub fn input_hash(&self) -> &str {
+        match self {
+            Experiment::Scene(c) => &c.input_hash,
+            Experiment::Repose(c) => &c.input_hash,
+            Experiment::Tensile(c) => &c.input_hash,
+            Experiment::MixtureRepose(c) => &c.input_hash,
+        }
     }
 }
 
-/// Run a spec and return its result JSON (the object `demcal run` prints).
-pub fn run_experiment(spec: &Value, ctx: &RunContext) -> Result<Value, LabError> {
-    match ExperimentKind::of_spec(spec)? {
-        ExperimentKind::Scene => super::scene::run(spec, ctx),
-        ExperimentKind::Tensile => super::tensile::run(spec, ctx),
-        ExperimentKind::Repose => super::repose::run(spec, ctx),
-        ExperimentKind::MixtureRepose => super::mixture::run(spec, ctx),
+/// Run a parsed experiment and return its result JSON (the object `demcal run` prints).
+pub fn run(experiment: &Experiment, ctx: &RunContext) -> Result<Value, LabError> {
+    match experiment {
+        Experiment::Scene(c) => super::scene::run_config(c, ctx),
+        Experiment::Repose(c) => super::repose::run_config(c, ctx),
+        Experiment::Tensile(c) => super::tensile::run_config(c, ctx),
+        Experiment::MixtureRepose(c) => super::mixture::run_config(c, ctx),
     }
+}
+
+/// Check a spec completely without running it (the server's 422 path): [`Experiment::parse`]
+/// and [`Experiment::check`].
+pub fn validate_spec(spec: &Value) -> Result<ExperimentKind, LabError> {
+    let experiment = Experiment::parse(spec)?;
+    experiment.check()?;
+    Ok(experiment.kind())
+}
+
+/// Parse a spec once and run it.
+pub fn run_experiment(spec: &Value, ctx: &RunContext) -> Result<Value, LabError> {
+    run(&Experiment::parse(spec)?, ctx)
 }
 
 /// The SVG plot that belongs to a result (pile profile, force–displacement curve, …), if any.
@@ -74,7 +153,6 @@ pub fn plot_svg(kind: ExperimentKind, result: &Value) -> Option<String> {
     match kind {
         ExperimentKind::Scene => super::scene::plot_svg(result),
         ExperimentKind::Tensile => super::tensile::plot_svg(result),
-        ExperimentKind::Repose => super::repose::plot_svg(result),
-        ExperimentKind::MixtureRepose => super::mixture::plot_svg(result),
+        ExperimentKind::Repose | ExperimentKind::MixtureRepose => super::repose::plot_svg(result),
     }
 }

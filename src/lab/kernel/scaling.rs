@@ -1,8 +1,10 @@
 //! Particle scaling (coarse graining) by a factor h, physics.md §6 (Feng & Owen 2014 similarity,
 //! the paper's eqs. 1–2 with λ_L = h, λ_T = h, λ_ρ = 1).
 //!
-//! One transform shared by every experiment: [`ParticleScaling::factor`] gives the factor of any
-//! [`Quantity`]; [`ParticleScaling::bond`] applies it to a bond parameter set. Invariants:
+//! One transform shared by every experiment, and the only place in the lab where the scaling
+//! factor multiplies anything: [`ParticleScaling::factor`] gives the factor of any [`Quantity`],
+//! [`ParticleScaling::apply`] scales one value (radii, γ) and [`ParticleScaling::bond`] a bond
+//! parameter set. The factor's range is [`super::range::SCALING_FACTOR`]. Invariants:
 //! - h = 1 is the identity, bit for bit (every factor is exactly 1.0).
 //! - Hertz with unchanged E, restitution damping, Coulomb and rolling friction need no change;
 //!   JKR needs γ × h; bonds need S_n, S_t × 1/h, R_B × h, σ_c, τ_c unchanged.
@@ -11,9 +13,12 @@
 //!   rate, and a bond's strain rate `v_n/L₀` equals it at every h (under full pair similarity with
 //!   λ_T = h one would multiply η by h instead). Plasticity (a strain) and anisotropy are invariant.
 
-use crate::dem::bond::BondParams;
+use serde::Serialize;
 
-use super::LabError;
+use crate::dem::bond::BondParams;
+use crate::lab::LabError;
+
+use super::range::SCALING_FACTOR;
 
 /// A physical quantity whose value changes under particle scaling (§6 table).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -50,23 +55,21 @@ pub enum Quantity {
     Dimensionless,
 }
 
-/// The scaling h = model particle size / reference particle size (h > 1 coarsens).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The scaling h = model particle size / reference particle size (h > 1 coarsens). Serializes
+/// as the number h (the `scaling_factor` of a result's settings).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(transparent)]
 pub struct ParticleScaling {
     h: f64,
 }
 
 impl ParticleScaling {
-    /// `field` names the spec field for the error message.
+    /// `field` names the spec field for the error message; h must lie in
+    /// [`SCALING_FACTOR`].
     pub fn new(h: f64, field: &str) -> Result<Self, LabError> {
-        if h.is_finite() && (0.05..=100.0).contains(&h) {
-            Ok(ParticleScaling { h })
-        } else {
-            Err(LabError::invalid(
-                field,
-                format!("particle scaling h must lie in [0.05, 100], got {h}"),
-            ))
-        }
+        SCALING_FACTOR
+            .check(field, h)
+            .map(|h| ParticleScaling { h })
     }
 
     pub fn identity() -> Self {
@@ -96,6 +99,16 @@ impl ParticleScaling {
     /// Scale one value of a quantity.
     pub fn apply(&self, q: Quantity, value: f64) -> f64 {
         value * self.factor(q)
+    }
+
+    /// A length (radius, spacing) at model size: `h · x`.
+    pub fn length(&self, reference_m: f64) -> f64 {
+        self.apply(Quantity::Length, reference_m)
+    }
+
+    /// The JKR surface energy at model size: `h · γ` (JKR is similar only with γ scaled, §6).
+    pub fn surface_energy(&self, reference_j_m2: f64) -> f64 {
+        self.apply(Quantity::SurfaceEnergy, reference_j_m2)
     }
 
     /// A bond parameter set for particles h times larger: `S → S/h`, `R_B → h R_B`, stresses,

@@ -1,0 +1,127 @@
+//! Measuring a mixture test: the result objects of one run and of a replicate set (the heap's
+//! angle and verdict come from [`crate::lab::angle`] and [`crate::lab::heap`]).
+
+use serde_json::{Value, json};
+
+use crate::lab::angle::AngleFit;
+use crate::lab::heap::HeapVerdict;
+use crate::lab::kernel::replicates::{SeedRun, run_entry, seed_warnings, summarize};
+use crate::lab::repose::measure::SHARED_FIELDS;
+use crate::provenance;
+
+use super::blocks::BlockSource;
+use super::build::Block;
+use super::spec::MixtureConfig;
+
+/// One seed's outcome.
+#[derive(Debug, Clone)]
+pub struct MixtureRun {
+    pub seed: u64,
+    pub fit: AngleFit,
+    /// The cone verdict (always `formed`: a run without a heap is an error).
+    pub heap: HeapVerdict,
+    pub blocks: Vec<(Block, BlockSource)>,
+    pub particles: usize,
+    pub soil_particles: usize,
+    pub film_particles: usize,
+    pub bonds_formed: usize,
+    pub bonds_intact: usize,
+    pub at_rest: bool,
+    pub settle_time_s: f64,
+    pub simulated_time_s: f64,
+    pub time_step_s: f64,
+    pub steps: u64,
+    pub wall_time_s: f64,
+    pub block_wall_time_s: f64,
+    pub warnings: Vec<String>,
+}
+
+/// JSON of one run (what `demcal run` prints for `replicates = 1`).
+pub fn run_json(cfg: &MixtureConfig, run: &MixtureRun) -> Value {
+    let layers: Vec<Value> = run
+        .blocks
+        .iter()
+        .map(|(b, src)| {
+            let c = b.piece_counts();
+            json!({
+                "layer": b.layer,
+                "pieces": { "small": c.small, "medium": c.medium, "large": c.large },
+                "film_particles": b.film_particles(),
+                "soil_particles": b.grains.len() - b.film_particles(),
+                "bonds_formed": b.bonds_formed,
+                "bonds_intact": b.bonds_intact,
+                "block_height_mm": b.height_m * 1e3,
+                "block_at_rest": b.at_rest,
+                "block_seed": b.seed,
+                "cache_key": src.key,
+                "cache_file": src.file,
+                "reused": src.reused,
+            })
+        })
+        .collect();
+    json!({
+        "experiment": "mixture_repose",
+        "method": "cylinder",
+        "angle_deg": run.fit.angle_deg,
+        "angles_deg": run.fit.angles_deg,
+        "angle_sd_deg": run.fit.angle_sd_deg,
+        "mean_r2": run.fit.mean_r2,
+        "geometric_angle_deg": run.fit.geometric_angle_deg,
+        "heap": run.heap,
+        "heap_height_mm": run.fit.heap_height_m * 1e3,
+        "base_radius_mm": run.fit.base_radius_m * 1e3,
+        "particles": run.particles,
+        "soil_particles": run.soil_particles,
+        "film_particles": run.film_particles,
+        "layers": layers,
+        "bonds_formed": run.bonds_formed,
+        "bonds_intact": run.bonds_intact,
+        "at_rest": run.at_rest,
+        "settle_time_s": run.settle_time_s,
+        "simulated_time_s": run.simulated_time_s,
+        "time_step_s": run.time_step_s,
+        "steps": run.steps,
+        "wall_time_s": run.wall_time_s,
+        "block_wall_time_s": run.block_wall_time_s,
+        "seed": run.seed,
+        "input_hash": cfg.input_hash,
+        "engine_version": provenance::ENGINE_VERSION,
+        "covariates": cfg.covariates,
+        "settings": cfg,
+        "profile": run.fit,
+        "warnings": run.warnings,
+    })
+}
+
+impl SeedRun for MixtureRun {
+    fn seed(&self) -> u64 {
+        self.seed
+    }
+    fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+}
+
+/// JSON of a replicate set: the first run's object with the angle summarized over the seeds.
+pub(super) fn replicates_json(cfg: &MixtureConfig, runs: &[MixtureRun], wall_time_s: f64) -> Value {
+    let angles: Vec<f64> = runs.iter().map(|r| r.fit.angle_deg).collect();
+    let summary = summarize(&angles);
+    let mut first = run_json(cfg, &runs[0]);
+    let per_run: Vec<Value> = runs
+        .iter()
+        .map(|r| run_entry(run_json(cfg, r), &SHARED_FIELDS))
+        .collect();
+    if let Some(o) = first.as_object_mut() {
+        o.insert("replicates".into(), json!(cfg.replicates));
+        o.insert("angle_deg".into(), json!(summary.mean));
+        o.insert("angle_sd_deg".into(), json!(summary.sd));
+        o.insert("angles_deg".into(), json!(angles));
+        o.insert("summary".into(), json!({ "angle_deg": summary }));
+        o.insert("at_rest".into(), json!(runs.iter().all(|r| r.at_rest)));
+        o.insert("seed".into(), json!(cfg.seed));
+        o.insert("runs".into(), json!(per_run));
+        o.insert("warnings".into(), json!(seed_warnings(runs)));
+        o.insert("wall_time_s".into(), json!(wall_time_s));
+    }
+    first
+}

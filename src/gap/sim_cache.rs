@@ -4,11 +4,12 @@
 //! larger fit budget), every case it has already simulated is read back instead of rerun, and a
 //! run that crashes or is cancelled keeps what it finished.
 //!
-//! Entry: `<dir>/<sha256(engine version, spec)>.json` = `{engine_version, engine_source, spec,
-//! result}`, written
-//! to a temporary file and renamed into place, so readers never see half an entry and parallel
-//! writers of the same case are harmless (both write the same numbers: a simulation is a pure
-//! function of its spec). An entry is used only if its stored version, engine source fingerprint
+//! A thin wrapper of the lab's one disk cache ([`crate::lab::kernel::cache`]: atomic writes,
+//! content-hash keys). Entry: `<dir>/<key>.json` = `{engine_version, engine_source, spec,
+//! result}`, the key hashing the engine version and the spec, so readers never see half an entry
+//! and parallel writers of the same case are harmless (both write the same numbers: a simulation
+//! is a pure function of its spec). An entry is used only if its stored version, engine source
+//! fingerprint
 //! ([`ENGINE_SOURCE`]: a rebuilt, edited engine of the same version) and spec equal the request's,
 //! so neither an engine change, a hash collision nor an edited file can hand back another
 //! case's result; a stale entry is simply overwritten by the new run.
@@ -16,41 +17,35 @@
 use std::path::PathBuf;
 
 use serde_json::{Value, json};
-use sha2::{Digest, Sha256};
 
 use super::GapError;
+use crate::lab::kernel::cache::{DiskCache, key};
 use crate::provenance::{ENGINE_SOURCE, ENGINE_VERSION};
 
 #[derive(Debug, Clone)]
 pub struct SimCache {
-    dir: PathBuf,
+    cache: DiskCache,
 }
 
 impl SimCache {
     /// Opens (creating if needed) a cache directory.
     pub fn open(dir: impl Into<PathBuf>) -> Result<SimCache, GapError> {
-        let dir = dir.into();
-        std::fs::create_dir_all(&dir).map_err(|e| {
-            GapError::invalid(
-                "cache",
-                format!("cannot create cache directory {}: {e}", dir.display()),
-            )
-        })?;
-        Ok(SimCache { dir })
+        let cache = DiskCache::open(dir).map_err(|e| GapError::invalid("cache", e.to_string()))?;
+        Ok(SimCache { cache })
     }
 
+    fn name(spec: &Value) -> String {
+        format!("{}.json", key(&json!([ENGINE_VERSION, spec])))
+    }
+
+    #[cfg(test)]
     fn path(&self, spec: &Value) -> PathBuf {
-        let mut h = Sha256::new();
-        h.update(ENGINE_VERSION.as_bytes());
-        h.update(b"\n");
-        h.update(spec.to_string().as_bytes());
-        self.dir.join(format!("{}.json", hex::encode(h.finalize())))
+        self.cache.path(&Self::name(spec))
     }
 
     /// The stored lab result of `spec`, if this engine version has simulated it.
     pub fn get(&self, spec: &Value) -> Option<Value> {
-        let text = std::fs::read_to_string(self.path(spec)).ok()?;
-        let mut entry: Value = serde_json::from_str(&text).ok()?;
+        let mut entry: Value = self.cache.read(&Self::name(spec))?;
         (entry.get("engine_version")?.as_str()? == ENGINE_VERSION
             && entry.get("engine_source")?.as_str()? == ENGINE_SOURCE
             && entry.get("spec")? == spec)
@@ -60,20 +55,14 @@ impl SimCache {
     /// Stores the lab result of `spec`. A failure to write only costs a rerun later, so it is
     /// logged, not returned.
     pub fn put(&self, spec: &Value, result: &Value) {
-        let path = self.path(spec);
         let entry = json!({
             "engine_version": ENGINE_VERSION,
             "engine_source": ENGINE_SOURCE,
             "spec": spec,
             "result": result,
         });
-        let written = tempfile::NamedTempFile::new_in(&self.dir).and_then(|mut f| {
-            std::io::Write::write_all(&mut f, entry.to_string().as_bytes())?;
-            f.persist(&path).map_err(|e| e.error)?;
-            Ok(())
-        });
-        if let Err(e) = written {
-            tracing::warn!("simulation cache: cannot write {}: {e}", path.display());
+        if let Err(e) = self.cache.write(&Self::name(spec), &entry) {
+            tracing::warn!("simulation cache: cannot write: {e}");
         }
     }
 }

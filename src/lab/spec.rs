@@ -156,3 +156,55 @@ pub fn plot_svg(kind: ExperimentKind, result: &Value) -> Option<String> {
         ExperimentKind::Repose | ExperimentKind::MixtureRepose => super::repose::plot_svg(result),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every table with an `experiment` key in every `configs/*.toml` (run specs, campaign and
+    /// gap templates, target files).
+    fn specs_in(v: &Value, path: &str, out: &mut Vec<(String, Value)>) {
+        match v {
+            Value::Object(m) => {
+                if m.get("experiment").is_some_and(Value::is_string) {
+                    out.push((path.to_string(), v.clone()));
+                    return;
+                }
+                for (k, x) in m {
+                    specs_in(x, &format!("{path}.{k}"), out);
+                }
+            }
+            Value::Array(a) => {
+                for (i, x) in a.iter().enumerate() {
+                    specs_in(x, &format!("{path}[{i}]"), out);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    #[test]
+    fn every_config_spec_parses() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        let mut seen = 0;
+        let mut failures = Vec::new();
+        for entry in std::fs::read_dir(&dir).expect("configs/") {
+            let path = entry.expect("entry").path();
+            if path.extension().and_then(|e| e.to_str()) != Some("toml") {
+                continue;
+            }
+            let text = std::fs::read_to_string(&path).expect("readable");
+            let value: Value = toml::from_str(&text).expect("TOML");
+            let mut specs = Vec::new();
+            specs_in(&value, "", &mut specs);
+            for (at, spec) in specs {
+                seen += 1;
+                if let Err(e) = Experiment::parse(&spec) {
+                    failures.push(format!("{}{at}: {e}", path.display()));
+                }
+            }
+        }
+        assert!(seen > 20, "{seen} specs");
+        assert!(failures.is_empty(), "{}", failures.join("\n"));
+    }
+}

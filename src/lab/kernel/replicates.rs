@@ -10,6 +10,9 @@ use std::sync::Mutex;
 
 use rayon::prelude::*;
 
+use std::time::Instant;
+
+use super::range::{self, check_count};
 use crate::lab::{LabError, RunContext};
 
 /// How a spec asks to be replicated: `replicates` seeds from `seed`, and the engine threads of
@@ -19,6 +22,39 @@ pub struct ReplicatePlan {
     pub seed: u64,
     pub replicates: usize,
     pub threads: Option<usize>,
+}
+
+impl ReplicatePlan {
+    /// The plan of a spec's `seed`, `replicates` and `threads`, checked against
+    /// [`range::REPLICATES`] and [`range::THREADS`].
+    pub fn checked(seed: u64, replicates: usize, threads: Option<usize>) -> Result<Self, LabError> {
+        Ok(ReplicatePlan {
+            seed,
+            replicates: check_count("replicates", replicates, range::REPLICATES)?,
+            threads: threads
+                .map(|t| check_count("threads", t, range::THREADS))
+                .transpose()?,
+        })
+    }
+}
+
+/// Run the plan ([`fan_out`]) and assemble its result: `one` for a single seed, `many` for a
+/// replicate set (with the set's wall time, s).
+pub fn replicated<T: Send>(
+    plan: &ReplicatePlan,
+    ctx: &RunContext,
+    run: impl Fn(u64, usize, &RunContext) -> Result<T, LabError> + Sync,
+    one: impl FnOnce(T) -> Result<Value, LabError>,
+    many: impl FnOnce(Vec<T>, f64) -> Result<Value, LabError>,
+) -> Result<Value, LabError> {
+    let start = Instant::now();
+    let mut runs = fan_out(plan, ctx, run)?;
+    if plan.replicates == 1
+        && let Some(run) = runs.pop()
+    {
+        return one(run);
+    }
+    many(runs, start.elapsed().as_secs_f64())
 }
 
 /// One seed's run, as the replicate summary needs it.

@@ -6,7 +6,7 @@ use serde_json::{Value, json};
 use crate::lab::angle::AngleFit;
 use crate::lab::heap::HeapVerdict;
 use crate::lab::kernel::replicates::{SeedRun, run_entry, seed_warnings, summarize};
-use crate::lab::repose::measure::SHARED_FIELDS;
+use crate::lab::repose::measure::{SHARED_FIELDS, with_heap};
 use crate::provenance;
 
 use super::blocks::BlockSource;
@@ -59,17 +59,9 @@ pub fn run_json(cfg: &MixtureConfig, run: &MixtureRun) -> Value {
             })
         })
         .collect();
-    json!({
+    let out = json!({
         "experiment": "mixture_repose",
         "method": "cylinder",
-        "angle_deg": run.fit.angle_deg,
-        "angles_deg": run.fit.angles_deg,
-        "angle_sd_deg": run.fit.angle_sd_deg,
-        "mean_r2": run.fit.mean_r2,
-        "geometric_angle_deg": run.fit.geometric_angle_deg,
-        "heap": run.heap,
-        "heap_height_mm": run.fit.heap_height_m * 1e3,
-        "base_radius_mm": run.fit.base_radius_m * 1e3,
         "particles": run.particles,
         "soil_particles": run.soil_particles,
         "film_particles": run.film_particles,
@@ -88,9 +80,9 @@ pub fn run_json(cfg: &MixtureConfig, run: &MixtureRun) -> Value {
         "engine_version": provenance::ENGINE_VERSION,
         "covariates": cfg.covariates,
         "settings": cfg,
-        "profile": run.fit,
         "warnings": run.warnings,
-    })
+    });
+    with_heap(out, &run.fit, &run.heap)
 }
 
 impl SeedRun for MixtureRun {

@@ -54,7 +54,7 @@ use serde_json::Value;
 
 use crate::lab::angle::extract;
 use crate::lab::heap::HeapVerdict;
-use crate::lab::kernel::replicates::{ReplicatePlan, fan_out};
+use crate::lab::kernel::replicates::replicated;
 use crate::lab::kernel::rest::Watch;
 use crate::lab::kernel::runner::run_until;
 use crate::lab::{LabError, RunContext};
@@ -179,33 +179,13 @@ pub fn run_seed(
     })
 }
 
-/// Parse and check a spec without running it.
-pub fn validate(spec: &Value) -> Result<(), LabError> {
-    MixtureConfig::from_spec(spec).map(|_| ())
-}
-
-/// Run a mixture spec (parsed here, once).
-pub fn run(spec: &Value, ctx: &RunContext) -> Result<Value, LabError> {
-    run_config(&MixtureConfig::from_spec(spec)?, ctx)
-}
-
 /// Run a checked config: one seed, or `replicates` seeds in parallel with mean, sd and 95 % CI.
 pub fn run_config(cfg: &MixtureConfig, ctx: &RunContext) -> Result<Value, LabError> {
-    let start = Instant::now();
-    let plan = ReplicatePlan {
-        seed: cfg.seed,
-        replicates: cfg.replicates,
-        threads: cfg.threads,
-    };
-    let runs = fan_out(&plan, ctx, |seed, threads, sub| {
-        run_seed(cfg, seed, threads, sub)
-    })?;
-    if cfg.replicates == 1 {
-        return Ok(run_json(cfg, &runs[0]));
-    }
-    Ok(measure::replicates_json(
-        cfg,
-        &runs,
-        start.elapsed().as_secs_f64(),
-    ))
+    replicated(
+        &cfg.plan(),
+        ctx,
+        |seed, threads, sub| run_seed(cfg, seed, threads, sub),
+        |run| Ok(run_json(cfg, &run)),
+        |runs, wall_time_s| Ok(measure::replicates_json(cfg, &runs, wall_time_s)),
+    )
 }

@@ -14,13 +14,14 @@ use crate::lab::angle::AngleSettings;
 use crate::lab::budget::Budget;
 use crate::lab::film::{PieceClass, SheetSpec};
 use crate::lab::heap::HeapCriteria;
-use crate::lab::kernel::range::{self, Range, SURFACE_ENERGY_J_M2, check_count};
+use crate::lab::kernel::range::{self, Range, SURFACE_ENERGY_J_M2};
+use crate::lab::kernel::replicates::ReplicatePlan;
 use crate::lab::kernel::rest::RestSpec;
 use crate::lab::kernel::runner::engine_err;
 use crate::lab::kernel::scaling::ParticleScaling;
 use crate::lab::kernel::spec::{SCALING_FACTOR_ALIAS, parse_over, refuse_set};
 use crate::lab::kernel::walls::WallsSpec;
-use crate::lab::repose::spec::covariates;
+use crate::lab::repose::spec::{check_heap_measurement, covariates};
 use crate::lab::soil::{KORLA_LAYERS, SoilLayer, SoilSpec};
 use crate::provenance;
 
@@ -343,6 +344,15 @@ fn check_pair(p: &PairSpec, field: &str) -> Result<(), LabError> {
 }
 
 impl MixtureConfig {
+    /// Seeds, replicates and engine threads of this spec.
+    pub fn plan(&self) -> ReplicatePlan {
+        ReplicatePlan {
+            seed: self.seed,
+            replicates: self.replicates,
+            threads: self.threads,
+        }
+    }
+
     /// Read and check a mixture spec (nothing is built). Errors name the dotted field.
     pub fn from_spec(spec: &Value) -> Result<Self, LabError> {
         let aliases = [SCALING_FACTOR_ALIAS];
@@ -350,7 +360,7 @@ impl MixtureConfig {
         let h_field = parsed.name_of(&aliases, "scaling_factor");
         refuse_set(spec, &SET_BY_THE_TEST)?;
         let s = parsed.value;
-        check_count("replicates", s.replicates, range::REPLICATES)?;
+        let plan = ReplicatePlan::checked(s.seed, s.replicates, s.threads)?;
         let covariates = covariates(&s.layer, s.moisture, &s.covariates)?;
         let scaling_factor = ParticleScaling::new(s.scaling_factor, h_field)?;
         if s.layers.is_empty() || s.layers.len() > 16 {
@@ -417,15 +427,9 @@ impl MixtureConfig {
         )?;
         check_pair(&s.interactions.soil_film, "interactions.soil_film")?;
         check_pair(&s.interactions.film_film, "interactions.film_film")?;
-        s.walls.validate()?;
-        s.angle.validate("angle")?;
-        s.heap.validate("heap")?;
+        check_heap_measurement(&s.walls, &s.angle, &s.heap)?;
         let time_step_fraction =
             range::TIME_STEP_FRACTION.check("time_step_fraction", s.time_step_fraction)?;
-        let threads = s
-            .threads
-            .map(|t| check_count("threads", t, range::THREADS))
-            .transpose()?;
         if s.cache_dir
             .as_ref()
             .is_some_and(|d| d.as_os_str().is_empty())
@@ -436,8 +440,8 @@ impl MixtureConfig {
             ));
         }
         let cfg = MixtureConfig {
-            seed: s.seed,
-            replicates: s.replicates,
+            seed: plan.seed,
+            replicates: plan.replicates,
             scaling_factor,
             layers,
             film,
@@ -449,7 +453,7 @@ impl MixtureConfig {
             angle: s.angle,
             heap: s.heap,
             time_step_fraction,
-            threads,
+            threads: plan.threads,
             cache_dir: s.cache_dir,
             use_cache: s.use_cache,
             covariates,

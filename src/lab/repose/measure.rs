@@ -105,17 +105,9 @@ pub(super) fn measure_heap(
 
 /// JSON of one run (what `demcal run` prints for `replicates = 1`).
 pub fn run_json(cfg: &ReposeConfig, run: &ReposeRun) -> Value {
-    json!({
+    let out = json!({
         "experiment": "repose",
         "method": cfg.method,
-        "angle_deg": run.fit.angle_deg,
-        "angles_deg": run.fit.angles_deg,
-        "angle_sd_deg": run.fit.angle_sd_deg,
-        "mean_r2": run.fit.mean_r2,
-        "geometric_angle_deg": run.fit.geometric_angle_deg,
-        "heap": run.heap,
-        "heap_height_mm": run.fit.heap_height_m * 1e3,
-        "base_radius_mm": run.fit.base_radius_m * 1e3,
         "particles": run.particles,
         "particles_in_heap": run.particles_in_heap,
         "particles_retained": run.particles_retained,
@@ -135,9 +127,29 @@ pub fn run_json(cfg: &ReposeConfig, run: &ReposeRun) -> Value {
         "engine_version": provenance::ENGINE_VERSION,
         "covariates": cfg.covariates,
         "settings": cfg,
-        "profile": run.fit,
         "warnings": run.warnings,
-    })
+    });
+    with_heap(out, &run.fit, &run.heap)
+}
+
+/// A heap test's run object with the heap's angle, shape and verdict added (repose, mixture).
+pub(crate) fn with_heap(mut out: Value, fit: &AngleFit, heap: &HeapVerdict) -> Value {
+    if let Some(o) = out.as_object_mut() {
+        for (k, v) in [
+            ("angle_deg", json!(fit.angle_deg)),
+            ("angles_deg", json!(fit.angles_deg)),
+            ("angle_sd_deg", json!(fit.angle_sd_deg)),
+            ("mean_r2", json!(fit.mean_r2)),
+            ("geometric_angle_deg", json!(fit.geometric_angle_deg)),
+            ("heap", json!(heap)),
+            ("heap_height_mm", json!(fit.heap_height_m * 1e3)),
+            ("base_radius_mm", json!(fit.base_radius_m * 1e3)),
+            ("profile", json!(fit)),
+        ] {
+            o.insert(k.to_string(), v);
+        }
+    }
+    out
 }
 
 /// The fields a replicate result states once, left out of its `runs` entries.

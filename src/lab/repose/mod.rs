@@ -33,7 +33,7 @@ use std::time::Instant;
 
 use serde_json::Value;
 
-use crate::lab::kernel::replicates::{ReplicatePlan, fan_out, split_failed};
+use crate::lab::kernel::replicates::{replicated, split_failed};
 use crate::lab::kernel::rest::Watch;
 use crate::lab::kernel::runner::run_until;
 use crate::lab::{LabError, RunContext};
@@ -98,43 +98,24 @@ pub fn run_seed(
     })
 }
 
-/// Parse and check a spec without running it.
-pub fn validate(spec: &Value) -> Result<(), LabError> {
-    ReposeConfig::from_spec(spec).map(|_| ())
-}
-
-/// Run a repose spec (parsed here, once).
-pub fn run(spec: &Value, ctx: &RunContext) -> Result<Value, LabError> {
-    run_config(&ReposeConfig::from_spec(spec)?, ctx)
-}
-
 /// Run a checked config: one seed, or `replicates` seeds in parallel with a summary over the
-/// seeds that formed a heap.
+/// seeds that formed a heap (a seed without a heap is listed, not averaged).
 pub fn run_config(cfg: &ReposeConfig, ctx: &RunContext) -> Result<Value, LabError> {
-    let start = Instant::now();
-    let plan = ReplicatePlan {
-        seed: cfg.seed,
-        replicates: cfg.replicates,
-        threads: cfg.threads,
-    };
-    if cfg.replicates == 1 {
-        let runs = fan_out(&plan, ctx, |seed, threads, sub| {
-            run_seed(cfg, seed, threads, sub)
-        })?;
-        return Ok(run_json(cfg, &runs[0]));
-    }
-    let outcomes = fan_out(&plan, ctx, |seed, threads, sub| {
-        match run_seed(cfg, seed, threads, sub) {
+    replicated(
+        &cfg.plan(),
+        ctx,
+        |seed, threads, sub| match run_seed(cfg, seed, threads, sub) {
             Ok(run) => Ok(Ok(run)),
             Err(LabError::NoHeap { seed, causes }) => Ok(Err((seed, causes))),
             Err(other) => Err(other),
-        }
-    })?;
-    let (runs, failed) = split_failed(outcomes)?;
-    Ok(measure::replicates_json(
-        cfg,
-        &runs,
-        &failed,
-        start.elapsed().as_secs_f64(),
-    ))
+        },
+        |one| match one {
+            Ok(run) => Ok(run_json(cfg, &run)),
+            Err((seed, causes)) => Err(LabError::NoHeap { seed, causes }),
+        },
+        |outcomes, wall_time_s| {
+            let (runs, failed) = split_failed(outcomes)?;
+            Ok(measure::replicates_json(cfg, &runs, &failed, wall_time_s))
+        },
+    )
 }

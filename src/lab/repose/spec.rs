@@ -10,6 +10,7 @@ use crate::lab::angle::AngleSettings;
 use crate::lab::budget::Budget;
 use crate::lab::heap::HeapCriteria;
 use crate::lab::kernel::range::{self, Range, check_count};
+use crate::lab::kernel::replicates::ReplicatePlan;
 use crate::lab::kernel::rest::RestSpec;
 use crate::lab::kernel::scaling::ParticleScaling;
 use crate::lab::kernel::spec::{SCALING_FACTOR_ALIAS, parse_over};
@@ -247,14 +248,34 @@ pub(crate) fn covariates(
     Ok(Value::Object(cov))
 }
 
+/// The walls, the angle extraction and the cone criteria of a heap test (repose, mixture).
+pub(crate) fn check_heap_measurement(
+    walls: &WallsSpec,
+    angle: &AngleSettings,
+    heap: &HeapCriteria,
+) -> Result<(), LabError> {
+    walls.validate()?;
+    angle.validate("angle")?;
+    heap.validate("heap")
+}
+
 impl ReposeConfig {
+    /// Seeds, replicates and engine threads of this spec.
+    pub fn plan(&self) -> ReplicatePlan {
+        ReplicatePlan {
+            seed: self.seed,
+            replicates: self.replicates,
+            threads: self.threads,
+        }
+    }
+
     /// Read and check a repose spec (nothing is built). Errors name the dotted field.
     pub fn from_spec(spec: &Value) -> Result<Self, LabError> {
         let aliases = [SCALING_FACTOR_ALIAS];
         let parsed = parse_over(spec, &ReposeSpec::default(), &aliases)?;
         let h_field = parsed.name_of(&aliases, "scaling_factor");
         let s = parsed.value;
-        check_count("replicates", s.replicates, range::REPLICATES)?;
+        let plan = ReplicatePlan::checked(s.seed, s.replicates, s.threads)?;
         let covariates = covariates(&s.layer, s.moisture, &s.covariates)?;
         let soil = s.soil.resolve(s.layer.as_deref(), s.moisture, "soil")?;
         let scaling_factor = ParticleScaling::new(s.scaling_factor, h_field)?;
@@ -263,18 +284,12 @@ impl ReposeConfig {
             Some(n) => check_count("particles", n, PARTICLES)?,
             None => soil.particle_count(sample_mass_g * 1e-3, &scaling_factor),
         };
-        s.walls.validate()?;
-        s.angle.validate("angle")?;
-        s.heap.validate("heap")?;
+        check_heap_measurement(&s.walls, &s.angle, &s.heap)?;
         let time_step_fraction =
             range::TIME_STEP_FRACTION.check("time_step_fraction", s.time_step_fraction)?;
-        let threads = s
-            .threads
-            .map(|t| check_count("threads", t, range::THREADS))
-            .transpose()?;
         let cfg = ReposeConfig {
-            seed: s.seed,
-            replicates: s.replicates,
+            seed: plan.seed,
+            replicates: plan.replicates,
             method: s.method,
             soil,
             scaling_factor,
@@ -288,7 +303,7 @@ impl ReposeConfig {
             angle: s.angle,
             heap: s.heap,
             time_step_fraction,
-            threads,
+            threads: plan.threads,
             covariates,
             input_hash: provenance::input_hash(spec),
         };

@@ -36,7 +36,7 @@ use std::time::Instant;
 use serde_json::Value;
 
 use crate::dem::Control;
-use crate::lab::kernel::replicates::{ReplicatePlan, fan_out};
+use crate::lab::kernel::replicates::replicated;
 use crate::lab::kernel::runner::{Progress, Span, run_phase};
 use crate::lab::{LabError, RunContext};
 
@@ -165,33 +165,13 @@ pub fn run_seed(
     })
 }
 
-/// Check a spec without running it.
-pub fn validate(spec: &Value) -> Result<(), LabError> {
-    TensileConfig::from_spec(spec).map(|_| ())
-}
-
-/// Run a tensile spec (parsed here, once).
-pub fn run(spec: &Value, ctx: &RunContext) -> Result<Value, LabError> {
-    run_config(&TensileConfig::from_spec(spec)?, ctx)
-}
-
 /// Run a checked config: one seed, or `replicates` seeds in parallel (rayon) with a summary.
 pub fn run_config(cfg: &TensileConfig, ctx: &RunContext) -> Result<Value, LabError> {
-    let start = Instant::now();
-    let plan = ReplicatePlan {
-        seed: cfg.seed,
-        replicates: cfg.replicates,
-        threads: cfg.threads,
-    };
-    let runs = fan_out(&plan, ctx, |seed, threads, sub| {
-        run_seed(cfg, seed, threads, sub)
-    })?;
-    if cfg.replicates == 1 {
-        return Ok(run_json(cfg, &runs[0]));
-    }
-    Ok(measure::replicates_json(
-        cfg,
-        &runs,
-        start.elapsed().as_secs_f64(),
-    ))
+    replicated(
+        &cfg.plan(),
+        ctx,
+        |seed, threads, sub| run_seed(cfg, seed, threads, sub),
+        |run| Ok(run_json(cfg, &run)),
+        |runs, wall_time_s| Ok(measure::replicates_json(cfg, &runs, wall_time_s)),
+    )
 }

@@ -10,7 +10,8 @@ use crate::dem::{Interaction, Material, RollingModel};
 use crate::lab::LabError;
 use crate::lab::budget::Budget;
 use crate::lab::film::{Lattice, SheetSpec};
-use crate::lab::kernel::range::{self, Range, check_count};
+use crate::lab::kernel::range::{self, Range};
+use crate::lab::kernel::replicates::ReplicatePlan;
 use crate::lab::kernel::runner::engine_err;
 use crate::lab::kernel::scaling::ParticleScaling;
 use crate::lab::kernel::spec::{SCALING_FACTOR_ALIAS, parse_over, refuse_set};
@@ -211,6 +212,15 @@ pub struct TensileConfig {
 }
 
 impl TensileConfig {
+    /// Seeds, replicates and engine threads of this spec.
+    pub fn plan(&self) -> ReplicatePlan {
+        ReplicatePlan {
+            seed: self.seed,
+            replicates: self.replicates,
+            threads: self.threads,
+        }
+    }
+
     /// Read and check a tensile spec (nothing is built). Errors name the dotted field.
     pub fn from_spec(spec: &Value) -> Result<Self, LabError> {
         let aliases = [SCALING_FACTOR_ALIAS];
@@ -218,11 +228,7 @@ impl TensileConfig {
         let scaling_field = parsed.name_of(&aliases, "scaling_factor");
         refuse_set(spec, &SET_BY_THE_TEST)?;
         let s = parsed.value;
-        check_count("replicates", s.replicates, range::REPLICATES)?;
-        let threads = s
-            .threads
-            .map(|t| check_count("threads", t, range::THREADS))
-            .transpose()?;
+        let plan = ReplicatePlan::checked(s.seed, s.replicates, s.threads)?;
         let skin_m = s
             .skin_m
             .map(|v| Range::closed(1e-9, 1.0, "m").check("skin_m", v))
@@ -237,8 +243,8 @@ impl TensileConfig {
         s.interaction.validate("interaction").map_err(engine_err)?;
         bond::validate(&s.bond, "bond").map_err(engine_err)?;
         let cfg = TensileConfig {
-            seed: s.seed,
-            replicates: s.replicates,
+            seed: plan.seed,
+            replicates: plan.replicates,
             scaling_factor: ParticleScaling::new(s.scaling_factor, scaling_field)?,
             scaling_field,
             speed_mm_s: Range::closed(1e-3, 1e5, "mm/s").check("speed_mm_s", s.speed_mm_s)?,
@@ -256,7 +262,7 @@ impl TensileConfig {
                 .check("time_step_fraction", s.time_step_fraction)?,
             gravity_m_s2: Range::closed(0.0, 1e3, "m/s²").check("gravity_m_s2", s.gravity_m_s2)?,
             affine_start: s.affine_start,
-            threads,
+            threads: plan.threads,
             skin_m,
             sheet: s.sheet,
             material: s.material,

@@ -17,7 +17,7 @@ use crate::lab::{LabError, RunContext};
 
 /// How a spec asks to be replicated: `replicates` seeds from `seed`, and the engine threads of
 /// one simulation when the spec fixes them.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct ReplicatePlan {
     pub seed: u64,
     pub replicates: usize,

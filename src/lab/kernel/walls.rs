@@ -73,6 +73,35 @@ impl WallContact {
 
     /// Interaction with grains at model size (γ scaled, physics.md §6).
     pub fn interaction(&self, scaling: &ParticleScaling) -> Interaction {
+        GrainContact {
+            restitution: self.restitution,
+            static_friction: self.static_friction,
+            rolling_friction: self.rolling_friction,
+            rolling_model: self.rolling_model,
+            surface_energy_j_m2: self.surface_energy_j_m2,
+        }
+        .interaction(scaling)
+    }
+}
+
+/// The contact of grains with a wall or with grains of another material as the paper's Table 1
+/// states it: restitution, sliding and rolling friction, and the JKR surface energy at the
+/// reference size (J/m²), with the default EPSD rolling damping.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GrainContact {
+    pub restitution: f64,
+    pub static_friction: f64,
+    /// The paper's "kinetic friction", read as rolling friction (physics.md §0.1).
+    pub rolling_friction: f64,
+    pub rolling_model: RollingModel,
+    /// JKR surface energy at the reference size (J/m²; × scaling_factor in the model).
+    pub surface_energy_j_m2: f64,
+}
+
+impl GrainContact {
+    /// The interaction at model size (γ scaled, physics.md §6).
+    pub fn interaction(&self, scaling: &ParticleScaling) -> Interaction {
         Interaction {
             restitution: self.restitution,
             static_friction: self.static_friction,

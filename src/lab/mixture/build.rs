@@ -321,7 +321,7 @@ pub fn generate_block(
         ),
         other => other,
     })?;
-    let threads = cfg.threads.unwrap_or(ctx.threads);
+    let threads = cfg.plan.threads.unwrap_or(ctx.threads);
     let mut world = mixture_world(cfg, &classes, bseed, threads)?;
     let film0 = SOIL0 + cfg.layers.len();
     let mut grains = Vec::new();

@@ -6,8 +6,7 @@ use serde_json::{Value, json};
 use crate::lab::angle::AngleFit;
 use crate::lab::heap::HeapVerdict;
 use crate::lab::kernel::replicates::{SeedRun, run_entry, seed_warnings, summarize};
-use crate::lab::repose::measure::{SHARED_FIELDS, with_heap};
-use crate::provenance;
+use crate::lab::repose::measure::{HeapSettings, SHARED_FIELDS, with_heap};
 
 use super::blocks::BlockSource;
 use super::build::Block;
@@ -76,13 +75,18 @@ pub fn run_json(cfg: &MixtureConfig, run: &MixtureRun) -> Value {
         "wall_time_s": run.wall_time_s,
         "block_wall_time_s": run.block_wall_time_s,
         "seed": run.seed,
-        "input_hash": cfg.input_hash,
-        "engine_version": provenance::ENGINE_VERSION,
-        "covariates": cfg.covariates,
-        "settings": cfg,
         "warnings": run.warnings,
     });
-    with_heap(out, &run.fit, &run.heap)
+    with_heap(out, &run.fit, &run.heap, cfg)
+}
+
+impl HeapSettings for MixtureConfig {
+    fn input_hash(&self) -> &str {
+        &self.input_hash
+    }
+    fn covariates(&self) -> &Value {
+        &self.covariates
+    }
 }
 
 impl SeedRun for MixtureRun {
@@ -104,13 +108,13 @@ pub(super) fn replicates_json(cfg: &MixtureConfig, runs: &[MixtureRun], wall_tim
         .map(|r| run_entry(run_json(cfg, r), &SHARED_FIELDS))
         .collect();
     if let Some(o) = first.as_object_mut() {
-        o.insert("replicates".into(), json!(cfg.replicates));
+        o.insert("replicates".into(), json!(cfg.plan.replicates));
         o.insert("angle_deg".into(), json!(summary.mean));
         o.insert("angle_sd_deg".into(), json!(summary.sd));
         o.insert("angles_deg".into(), json!(angles));
         o.insert("summary".into(), json!({ "angle_deg": summary }));
         o.insert("at_rest".into(), json!(runs.iter().all(|r| r.at_rest)));
-        o.insert("seed".into(), json!(cfg.seed));
+        o.insert("seed".into(), json!(cfg.plan.seed));
         o.insert("runs".into(), json!(per_run));
         o.insert("warnings".into(), json!(seed_warnings(runs)));
         o.insert("wall_time_s".into(), json!(wall_time_s));

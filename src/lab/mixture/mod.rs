@@ -182,7 +182,7 @@ pub fn run_seed(
 /// Run a checked config: one seed, or `replicates` seeds in parallel with mean, sd and 95 % CI.
 pub fn run_config(cfg: &MixtureConfig, ctx: &RunContext) -> Result<Value, LabError> {
     replicated(
-        &cfg.plan(),
+        &cfg.plan,
         ctx,
         |seed, threads, sub| run_seed(cfg, seed, threads, sub),
         |run| Ok(run_json(cfg, &run)),

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value, json};
 
 use crate::dem::bond::BondParams;
-use crate::dem::{Interaction, Material, RollingModel};
+use crate::dem::{Material, RollingModel};
 use crate::lab::LabError;
 use crate::lab::angle::AngleSettings;
 use crate::lab::budget::Budget;
@@ -20,7 +20,7 @@ use crate::lab::kernel::rest::RestSpec;
 use crate::lab::kernel::runner::engine_err;
 use crate::lab::kernel::scaling::ParticleScaling;
 use crate::lab::kernel::spec::{SCALING_FACTOR_ALIAS, parse_over, refuse_set};
-use crate::lab::kernel::walls::WallsSpec;
+use crate::lab::kernel::walls::{GrainContact, WallsSpec};
 use crate::lab::repose::spec::{check_heap_measurement, covariates};
 use crate::lab::soil::{KORLA_LAYERS, SoilLayer, SoilSpec};
 use crate::provenance;
@@ -65,33 +65,8 @@ impl Default for FilmSpec {
     }
 }
 
-/// One pair law of Table 1.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PairSpec {
-    pub restitution: f64,
-    pub static_friction: f64,
-    /// The paper's "kinetic friction", read as rolling friction (physics.md §0.1).
-    pub rolling_friction: f64,
-    pub rolling_model: RollingModel,
-    /// JKR surface energy at the reference size (J/m²; × scaling_factor in the model).
-    pub surface_energy_j_m2: f64,
-}
-
-impl PairSpec {
-    /// The pair's interaction at model size (γ scaled, physics.md §6).
-    pub fn interaction(&self, scaling: &ParticleScaling) -> Interaction {
-        Interaction {
-            restitution: self.restitution,
-            static_friction: self.static_friction,
-            rolling_friction: self.rolling_friction,
-            rolling_model: self.rolling_model,
-            rolling_damping_ratio: crate::lab::soil::DEFAULT_ROLLING_DAMPING_RATIO,
-            surface_energy_j_m2: scaling.surface_energy(self.surface_energy_j_m2),
-            ..Default::default()
-        }
-    }
-}
+/// One pair law of Table 1 ([`GrainContact`]).
+pub type PairSpec = GrainContact;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -307,8 +282,9 @@ pub struct LayerConfig {
 /// A parsed, checked mixture spec.
 #[derive(Debug, Clone, Serialize)]
 pub struct MixtureConfig {
-    pub seed: u64,
-    pub replicates: usize,
+    /// `seed`, `replicates` and `threads`.
+    #[serde(flatten)]
+    pub plan: ReplicatePlan,
     pub scaling_factor: ParticleScaling,
     pub layers: Vec<LayerConfig>,
     pub film: FilmSpec,
@@ -321,7 +297,6 @@ pub struct MixtureConfig {
     /// When a heap counts as a cone (`crate::lab::heap`).
     pub heap: HeapCriteria,
     pub time_step_fraction: f64,
-    pub threads: Option<usize>,
     pub cache_dir: Option<PathBuf>,
     pub use_cache: bool,
     pub covariates: Value,
@@ -344,15 +319,6 @@ fn check_pair(p: &PairSpec, field: &str) -> Result<(), LabError> {
 }
 
 impl MixtureConfig {
-    /// Seeds, replicates and engine threads of this spec.
-    pub fn plan(&self) -> ReplicatePlan {
-        ReplicatePlan {
-            seed: self.seed,
-            replicates: self.replicates,
-            threads: self.threads,
-        }
-    }
-
     /// Read and check a mixture spec (nothing is built). Errors name the dotted field.
     pub fn from_spec(spec: &Value) -> Result<Self, LabError> {
         let aliases = [SCALING_FACTOR_ALIAS];
@@ -440,8 +406,7 @@ impl MixtureConfig {
             ));
         }
         let cfg = MixtureConfig {
-            seed: plan.seed,
-            replicates: plan.replicates,
+            plan,
             scaling_factor,
             layers,
             film,
@@ -453,7 +418,6 @@ impl MixtureConfig {
             angle: s.angle,
             heap: s.heap,
             time_step_fraction,
-            threads: plan.threads,
             cache_dir: s.cache_dir,
             use_cache: s.use_cache,
             covariates,
@@ -627,7 +591,7 @@ impl MixtureConfig {
             soil_volume / (self.block.fill_packing * std::f64::consts::PI * r_block * r_block);
         let settle = self.block.settle_max_s * (self.layers.len() as f64 + 1.0);
         Budget {
-            particles: total.saturating_mul(self.replicates.max(1) as u64),
+            particles: total.saturating_mul(self.plan.replicates.max(1) as u64),
             particles_field: format!("layers[{worst}].soil_mass_g"),
             simulated_s: settle + stack_h / self.cylinder.lift_speed_m_s + self.rest.max_time_s,
             simulated_field: "rest.max_time_s".into(),

@@ -123,19 +123,40 @@ pub fn run_json(cfg: &ReposeConfig, run: &ReposeRun) -> Value {
         "steps": run.steps,
         "wall_time_s": run.wall_time_s,
         "seed": run.seed,
-        "input_hash": cfg.input_hash,
-        "engine_version": provenance::ENGINE_VERSION,
-        "covariates": cfg.covariates,
-        "settings": cfg,
         "warnings": run.warnings,
     });
-    with_heap(out, &run.fit, &run.heap)
+    with_heap(out, &run.fit, &run.heap, cfg)
 }
 
-/// A heap test's run object with the heap's angle, shape and verdict added (repose, mixture).
-pub(crate) fn with_heap(mut out: Value, fit: &AngleFit, heap: &HeapVerdict) -> Value {
+/// What a heap test's result records of its config.
+pub(crate) trait HeapSettings: serde::Serialize {
+    fn input_hash(&self) -> &str;
+    fn covariates(&self) -> &Value;
+}
+
+impl HeapSettings for ReposeConfig {
+    fn input_hash(&self) -> &str {
+        &self.input_hash
+    }
+    fn covariates(&self) -> &Value {
+        &self.covariates
+    }
+}
+
+/// A heap test's run object with the heap's angle, shape and verdict and the provenance of its
+/// config added (repose, mixture).
+pub(crate) fn with_heap(
+    mut out: Value,
+    fit: &AngleFit,
+    heap: &HeapVerdict,
+    cfg: &impl HeapSettings,
+) -> Value {
     if let Some(o) = out.as_object_mut() {
         for (k, v) in [
+            ("input_hash", json!(cfg.input_hash())),
+            ("engine_version", json!(provenance::ENGINE_VERSION)),
+            ("covariates", cfg.covariates().clone()),
+            ("settings", json!(cfg)),
             ("angle_deg", json!(fit.angle_deg)),
             ("angles_deg", json!(fit.angles_deg)),
             ("angle_sd_deg", json!(fit.angle_sd_deg)),
@@ -182,7 +203,7 @@ pub(super) fn replicates_json(
     json!({
         "experiment": "repose",
         "method": cfg.method,
-        "replicates": cfg.replicates,
+        "replicates": cfg.plan.replicates,
         "angle_deg": summary.mean,
         "angle_sd_deg": summary.sd,
         "angles_deg": angles,
@@ -191,7 +212,7 @@ pub(super) fn replicates_json(
         "particles": runs[0].particles,
         "settle_time_s": settle.mean,
         "at_rest": runs.iter().all(|r| r.at_rest),
-        "seed": cfg.seed,
+        "seed": cfg.plan.seed,
         "input_hash": cfg.input_hash,
         "engine_version": provenance::ENGINE_VERSION,
         "covariates": cfg.covariates,

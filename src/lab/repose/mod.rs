@@ -102,7 +102,7 @@ pub fn run_seed(
 /// seeds that formed a heap (a seed without a heap is listed, not averaged).
 pub fn run_config(cfg: &ReposeConfig, ctx: &RunContext) -> Result<Value, LabError> {
     replicated(
-        &cfg.plan(),
+        &cfg.plan,
         ctx,
         |seed, threads, sub| match run_seed(cfg, seed, threads, sub) {
             Ok(run) => Ok(Ok(run)),

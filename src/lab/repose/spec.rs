@@ -204,8 +204,9 @@ const PARTICLES: std::ops::RangeInclusive<usize> = 1..=2_000_000;
 /// A parsed, checked repose spec (serialized as the result's `settings`).
 #[derive(Debug, Clone, Serialize)]
 pub struct ReposeConfig {
-    pub seed: u64,
-    pub replicates: usize,
+    /// `seed`, `replicates` and `threads`.
+    #[serde(flatten)]
+    pub plan: ReplicatePlan,
     pub method: Method,
     pub soil: SoilLayer,
     pub scaling_factor: ParticleScaling,
@@ -220,7 +221,6 @@ pub struct ReposeConfig {
     /// When a heap counts as a cone (`crate::lab::heap`).
     pub heap: HeapCriteria,
     pub time_step_fraction: f64,
-    pub threads: Option<usize>,
     /// Covariates carried through to the result (`layer`, `moisture`, anything under `covariates`).
     pub covariates: Value,
     #[serde(skip)]
@@ -260,15 +260,6 @@ pub(crate) fn check_heap_measurement(
 }
 
 impl ReposeConfig {
-    /// Seeds, replicates and engine threads of this spec.
-    pub fn plan(&self) -> ReplicatePlan {
-        ReplicatePlan {
-            seed: self.seed,
-            replicates: self.replicates,
-            threads: self.threads,
-        }
-    }
-
     /// Read and check a repose spec (nothing is built). Errors name the dotted field.
     pub fn from_spec(spec: &Value) -> Result<Self, LabError> {
         let aliases = [SCALING_FACTOR_ALIAS];
@@ -288,8 +279,7 @@ impl ReposeConfig {
         let time_step_fraction =
             range::TIME_STEP_FRACTION.check("time_step_fraction", s.time_step_fraction)?;
         let cfg = ReposeConfig {
-            seed: plan.seed,
-            replicates: plan.replicates,
+            plan,
             method: s.method,
             soil,
             scaling_factor,
@@ -303,7 +293,6 @@ impl ReposeConfig {
             angle: s.angle,
             heap: s.heap,
             time_step_fraction,
-            threads: plan.threads,
             covariates,
             input_hash: provenance::input_hash(spec),
         };
@@ -432,7 +421,7 @@ impl ReposeConfig {
             }
         };
         Budget {
-            particles: (self.particles as u64).saturating_mul(self.replicates.max(1) as u64),
+            particles: (self.particles as u64).saturating_mul(self.plan.replicates.max(1) as u64),
             particles_field: particles_field.into(),
             simulated_s: before_rest + self.rest.max_time_s,
             simulated_field: "rest.max_time_s".into(),

@@ -256,8 +256,8 @@ pub(super) fn replicates_json(cfg: &TensileConfig, runs: &[TensileRun], wall_tim
         .unwrap_or(Value::Null);
     json!({
         "experiment": "tensile",
-        "seed": cfg.seed,
-        "replicates": cfg.replicates,
+        "seed": cfg.plan.seed,
+        "replicates": cfg.plan.replicates,
         "input_hash": cfg.input_hash,
         "engine_version": provenance::ENGINE_VERSION,
         "peak_force_n": peak.mean,

@@ -168,7 +168,7 @@ pub fn run_seed(
 /// Run a checked config: one seed, or `replicates` seeds in parallel (rayon) with a summary.
 pub fn run_config(cfg: &TensileConfig, ctx: &RunContext) -> Result<Value, LabError> {
     replicated(
-        &cfg.plan(),
+        &cfg.plan,
         ctx,
         |seed, threads, sub| run_seed(cfg, seed, threads, sub),
         |run| Ok(run_json(cfg, &run)),

@@ -185,8 +185,8 @@ const SET_BY_THE_TEST: [(&str, &str); 3] = [
 /// The checked tensile test.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TensileConfig {
-    pub seed: u64,
-    pub replicates: usize,
+    /// `seed`, `replicates` and `threads`.
+    pub plan: ReplicatePlan,
     pub scaling_factor: ParticleScaling,
     /// The name the spec gave the scaling factor (`scaling_factor`, or the old `h`), for errors.
     pub scaling_field: &'static str,
@@ -201,7 +201,6 @@ pub struct TensileConfig {
     pub time_step_fraction: f64,
     pub gravity_m_s2: f64,
     pub affine_start: bool,
-    pub threads: Option<usize>,
     pub skin_m: Option<f64>,
     pub sheet: StripSpec,
     pub material: Material,
@@ -212,15 +211,6 @@ pub struct TensileConfig {
 }
 
 impl TensileConfig {
-    /// Seeds, replicates and engine threads of this spec.
-    pub fn plan(&self) -> ReplicatePlan {
-        ReplicatePlan {
-            seed: self.seed,
-            replicates: self.replicates,
-            threads: self.threads,
-        }
-    }
-
     /// Read and check a tensile spec (nothing is built). Errors name the dotted field.
     pub fn from_spec(spec: &Value) -> Result<Self, LabError> {
         let aliases = [SCALING_FACTOR_ALIAS];
@@ -243,8 +233,7 @@ impl TensileConfig {
         s.interaction.validate("interaction").map_err(engine_err)?;
         bond::validate(&s.bond, "bond").map_err(engine_err)?;
         let cfg = TensileConfig {
-            seed: plan.seed,
-            replicates: plan.replicates,
+            plan,
             scaling_factor: ParticleScaling::new(s.scaling_factor, scaling_field)?,
             scaling_field,
             speed_mm_s: Range::closed(1e-3, 1e5, "mm/s").check("speed_mm_s", s.speed_mm_s)?,
@@ -262,7 +251,6 @@ impl TensileConfig {
                 .check("time_step_fraction", s.time_step_fraction)?,
             gravity_m_s2: Range::closed(0.0, 1e3, "m/s²").check("gravity_m_s2", s.gravity_m_s2)?,
             affine_start: s.affine_start,
-            threads: plan.threads,
             skin_m,
             sheet: s.sheet,
             material: s.material,
@@ -271,7 +259,7 @@ impl TensileConfig {
             input_hash: provenance::input_hash(spec),
         };
         cfg.sheet.validate()?;
-        let model = cfg.sheet_spec(cfg.seed);
+        let model = cfg.sheet_spec(cfg.plan.seed);
         model.validate("sheet")?;
         let n = model.counts();
         let clamp_cols = cfg.clamp_columns(&model);
@@ -322,12 +310,12 @@ impl TensileConfig {
     /// simulated speed — the run stops earlier at fracture plus `post_break_mm`, never later.
     pub fn budget(&self) -> Budget {
         let per_strip = self
-            .sheet_spec(self.seed)
+            .sheet_spec(self.plan.seed)
             .counts()
             .iter()
             .fold(1u64, |n, &k| n.saturating_mul(k as u64));
         Budget {
-            particles: per_strip.saturating_mul(self.replicates.max(1) as u64),
+            particles: per_strip.saturating_mul(self.plan.replicates.max(1) as u64),
             particles_field: self.scaling_field.into(),
             simulated_s: self.max_displacement_mm * 1e-3 / self.simulated_speed_m_s(),
             simulated_field: "max_displacement_mm".into(),

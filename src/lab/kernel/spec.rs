@@ -169,6 +169,21 @@ fn quoted_key(message: &str) -> Option<&str> {
     rest.split('`').next()
 }
 
+/// A checked config as its result records it (`settings`): the spec's own fields with `drop`
+/// removed and the resolved values of `set` in place of what the spec gave.
+pub fn settings<T: Serialize>(spec: &T, drop: &[&str], set: Vec<(&str, Value)>) -> Value {
+    let mut v = serde_json::to_value(spec).unwrap_or(Value::Null);
+    if let Some(o) = v.as_object_mut() {
+        for k in drop {
+            o.remove(*k);
+        }
+        for (k, x) in set {
+            o.insert(k.to_string(), x);
+        }
+    }
+    v
+}
+
 /// Refuse fields that the experiment sets itself (a value given there would be overwritten):
 /// each entry is a JSON pointer into the spec and the reason, named in the error.
 pub fn refuse_set(spec: &Value, fields: &[(&str, &str)]) -> Result<(), LabError> {

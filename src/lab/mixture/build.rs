@@ -90,7 +90,7 @@ pub(super) fn mixture_world(
     seed: u64,
     threads: usize,
 ) -> Result<World, LabError> {
-    let h = &cfg.scaling_factor;
+    let h = &cfg.scaling;
     let nl = cfg.layers.len();
     let film0 = SOIL0 + nl;
     let n = film0 + piece_classes.len();
@@ -254,7 +254,7 @@ fn place_pieces(
 
 /// Solid volume of the soil of layer `l` and of `film` film spheres (m³).
 fn solid_volume_m3(cfg: &MixtureConfig, l: &LayerConfig, film: usize) -> f64 {
-    let r = l.soil.model_radius_m(&cfg.scaling_factor);
+    let r = l.soil.model_radius_m(&cfg.scaling);
     let s = l.soil.radius_spread;
     let v = |r: f64| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
     l.soil_particles as f64 * v(r) * (1.0 + s * s) + film as f64 * v(cfg.film_radius_m())
@@ -272,7 +272,7 @@ pub fn generate_block(
     let bseed = block_seed(seed, k);
     let mut rng = ChaCha8Rng::seed_from_u64(bseed);
     let rc = 0.5 * cfg.block.diameter_mm * 1e-3;
-    let [_, r_max] = l.soil.model_radius_range_m(&cfg.scaling_factor);
+    let [_, r_max] = l.soil.model_radius_range_m(&cfg.scaling);
     let inner = rc - r_max.max(cfg.film_radius_m());
     let film_estimate: usize = PieceClass::ALL
         .iter()
@@ -297,7 +297,7 @@ pub fn generate_block(
         .iter()
         .map(|(_, p)| (Vec3::new(p[0], p[1], p[2]), cfg.film_radius_m()))
         .collect();
-    let [rmin, rmax] = l.soil.model_radius_range_m(&cfg.scaling_factor);
+    let [rmin, rmax] = l.soil.model_radius_range_m(&cfg.scaling);
     let region = Region::Cylinder {
         center_m: [0.0, 0.0, 0.0],
         radius_m: inner,
@@ -339,8 +339,8 @@ pub fn generate_block(
     }
     world.add_wall(upright_cylinder(0.0, rc, col_h + 4.0 * r_max, WALL))?;
     let bonds_formed = world.form_bonds()?;
-    let d = l.soil.model_diameter_m(&cfg.scaling_factor);
-    let mean_mass = l.soil.mean_particle_mass_kg(&cfg.scaling_factor);
+    let d = l.soil.model_diameter_m(&cfg.scaling);
+    let mean_mass = l.soil.mean_particle_mass_kg(&cfg.scaling);
     let mut watch = cfg.rest.watch(mean_mass, d, f64::INFINITY);
     let fall_s = (2.0 * col_h / GRAVITY_M_S2).sqrt();
     let at_rest = run_until(

@@ -106,7 +106,7 @@ pub fn run_seed(
         let n: usize = cfg.layers.iter().map(|l| l.soil_particles).sum();
         cfg.layers
             .iter()
-            .map(|l| l.soil.mean_particle_mass_kg(&cfg.scaling_factor) * l.soil_particles as f64)
+            .map(|l| l.soil.mean_particle_mass_kg(&cfg.scaling) * l.soil_particles as f64)
             .sum::<f64>()
             / n.max(1) as f64
     };

@@ -19,7 +19,7 @@ use crate::lab::kernel::replicates::ReplicatePlan;
 use crate::lab::kernel::rest::RestSpec;
 use crate::lab::kernel::runner::engine_err;
 use crate::lab::kernel::scaling::ParticleScaling;
-use crate::lab::kernel::spec::{SCALING_FACTOR_ALIAS, parse_over, refuse_set};
+use crate::lab::kernel::spec::{SCALING_FACTOR_ALIAS, parse_over, refuse_set, settings};
 use crate::lab::kernel::walls::{GrainContact, WallsSpec};
 use crate::lab::repose::spec::{check_heap_measurement, covariates};
 use crate::lab::soil::{KORLA_LAYERS, SoilLayer, SoilSpec};
@@ -208,7 +208,8 @@ pub struct MixtureSpec {
     pub seed: u64,
     pub replicates: usize,
     /// Free covariates carried through to the result.
-    pub covariates: Map<String, Value>,
+    #[serde(rename = "covariates")]
+    pub free_covariates: Map<String, Value>,
     /// Layer covariate (recorded; every block states its own layer).
     pub layer: Option<String>,
     /// Moisture covariate (for the soils' moisture law, recorded with the result).
@@ -217,7 +218,8 @@ pub struct MixtureSpec {
     #[serde(alias = "h")]
     pub scaling_factor: f64,
     /// The layer blocks, top (0-50) first.
-    pub layers: Vec<LayerSpec>,
+    #[serde(rename = "layers")]
+    pub layer_specs: Vec<LayerSpec>,
     pub film: FilmSpec,
     pub interactions: InteractionsSpec,
     pub block: BlockSpec,
@@ -239,11 +241,11 @@ impl Default for MixtureSpec {
             experiment: None,
             seed: 0,
             replicates: 1,
-            covariates: Map::new(),
+            free_covariates: Map::new(),
             layer: None,
             moisture: None,
             scaling_factor: 2.0,
-            layers: default_layers(),
+            layer_specs: default_layers(),
             film: FilmSpec::default(),
             interactions: InteractionsSpec::default(),
             block: BlockSpec::default(),
@@ -279,32 +281,42 @@ pub struct LayerConfig {
     pub pieces: PieceCounts,
 }
 
-/// A parsed, checked mixture spec.
-#[derive(Debug, Clone, Serialize)]
+/// A checked mixture spec: the spec with every range checked (read its fields through `Deref`)
+/// and what the parse resolved. Serialized as the result's `settings`.
+#[derive(Debug, Clone)]
 pub struct MixtureConfig {
+    spec: MixtureSpec,
     /// `seed`, `replicates` and `threads`.
-    #[serde(flatten)]
     pub plan: ReplicatePlan,
-    pub scaling_factor: ParticleScaling,
+    pub scaling: ParticleScaling,
+    /// The layers with their soils resolved and grain counts.
     pub layers: Vec<LayerConfig>,
-    pub film: FilmSpec,
-    pub interactions: InteractionsSpec,
-    pub block: BlockSpec,
-    pub cylinder: LiftSpec,
-    pub walls: WallsSpec,
-    pub rest: RestSpec,
-    pub angle: AngleSettings,
-    /// When a heap counts as a cone (`crate::lab::heap`).
-    pub heap: HeapCriteria,
-    pub time_step_fraction: f64,
-    pub cache_dir: Option<PathBuf>,
-    pub use_cache: bool,
+    /// Covariates carried through to the result (`layer`, `moisture`, anything under `covariates`).
     pub covariates: Value,
-    #[serde(skip)]
     pub input_hash: String,
     /// The film's own scaling h_f = particle_radius_mm / reference_radius_mm (§6).
-    #[serde(skip)]
     pub film_scaling: ParticleScaling,
+}
+
+impl std::ops::Deref for MixtureConfig {
+    type Target = MixtureSpec;
+    fn deref(&self) -> &MixtureSpec {
+        &self.spec
+    }
+}
+
+impl Serialize for MixtureConfig {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        settings(
+            &self.spec,
+            &["experiment", "layer", "moisture"],
+            vec![
+                ("layers", json!(self.layers)),
+                ("covariates", self.covariates.clone()),
+            ],
+        )
+        .serialize(s)
+    }
 }
 
 fn check_pair(p: &PairSpec, field: &str) -> Result<(), LabError> {
@@ -327,13 +339,13 @@ impl MixtureConfig {
         refuse_set(spec, &SET_BY_THE_TEST)?;
         let s = parsed.value;
         let plan = ReplicatePlan::checked(s.seed, s.replicates, s.threads)?;
-        let covariates = covariates(&s.layer, s.moisture, &s.covariates)?;
-        let scaling_factor = ParticleScaling::new(s.scaling_factor, h_field)?;
-        if s.layers.is_empty() || s.layers.len() > 16 {
+        let covariates = covariates(&s.layer, s.moisture, &s.free_covariates)?;
+        let scaling = ParticleScaling::new(s.scaling_factor, h_field)?;
+        if s.layer_specs.is_empty() || s.layer_specs.len() > 16 {
             return Err(LabError::invalid("layers", "must hold 1 to 16 layers"));
         }
-        let mut layers = Vec::with_capacity(s.layers.len());
-        for (i, l) in s.layers.iter().enumerate() {
+        let mut layers = Vec::with_capacity(s.layer_specs.len());
+        for (i, l) in s.layer_specs.iter().enumerate() {
             let field = format!("layers[{i}]");
             if !KORLA_LAYERS.contains(&l.layer.as_str()) {
                 return Err(LabError::invalid(
@@ -357,13 +369,13 @@ impl MixtureConfig {
             }
             layers.push(LayerConfig {
                 layer: l.layer.clone(),
-                soil_particles: soil.particle_count(l.soil_mass_g * 1e-3, &scaling_factor),
+                soil_particles: soil.particle_count(l.soil_mass_g * 1e-3, &scaling),
                 soil,
                 soil_mass_g: l.soil_mass_g,
                 pieces: l.pieces,
             });
         }
-        let film = s.film;
+        let film = &s.film;
         Material {
             density_kg_m3: film.density_kg_m3,
             shear_modulus_pa: film.shear_modulus_pa,
@@ -394,8 +406,7 @@ impl MixtureConfig {
         check_pair(&s.interactions.soil_film, "interactions.soil_film")?;
         check_pair(&s.interactions.film_film, "interactions.film_film")?;
         check_heap_measurement(&s.walls, &s.angle, &s.heap)?;
-        let time_step_fraction =
-            range::TIME_STEP_FRACTION.check("time_step_fraction", s.time_step_fraction)?;
+        range::TIME_STEP_FRACTION.check("time_step_fraction", s.time_step_fraction)?;
         if s.cache_dir
             .as_ref()
             .is_some_and(|d| d.as_os_str().is_empty())
@@ -406,20 +417,10 @@ impl MixtureConfig {
             ));
         }
         let cfg = MixtureConfig {
+            spec: s,
             plan,
-            scaling_factor,
+            scaling,
             layers,
-            film,
-            interactions: s.interactions,
-            block: s.block,
-            cylinder: s.cylinder,
-            walls: s.walls,
-            rest: s.rest,
-            angle: s.angle,
-            heap: s.heap,
-            time_step_fraction,
-            cache_dir: s.cache_dir,
-            use_cache: s.use_cache,
             covariates,
             input_hash: provenance::input_hash(spec),
             film_scaling,
@@ -492,7 +493,7 @@ impl MixtureConfig {
     fn soil_radius_max_m(&self) -> f64 {
         self.layers
             .iter()
-            .map(|l| l.soil.model_radius_range_m(&self.scaling_factor)[1])
+            .map(|l| l.soil.model_radius_range_m(&self.scaling)[1])
             .fold(0.0, f64::max)
     }
 
@@ -501,7 +502,7 @@ impl MixtureConfig {
         let n: usize = self.layers.iter().map(|l| l.soil_particles).sum();
         self.layers
             .iter()
-            .map(|l| l.soil.model_diameter_m(&self.scaling_factor) * l.soil_particles as f64)
+            .map(|l| l.soil.model_diameter_m(&self.scaling) * l.soil_particles as f64)
             .sum::<f64>()
             / n.max(1) as f64
     }
@@ -540,7 +541,7 @@ impl MixtureConfig {
             "block": self.block,
             "walls": self.walls,
             "rest": self.rest,
-            "scaling_factor": self.scaling_factor,
+            "scaling_factor": self.scaling,
             "time_step_fraction": self.time_step_fraction,
             "seed": block_seed(seed, k),
             "engine_version": provenance::ENGINE_VERSION,

@@ -19,7 +19,7 @@ const BASE_WALL: usize = 2;
 
 /// A world with the soil, funnel-wall and base materials and their interactions, plus the plate.
 pub(super) fn base_world(cfg: &ReposeConfig, threads: usize) -> Result<World, LabError> {
-    let h = &cfg.scaling_factor;
+    let h = &cfg.scaling;
     let mut table = InteractionTable::new(3);
     table.set(SOIL, SOIL, cfg.soil.interaction(h));
     table.set(SOIL, FUNNEL_WALL, cfg.walls.funnel.interaction(h));
@@ -72,7 +72,7 @@ fn fill_or_explain(
 /// Height of a column of radius `radius_m` holding `n` grains of the config at solid fraction `packing`.
 pub(super) fn column_height_m(cfg: &ReposeConfig, n: usize, radius_m: f64, packing: f64) -> f64 {
     let s = cfg.soil.radius_spread;
-    let r = cfg.soil.model_radius_m(&cfg.scaling_factor);
+    let r = cfg.soil.model_radius_m(&cfg.scaling);
     let solid = n as f64 * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3) * (1.0 + s * s);
     solid / (packing * std::f64::consts::PI * radius_m * radius_m)
 }
@@ -93,7 +93,7 @@ pub(super) fn pour_schedule(cfg: &ReposeConfig) -> PourSchedule {
     let r_max = cfg.radius_range_m()[1];
     let radius_m = 0.5 * p.stream_diameter_mm * 1e-3 - r_max;
     let height_m = p.batch_height_d * d;
-    let mean_volume = cfg.soil.mean_particle_mass_kg(&cfg.scaling_factor) / cfg.soil.density_kg_m3;
+    let mean_volume = cfg.soil.mean_particle_mass_kg(&cfg.scaling) / cfg.soil.density_kg_m3;
     let per_batch = ((p.batch_packing * std::f64::consts::PI * radius_m * radius_m * height_m
         / mean_volume)
         .floor() as usize)
@@ -191,7 +191,7 @@ pub(super) fn release(
 ) -> Result<(f64, f64), LabError> {
     let d = cfg.mean_diameter_m();
     let r_max = cfg.radius_range_m()[1];
-    let mean_mass = cfg.soil.mean_particle_mass_kg(&cfg.scaling_factor);
+    let mean_mass = cfg.soil.mean_particle_mass_kg(&cfg.scaling);
     let g = GRAVITY_M_S2;
     match cfg.method {
         Method::Funnel => {

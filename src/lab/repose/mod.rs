@@ -51,7 +51,7 @@ pub fn run_seed(
     let start = Instant::now();
     let mut world = build::base_world(cfg, threads)?;
     let d = cfg.mean_diameter_m();
-    let mean_mass = cfg.soil.mean_particle_mass_kg(&cfg.scaling_factor);
+    let mean_mass = cfg.soil.mean_particle_mass_kg(&cfg.scaling);
     let mut warnings = Vec::new();
     let (release_t, below_z) = build::release(&mut world, cfg, seed, ctx)?;
     let mut watch = cfg.rest.watch(mean_mass, d, below_z);

@@ -13,7 +13,7 @@ use crate::lab::kernel::range::{self, Range, check_count};
 use crate::lab::kernel::replicates::ReplicatePlan;
 use crate::lab::kernel::rest::RestSpec;
 use crate::lab::kernel::scaling::ParticleScaling;
-use crate::lab::kernel::spec::{SCALING_FACTOR_ALIAS, parse_over};
+use crate::lab::kernel::spec::{SCALING_FACTOR_ALIAS, parse_over, settings};
 use crate::lab::kernel::walls::WallsSpec;
 use crate::lab::soil::{SoilLayer, SoilSpec};
 use crate::provenance;
@@ -150,14 +150,18 @@ pub struct ReposeSpec {
     /// Moisture covariate (for the soil's moisture law, recorded with the result).
     pub moisture: Option<f64>,
     /// Free covariates carried through to the result.
-    pub covariates: Map<String, Value>,
-    pub soil: SoilSpec,
+    #[serde(rename = "covariates")]
+    pub free_covariates: Map<String, Value>,
+    /// The soil: a paper layer to start from and overrides.
+    #[serde(rename = "soil")]
+    pub soil_spec: SoilSpec,
     /// Particle scaling factor h (physics.md §6; old name `h`).
     #[serde(alias = "h")]
     pub scaling_factor: f64,
     pub sample_mass_g: f64,
     /// Grain count; default: the count that carries `sample_mass_g` at h.
-    pub particles: Option<usize>,
+    #[serde(rename = "particles")]
+    pub particles_given: Option<usize>,
     pub funnel: FunnelSpec,
     pub cylinder: CylinderSpec,
     pub pour: PourSpec,
@@ -178,11 +182,11 @@ impl Default for ReposeSpec {
             method: Method::Pour,
             layer: None,
             moisture: None,
-            covariates: Map::new(),
-            soil: SoilSpec::default(),
+            free_covariates: Map::new(),
+            soil_spec: SoilSpec::default(),
             scaling_factor: 2.0,
             sample_mass_g: 1000.0,
-            particles: None,
+            particles_given: None,
             funnel: FunnelSpec::default(),
             cylinder: CylinderSpec::default(),
             pour: PourSpec::default(),
@@ -201,30 +205,43 @@ const SAMPLE_MASS_G: Range = Range::closed(1e-3, 1e6, "g");
 /// Explicit grain counts of a repose test.
 const PARTICLES: std::ops::RangeInclusive<usize> = 1..=2_000_000;
 
-/// A parsed, checked repose spec (serialized as the result's `settings`).
-#[derive(Debug, Clone, Serialize)]
+/// A checked repose spec: the spec with every range checked (read its fields through `Deref`)
+/// and what the parse resolved. Serialized as the result's `settings`.
+#[derive(Debug, Clone)]
 pub struct ReposeConfig {
+    spec: ReposeSpec,
     /// `seed`, `replicates` and `threads`.
-    #[serde(flatten)]
     pub plan: ReplicatePlan,
-    pub method: Method,
+    /// The soil layer resolved from `layer`, `soil` and `moisture`.
     pub soil: SoilLayer,
-    pub scaling_factor: ParticleScaling,
-    pub sample_mass_g: f64,
+    pub scaling: ParticleScaling,
+    /// The grain count (given, or the one that carries `sample_mass_g`).
     pub particles: usize,
-    pub funnel: FunnelSpec,
-    pub cylinder: CylinderSpec,
-    pub pour: PourSpec,
-    pub walls: WallsSpec,
-    pub rest: RestSpec,
-    pub angle: AngleSettings,
-    /// When a heap counts as a cone (`crate::lab::heap`).
-    pub heap: HeapCriteria,
-    pub time_step_fraction: f64,
     /// Covariates carried through to the result (`layer`, `moisture`, anything under `covariates`).
     pub covariates: Value,
-    #[serde(skip)]
     pub input_hash: String,
+}
+
+impl std::ops::Deref for ReposeConfig {
+    type Target = ReposeSpec;
+    fn deref(&self) -> &ReposeSpec {
+        &self.spec
+    }
+}
+
+impl Serialize for ReposeConfig {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        settings(
+            &self.spec,
+            &["experiment", "layer", "moisture"],
+            vec![
+                ("soil", json!(self.soil)),
+                ("particles", json!(self.particles)),
+                ("covariates", self.covariates.clone()),
+            ],
+        )
+        .serialize(s)
+    }
 }
 
 /// The checked `layer` and `moisture` covariates, merged into the free `covariates` table.
@@ -267,32 +284,24 @@ impl ReposeConfig {
         let h_field = parsed.name_of(&aliases, "scaling_factor");
         let s = parsed.value;
         let plan = ReplicatePlan::checked(s.seed, s.replicates, s.threads)?;
-        let covariates = covariates(&s.layer, s.moisture, &s.covariates)?;
-        let soil = s.soil.resolve(s.layer.as_deref(), s.moisture, "soil")?;
-        let scaling_factor = ParticleScaling::new(s.scaling_factor, h_field)?;
-        let sample_mass_g = SAMPLE_MASS_G.check("sample_mass_g", s.sample_mass_g)?;
-        let particles = match s.particles {
+        let covariates = covariates(&s.layer, s.moisture, &s.free_covariates)?;
+        let soil = s
+            .soil_spec
+            .resolve(s.layer.as_deref(), s.moisture, "soil")?;
+        let scaling = ParticleScaling::new(s.scaling_factor, h_field)?;
+        SAMPLE_MASS_G.check("sample_mass_g", s.sample_mass_g)?;
+        let particles = match s.particles_given {
             Some(n) => check_count("particles", n, PARTICLES)?,
-            None => soil.particle_count(sample_mass_g * 1e-3, &scaling_factor),
+            None => soil.particle_count(s.sample_mass_g * 1e-3, &scaling),
         };
         check_heap_measurement(&s.walls, &s.angle, &s.heap)?;
-        let time_step_fraction =
-            range::TIME_STEP_FRACTION.check("time_step_fraction", s.time_step_fraction)?;
+        range::TIME_STEP_FRACTION.check("time_step_fraction", s.time_step_fraction)?;
         let cfg = ReposeConfig {
+            spec: s,
             plan,
-            method: s.method,
             soil,
-            scaling_factor,
-            sample_mass_g,
+            scaling,
             particles,
-            funnel: s.funnel,
-            cylinder: s.cylinder,
-            pour: s.pour,
-            walls: s.walls,
-            rest: s.rest,
-            angle: s.angle,
-            heap: s.heap,
-            time_step_fraction,
             covariates,
             input_hash: provenance::input_hash(spec),
         };
@@ -302,12 +311,12 @@ impl ReposeConfig {
 
     /// Mean model particle diameter (m).
     pub fn mean_diameter_m(&self) -> f64 {
-        self.soil.model_diameter_m(&self.scaling_factor)
+        self.soil.model_diameter_m(&self.scaling)
     }
 
     /// Model radius range of the grains (m).
     pub fn radius_range_m(&self) -> [f64; 2] {
-        self.soil.model_radius_range_m(&self.scaling_factor)
+        self.soil.model_radius_range_m(&self.scaling)
     }
 
     fn check_geometry(&self) -> Result<(), LabError> {
@@ -337,7 +346,7 @@ impl ReposeConfig {
                     "{} mm is under 3 particle diameters ({:.2} mm each at scaling_factor {}): the funnel cannot discharge",
                     f.outlet_diameter_mm,
                     d_max * 1e3,
-                    self.scaling_factor.h()
+                    self.scaling.h()
                 ),
             ));
         }
@@ -388,7 +397,7 @@ impl ReposeConfig {
     pub fn budget(&self) -> Budget {
         let implied = self
             .soil
-            .particle_count(self.sample_mass_g * 1e-3, &self.scaling_factor);
+            .particle_count(self.sample_mass_g * 1e-3, &self.scaling);
         let particles_field = if self.particles == implied {
             "sample_mass_g"
         } else {

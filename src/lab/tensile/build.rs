@@ -17,7 +17,7 @@ impl TensileConfig {
     /// The strength seed, machine direction and film normal are the test's (a spec giving them is
     /// refused at parse time).
     pub fn model_bond(&self, sheet: &SheetSpec, seed: u64) -> BondParams {
-        let mut b = self.scaling_factor.bond(&self.bond);
+        let mut b = self.scaling.bond(&self.bond);
         let c = sheet.section_factor();
         if c != 1.0 {
             b.normal_stiffness_n_m3 *= c;

@@ -220,7 +220,7 @@ pub fn run_json(cfg: &TensileConfig, r: &TensileRun) -> Value {
             "t_s": r.curve.iter().map(|s| s.displacement_mm * 1e-3 / cfg.simulated_speed_m_s()).collect::<Vec<_>>(),
         },
         "model": {
-            "h": cfg.scaling_factor.h(),
+            "h": cfg.scaling.h(),
             "particles": r.particles,
             "bonds_formed": r.bonds_formed,
             "clamped_particles": r.clamped_particles,

@@ -66,7 +66,7 @@ pub fn run_seed(
     let duration = cfg.max_displacement_mm * 1e-3 / v;
     let expected_mm = {
         let b = &strip.bond;
-        let spacing = 2.0 * cfg.scaling_factor.length(cfg.sheet.radius_mm * 1e-3);
+        let spacing = 2.0 * cfg.scaling.length(cfg.sheet.radius_mm * 1e-3);
         let strain = b.critical_normal_stress_pa / b.normal_stiffness_n_m3 / spacing;
         (1.1 * strain * strip.gauge_length_m * 1e3 + cfg.post_break_mm).min(cfg.max_displacement_mm)
     };

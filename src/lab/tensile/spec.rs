@@ -182,32 +182,24 @@ const SET_BY_THE_TEST: [(&str, &str); 3] = [
     ("/bond/film_normal", "the strip lies in the x-y plane: z"),
 ];
 
-/// The checked tensile test.
+/// The checked tensile test: the spec with every range checked ([`TensileConfig::from_spec`];
+/// read its fields through `Deref`), the replicate plan and the scaling.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TensileConfig {
+    spec: TensileSpec,
     /// `seed`, `replicates` and `threads`.
     pub plan: ReplicatePlan,
-    pub scaling_factor: ParticleScaling,
+    pub scaling: ParticleScaling,
     /// The name the spec gave the scaling factor (`scaling_factor`, or the old `h`), for errors.
     pub scaling_field: &'static str,
-    pub speed_mm_s: f64,
-    pub speedup: f64,
-    pub direction: PullDirection,
-    pub clamp_length_mm: f64,
-    pub sample_mm: f64,
-    pub max_displacement_mm: f64,
-    pub post_break_mm: f64,
-    pub quasi_static_limit: f64,
-    pub time_step_fraction: f64,
-    pub gravity_m_s2: f64,
-    pub affine_start: bool,
-    pub skin_m: Option<f64>,
-    pub sheet: StripSpec,
-    pub material: Material,
-    pub interaction: Interaction,
-    /// Bond parameters at the reference resolution h = 1.
-    pub bond: BondParams,
     pub input_hash: String,
+}
+
+impl std::ops::Deref for TensileConfig {
+    type Target = TensileSpec;
+    fn deref(&self) -> &TensileSpec {
+        &self.spec
+    }
 }
 
 impl TensileConfig {
@@ -219,10 +211,47 @@ impl TensileConfig {
         refuse_set(spec, &SET_BY_THE_TEST)?;
         let s = parsed.value;
         let plan = ReplicatePlan::checked(s.seed, s.replicates, s.threads)?;
-        let skin_m = s
-            .skin_m
-            .map(|v| Range::closed(1e-9, 1.0, "m").check("skin_m", v))
-            .transpose()?;
+        let scaling = ParticleScaling::new(s.scaling_factor, scaling_field)?;
+        if let Some(skin) = s.skin_m {
+            Range::closed(1e-9, 1.0, "m").check("skin_m", skin)?;
+        }
+        for (field, v, range) in [
+            ("speed_mm_s", s.speed_mm_s, Range::closed(1e-3, 1e5, "mm/s")),
+            ("speedup", s.speedup, Range::closed(1.0, 1e6, "")),
+            (
+                "clamp_length_mm",
+                s.clamp_length_mm,
+                Range::closed(0.0, 1e4, "mm"),
+            ),
+            ("sample_mm", s.sample_mm, Range::closed(1e-4, 10.0, "mm")),
+            (
+                "max_displacement_mm",
+                s.max_displacement_mm,
+                Range::closed(0.01, 1e4, "mm"),
+            ),
+            (
+                "post_break_mm",
+                s.post_break_mm,
+                Range::closed(0.0, 1e3, "mm"),
+            ),
+            (
+                "quasi_static_limit",
+                s.quasi_static_limit,
+                Range::closed(0.0, 1e6, ""),
+            ),
+            (
+                "time_step_fraction",
+                s.time_step_fraction,
+                range::TIME_STEP_FRACTION,
+            ),
+            (
+                "gravity_m_s2",
+                s.gravity_m_s2,
+                Range::closed(0.0, 1e3, "m/s²"),
+            ),
+        ] {
+            range.check(field, v)?;
+        }
         s.material.validate("material").map_err(engine_err)?;
         if s.interaction.bond.is_some() {
             return Err(LabError::invalid(
@@ -233,29 +262,10 @@ impl TensileConfig {
         s.interaction.validate("interaction").map_err(engine_err)?;
         bond::validate(&s.bond, "bond").map_err(engine_err)?;
         let cfg = TensileConfig {
+            spec: s,
             plan,
-            scaling_factor: ParticleScaling::new(s.scaling_factor, scaling_field)?,
+            scaling,
             scaling_field,
-            speed_mm_s: Range::closed(1e-3, 1e5, "mm/s").check("speed_mm_s", s.speed_mm_s)?,
-            speedup: Range::closed(1.0, 1e6, "").check("speedup", s.speedup)?,
-            direction: s.direction,
-            clamp_length_mm: Range::closed(0.0, 1e4, "mm")
-                .check("clamp_length_mm", s.clamp_length_mm)?,
-            sample_mm: Range::closed(1e-4, 10.0, "mm").check("sample_mm", s.sample_mm)?,
-            max_displacement_mm: Range::closed(0.01, 1e4, "mm")
-                .check("max_displacement_mm", s.max_displacement_mm)?,
-            post_break_mm: Range::closed(0.0, 1e3, "mm").check("post_break_mm", s.post_break_mm)?,
-            quasi_static_limit: Range::closed(0.0, 1e6, "")
-                .check("quasi_static_limit", s.quasi_static_limit)?,
-            time_step_fraction: range::TIME_STEP_FRACTION
-                .check("time_step_fraction", s.time_step_fraction)?,
-            gravity_m_s2: Range::closed(0.0, 1e3, "m/s²").check("gravity_m_s2", s.gravity_m_s2)?,
-            affine_start: s.affine_start,
-            skin_m,
-            sheet: s.sheet,
-            material: s.material,
-            interaction: s.interaction,
-            bond: s.bond,
             input_hash: provenance::input_hash(spec),
         };
         cfg.sheet.validate()?;
@@ -288,7 +298,7 @@ impl TensileConfig {
             length_m: s.length_mm * 1e-3,
             width_m: s.width_mm * 1e-3,
             thickness_m: s.thickness_mm * 1e-3,
-            radius_m: self.scaling_factor.length(s.radius_mm * 1e-3),
+            radius_m: self.scaling.length(s.radius_mm * 1e-3),
             lattice: s.lattice,
             gap_fraction: s.gap_fraction,
             jitter_fraction: s.jitter_fraction,

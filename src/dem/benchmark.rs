@@ -62,7 +62,28 @@ pub struct BenchReport {
     pub wall_contacts: usize,
     /// Neighbour-list rebuilds during the timed phase.
     pub rebuilds_timed: u64,
+    /// [`state_hash`] of the final state: equal hashes mean bit-identical physics.
+    pub state_hash: String,
     pub engine_version: String,
+}
+
+/// SHA-256 (hex) over every particle's position, velocity and angular velocity as f64 bits
+/// (little-endian), in particle-id order: a change of any bit of the dynamics changes it.
+pub fn state_hash(world: &World) -> String {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    for id in 0..world.particle_count() {
+        for v in [
+            world.position(id),
+            world.velocity(id),
+            world.angular_velocity(id),
+        ] {
+            for c in v.iter() {
+                h.update(c.to_bits().to_le_bytes());
+            }
+        }
+    }
+    hex::encode(h.finalize())
 }
 
 /// Parse a packing CSV (`id,x,y,z,radius`, `#` comments, optional header line); `.gz` is
@@ -196,6 +217,7 @@ pub fn run(config: &BenchConfig) -> Result<BenchReport, DemError> {
         contacts_per_particle: 2.0 * world.pair_contact_count() as f64 / n as f64,
         wall_contacts: world.wall_contact_count(),
         rebuilds_timed: world.rebuild_count() - rebuilds0,
+        state_hash: state_hash(&world),
         engine_version: crate::provenance::ENGINE_VERSION.to_string(),
     })
 }

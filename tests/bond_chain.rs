@@ -3,9 +3,7 @@
 //! chain in tension against its bonds in series.
 
 use demcal::dem::bond::BondParams;
-use demcal::dem::{
-    Interaction, InteractionTable, Material, ParticleInit, Vec3, World, WorldConfig,
-};
+use demcal::dem::{ContactLaw, InteractionTable, Material, ParticleInit, Vec3, World, WorldConfig};
 use nalgebra::{DMatrix, DVector};
 
 const R: f64 = 0.2e-3;
@@ -53,7 +51,7 @@ fn b9_reference_solver_matches_closed_form_check_value() {
         normal_stiffness_n_m3: 7.5e7,
         shear_stiffness_n_m3: 7.5e7,
         radius_m: 0.243e-3,
-        ..BondParams::default()
+        ..demcal::lab::film::paper_bond()
     };
     let n = 20;
     let mut loads = vec![0.0; n];
@@ -97,7 +95,7 @@ fn b9_cantilever_tip_deflection_matches_the_discrete_chain() {
         radius_m: 0.243e-3,
         critical_normal_stress_pa: 1e12,
         critical_shear_stress_pa: 1e12,
-        ..BondParams::default()
+        ..demcal::lab::film::paper_bond()
     };
     let node = Material {
         density_kg_m3: 1000.0,
@@ -109,11 +107,7 @@ fn b9_cantilever_tip_deflection_matches_the_discrete_chain() {
         ..node.clone()
     };
     let mut table = InteractionTable::new(2);
-    let it = Interaction {
-        restitution: 0.5,
-        bond: Some(b.clone()),
-        ..Interaction::default()
-    };
+    let it = ContactLaw::hertz_mindlin(0.5, 0.0).with_bond(b.clone());
     for (x, y) in [(0, 0), (0, 1), (1, 1)] {
         table.set(x, y, it.clone());
     }
@@ -157,17 +151,13 @@ fn straight_chain_stiffness_is_its_bonds_in_series() {
     let b = BondParams {
         critical_normal_stress_pa: 1e9,
         critical_shear_stress_pa: 1e9,
-        ..BondParams::default()
+        ..demcal::lab::film::paper_bond()
     };
     let mut table = InteractionTable::new(1);
     table.set(
         0,
         0,
-        Interaction {
-            restitution: 0.86,
-            bond: Some(b.clone()),
-            ..Interaction::default()
-        },
+        ContactLaw::hertz_mindlin(0.86, 0.0).with_bond(b.clone()),
     );
     let film = Material {
         density_kg_m3: 910.0,

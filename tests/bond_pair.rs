@@ -4,9 +4,7 @@
 //! what their definitions say and are bit-for-bit absent at zero.
 
 use demcal::dem::bond::BondParams;
-use demcal::dem::{
-    Interaction, InteractionTable, Material, ParticleInit, Vec3, World, WorldConfig,
-};
+use demcal::dem::{ContactLaw, InteractionTable, Material, ParticleInit, Vec3, World, WorldConfig};
 
 const R: f64 = 0.2e-3;
 
@@ -22,7 +20,7 @@ fn bond() -> BondParams {
     BondParams {
         critical_normal_stress_pa: 2e3,
         critical_shear_stress_pa: 2e3,
-        ..BondParams::default()
+        ..demcal::lab::film::paper_bond()
     }
 }
 
@@ -30,16 +28,7 @@ fn bond() -> BondParams {
 /// Particle 1 gets `v1`, `w1`; particle 0 gets `w0`.
 fn pair(b: BondParams, v1: Vec3, w0: Vec3, w1: Vec3) -> World {
     let mut table = InteractionTable::new(1);
-    table.set(
-        0,
-        0,
-        Interaction {
-            restitution: 0.5,
-            static_friction: 0.5,
-            bond: Some(b),
-            ..Interaction::default()
-        },
-    );
+    table.set(0, 0, ContactLaw::hertz_mindlin(0.5, 0.5).with_bond(b));
     let cfg = WorldConfig {
         gravity_m_s2: Vec3::zeros(),
         ..WorldConfig::default()

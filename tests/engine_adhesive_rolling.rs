@@ -9,8 +9,8 @@
 mod engine_support;
 
 use demcal::dem::{
-    AdhesiveLoad, Interaction, Material, ParticleInit, RollingModel, TimeStepRule, Vec3, Wall,
-    WallShape,
+    AdhesiveLoad, ContactLaw, Interaction, Material, ParticleInit, RollingModel, TimeStepRule,
+    Vec3, Wall, WallShape,
 };
 use engine_support::*;
 
@@ -31,7 +31,8 @@ fn gamma_for_pull_off(times: f64, r_star: f64) -> f64 {
     times * sphere_mass(&soil(), R) * G / (3.0 * std::f64::consts::PI * r_star)
 }
 
-fn law(model: RollingModel, gamma: f64) -> Interaction {
+/// The law of these cases as an EDEM sheet: γ = 0 is Hertz–Mindlin, γ > 0 JKR.
+fn law(model: RollingModel, gamma: f64, load: AdhesiveLoad) -> ContactLaw {
     Interaction {
         restitution: 0.3,
         static_friction: 0.5,
@@ -43,8 +44,11 @@ fn law(model: RollingModel, gamma: f64) -> Interaction {
             0.0
         },
         surface_energy_j_m2: gamma,
+        adhesive_load: load,
         ..Default::default()
     }
+    .law("law")
+    .expect("valid law")
 }
 
 /// JKR overlap at which the net force is zero, `δ₀ = a₀²/(3R*)`, `a₀ = (9πγR*²/E*)^{1/3}`.
@@ -56,7 +60,7 @@ fn zero_load_overlap(gamma: f64, e_star: f64, r_star: f64) -> f64 {
 /// One sphere on a plane wall whose normal makes `theta_deg` with the vertical (0 = floor,
 /// 90 = vertical wall), started at rest at the zero-load overlap (Hertz: touching). Returns the
 /// displacement history (time, displacement along the downhill direction).
-fn on_plane(theta_deg: f64, it: Interaction, duration_s: f64) -> Vec<(f64, f64)> {
+fn on_plane(theta_deg: f64, it: ContactLaw, duration_s: f64) -> Vec<(f64, f64)> {
     let th = theta_deg.to_radians();
     let normal = Vec3::new(th.sin(), 0.0, th.cos());
     let downhill = Vec3::new(th.cos(), 0.0, -th.sin());
@@ -120,10 +124,7 @@ fn fitted_acceleration(h: &[(f64, f64)]) -> f64 {
 }
 
 fn b12_holds(theta_deg: f64, model: RollingModel, load: AdhesiveLoad) {
-    let it = Interaction {
-        adhesive_load: load,
-        ..law(model, gamma_for_pull_off(9.0, R))
-    };
+    let it = law(model, gamma_for_pull_off(9.0, R), load);
     let h = on_plane(theta_deg, it, 0.3);
     let travel = max_travel(&h);
     assert!(
@@ -166,7 +167,7 @@ fn b12_without_adhesion_rolls_down_30_degrees_at_the_closed_form_rate() {
     let th = 30f64.to_radians();
     let expected = 5.0 / 7.0 * G * (th.sin() - 0.1 * th.cos());
     for model in [RollingModel::Cdt, RollingModel::Epsd] {
-        let h = on_plane(30.0, law(model, 0.0), 0.1);
+        let h = on_plane(30.0, law(model, 0.0, AdhesiveLoad::Repulsive), 0.1);
         let a = fitted_acceleration(&h);
         assert!(
             rel(a, expected) < 0.01,
@@ -178,7 +179,11 @@ fn b12_without_adhesion_rolls_down_30_degrees_at_the_closed_form_rate() {
 /// Without adhesion nothing holds a sphere to a vertical wall: it falls at g.
 #[test]
 fn b12_without_adhesion_falls_off_a_vertical_wall_at_g() {
-    let h = on_plane(90.0, law(RollingModel::Epsd, 0.0), 0.05);
+    let h = on_plane(
+        90.0,
+        law(RollingModel::Epsd, 0.0, AdhesiveLoad::Repulsive),
+        0.05,
+    );
     let a = fitted_acceleration(&h);
     assert!(rel(a, G) < 1e-3, "a = {a} vs g");
 }
@@ -189,7 +194,11 @@ fn b12_without_adhesion_falls_off_a_vertical_wall_at_g() {
 fn b12_weak_adhesion_still_rolls_down_30_degrees() {
     let h = on_plane(
         30.0,
-        law(RollingModel::Epsd, gamma_for_pull_off(0.05, R)),
+        law(
+            RollingModel::Epsd,
+            gamma_for_pull_off(0.05, R),
+            AdhesiveLoad::Repulsive,
+        ),
         0.1,
     );
     let a = fitted_acceleration(&h);
@@ -212,7 +221,7 @@ fn b12_adhesive_sphere_holds_off_axis_on_a_fixed_sphere() {
     let run = |gamma: f64, model: RollingModel| {
         let mut w = one_material_world(
             soil(),
-            law(model, gamma),
+            law(model, gamma, AdhesiveLoad::Repulsive),
             Vec3::new(0.0, 0.0, -G),
             step_for(model),
         );

@@ -3,7 +3,9 @@
 
 mod engine_support;
 
-use demcal::dem::{Interaction, ParticleInit, TimeStepRule, Vec3, Wall, WallShape};
+use demcal::dem::{
+    ContactLaw, ParticleInit, Rolling, RollingLoad, TimeStepRule, Vec3, Wall, WallShape,
+};
 use demcal::lab::generate::{self, RadiusDistribution, Region};
 use engine_support::*;
 use rand::{Rng, SeedableRng};
@@ -17,10 +19,7 @@ fn b11_energy_per_collision_and_equal_and_opposite_forces() {
     // Δt = t_c/50 at the largest relative speed, 2 v_max√3.
     let mass = sphere_mass(&m, r);
     let tc = hertz_time(0.5 * mass, 0.5 * r, e_star(&m), 2.0 * v_max * 3f64.sqrt());
-    let it = Interaction {
-        restitution: 1.0,
-        ..Default::default()
-    };
+    let it = ContactLaw::hertz_mindlin(1.0, 0.0);
     let mut w = one_material_world(m, it, Vec3::zeros(), TimeStepRule::Fixed(tc / 50.0));
     for k in 0..3 {
         for sign in [1.0, -1.0] {
@@ -105,13 +104,11 @@ fn b11_energy_per_collision_and_equal_and_opposite_forces() {
 fn linear_momentum_of_an_isolated_cloud_is_conserved_to_round_off() {
     let m = b1_material();
     let r = 1e-3;
-    let it = Interaction {
-        restitution: 0.3,
-        static_friction: 0.5,
-        rolling_friction: 0.1,
-        rolling_model: demcal::dem::RollingModel::Epsd,
-        ..Default::default()
-    };
+    let it = ContactLaw::hertz_mindlin(0.3, 0.5).with_rolling(Rolling::ElasticPlastic {
+        coefficient: 0.1,
+        damping_ratio: 0.0,
+        load: RollingLoad::Elastic,
+    });
     let mut w = one_material_world(m, it, Vec3::zeros(), TimeStepRule::Fraction(0.2));
     let spheres = generate::fill(
         &Region::Box {

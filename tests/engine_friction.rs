@@ -2,7 +2,7 @@
 
 mod engine_support;
 
-use demcal::dem::{Interaction, ParticleInit, TimeStepRule, Vec3};
+use demcal::dem::{CdtForm, ContactLaw, ParticleInit, Rolling, RollingLoad, TimeStepRule, Vec3};
 use engine_support::*;
 
 /// Equilibrium overlap of a sphere resting on a plane: `m g = 4/3 E* √R δ^{3/2}`.
@@ -18,11 +18,7 @@ fn b4_sliding_sphere_starts_rolling_at_coulomb_time_and_speed() {
     let (r, v0, mu, g) = (1e-3, 0.1, 0.3, 9.81);
     let mass = sphere_mass(&m, r);
     let es = e_star(&m);
-    let it = Interaction {
-        restitution: 0.5,
-        static_friction: mu,
-        ..Default::default()
-    };
+    let it = ContactLaw::hertz_mindlin(0.5, mu);
     let mut w = one_material_world(m, it, Vec3::new(0.0, 0.0, -g), TimeStepRule::Fraction(0.2));
     w.add_wall(floor(0)).unwrap();
     let z0 = r - rest_overlap(mass, r, es);
@@ -72,11 +68,7 @@ fn b4_sliding_sphere_starts_rolling_at_coulomb_time_and_speed() {
 /// (e = 1: no dashpot). Returns (x displacement, tangential force, normal force) samples.
 fn drag(path: &[(f64, f64)], mu: f64) -> (Vec<(f64, f64, f64)>, f64) {
     let m = b1_material();
-    let it = Interaction {
-        restitution: 1.0,
-        static_friction: mu,
-        ..Default::default()
-    };
+    let it = ContactLaw::hertz_mindlin(1.0, mu);
     let mut w = one_material_world(m.clone(), it, Vec3::zeros(), TimeStepRule::Fraction(0.2));
     let (r, delta) = (1e-3, 2e-6);
     let a = w
@@ -157,7 +149,7 @@ fn an_elastic_reversal_below_the_limit_returns_along_the_spring_line() {
 /// Sphere on an incline (gravity tilted by θ) with μ_s; returns the speed history.
 fn incline(
     theta_deg: f64,
-    it: Interaction,
+    it: ContactLaw,
     duration_s: f64,
     rolling_start: bool,
 ) -> (Vec<(f64, f64)>, Vec<f64>) {
@@ -205,16 +197,7 @@ fn acceleration(v: &[(f64, f64)]) -> f64 {
 fn b5b_incline_without_rolling_friction_rolls_or_slides() {
     let g = 9.81f64;
     let th = 10f64;
-    let (v, slip) = incline(
-        th,
-        Interaction {
-            restitution: 0.5,
-            static_friction: 0.5,
-            ..Default::default()
-        },
-        0.1,
-        false,
-    );
+    let (v, slip) = incline(th, ContactLaw::hertz_mindlin(0.5, 0.5), 0.1, false);
     let a = acceleration(&v);
     assert!(
         rel(a, 5.0 / 7.0 * g * th.to_radians().sin()) < 0.01,
@@ -227,16 +210,7 @@ fn b5b_incline_without_rolling_friction_rolls_or_slides() {
         slip.last().unwrap()
     );
     let (th, mu) = (30f64, 0.1);
-    let (v, _) = incline(
-        th,
-        Interaction {
-            restitution: 0.5,
-            static_friction: mu,
-            ..Default::default()
-        },
-        0.1,
-        false,
-    );
+    let (v, _) = incline(th, ContactLaw::hertz_mindlin(0.5, mu), 0.1, false);
     let a = acceleration(&v);
     let t = th.to_radians();
     assert!(
@@ -248,14 +222,11 @@ fn b5b_incline_without_rolling_friction_rolls_or_slides() {
 #[test]
 fn b5_epsd_holds_below_the_rolling_limit_and_rolls_above() {
     // tan⁻¹(0.1) = 5.71°.
-    let it = Interaction {
-        restitution: 0.5,
-        static_friction: 0.5,
-        rolling_friction: 0.1,
-        rolling_model: demcal::dem::RollingModel::Epsd,
-        rolling_damping_ratio: 0.3,
-        ..Default::default()
-    };
+    let it = ContactLaw::hertz_mindlin(0.5, 0.5).with_rolling(Rolling::ElasticPlastic {
+        coefficient: 0.1,
+        damping_ratio: 0.3,
+        load: RollingLoad::Elastic,
+    });
     let (hold, _) = incline(5.2, it.clone(), 0.3, false);
     let v_end = hold.last().unwrap().1.abs();
     assert!(v_end < 1e-10, "EPSD at 5.2°: |v| = {v_end}");
@@ -269,13 +240,11 @@ fn b5_epsd_holds_below_the_rolling_limit_and_rolls_above() {
 
 #[test]
 fn b5_cdt_creeps_at_most_below_the_limit_and_rolls_above() {
-    let it = Interaction {
-        restitution: 0.5,
-        static_friction: 0.5,
-        rolling_friction: 0.1,
-        rolling_model: demcal::dem::RollingModel::Cdt,
-        ..Default::default()
-    };
+    let it = ContactLaw::hertz_mindlin(0.5, 0.5).with_rolling(Rolling::ConstantTorque {
+        coefficient: 0.1,
+        form: CdtForm::Edem,
+        load: RollingLoad::Elastic,
+    });
     let (hold, _) = incline(5.2, it.clone(), 0.3, false);
     let creep = hold[hold.len() / 2..]
         .iter()
@@ -289,13 +258,11 @@ fn b5_cdt_creeps_at_most_below_the_limit_and_rolls_above() {
 #[test]
 fn b6_cdt_rolling_sphere_decelerates_at_five_sevenths_mu_r_g() {
     let mu_r = 0.05;
-    let it = Interaction {
-        restitution: 0.5,
-        static_friction: 0.5,
-        rolling_friction: mu_r,
-        rolling_model: demcal::dem::RollingModel::Cdt,
-        ..Default::default()
-    };
+    let it = ContactLaw::hertz_mindlin(0.5, 0.5).with_rolling(Rolling::ConstantTorque {
+        coefficient: mu_r,
+        form: CdtForm::Edem,
+        load: RollingLoad::Elastic,
+    });
     let (v, _) = incline(0.0, it, 0.1, true);
     let a = acceleration(&v);
     assert!(

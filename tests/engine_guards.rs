@@ -3,8 +3,8 @@
 mod engine_support;
 
 use demcal::dem::{
-    DemError, Interaction, InteractionTable, Material, ParticleInit, StopReason, TimeStepRule,
-    Vec3, World, WorldConfig,
+    ContactLaw, DemError, InteractionTable, Material, ParticleInit, StopReason, TimeStepRule, Vec3,
+    World, WorldConfig,
 };
 use engine_support::*;
 
@@ -12,7 +12,7 @@ use engine_support::*;
 fn a_particle_faster_than_the_bound_stops_the_run_naming_it() {
     let mut w = one_material_world(
         b1_material(),
-        Interaction::default(),
+        ContactLaw::hertz_mindlin(0.5, 0.0),
         Vec3::zeros(),
         TimeStepRule::Fraction(0.2),
     );
@@ -50,7 +50,7 @@ fn an_explicit_step_above_the_stable_limit_is_rejected() {
     let t_r = m.rayleigh_time_step_s(1e-3);
     let mut w = one_material_world(
         m,
-        Interaction::default(),
+        ContactLaw::hertz_mindlin(0.5, 0.0),
         Vec3::zeros(),
         TimeStepRule::Fixed(0.45 * t_r),
     );
@@ -80,14 +80,7 @@ fn invalid_parameters_name_their_field() {
         "{err}"
     );
     let mut table = InteractionTable::new(1);
-    table.set(
-        0,
-        0,
-        Interaction {
-            restitution: 0.0,
-            ..Default::default()
-        },
-    );
+    table.set(0, 0, ContactLaw::hertz_mindlin(0.0, 0.0));
     let err = World::new(vec![b1_material()], table, WorldConfig::default())
         .err()
         .unwrap();
@@ -97,7 +90,7 @@ fn invalid_parameters_name_their_field() {
     );
     let mut w = one_material_world(
         b1_material(),
-        Interaction::default(),
+        ContactLaw::hertz_mindlin(0.5, 0.0),
         Vec3::zeros(),
         TimeStepRule::Fraction(0.2),
     );
@@ -122,7 +115,7 @@ fn invalid_parameters_name_their_field() {
 #[test]
 fn a_missing_pair_interaction_is_rejected() {
     let mut table = InteractionTable::new(2);
-    table.set(0, 0, Interaction::default());
+    table.set(0, 0, ContactLaw::hertz_mindlin(0.5, 0.0));
     let mut w = World::new(
         vec![b1_material(), b1_material()],
         table,

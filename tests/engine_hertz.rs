@@ -2,14 +2,11 @@
 
 mod engine_support;
 
-use demcal::dem::{Interaction, Material};
+use demcal::dem::{ContactLaw, Damping, Material};
 use engine_support::*;
 
-fn elastic() -> Interaction {
-    Interaction {
-        restitution: 1.0,
-        ..Default::default()
-    }
+fn elastic() -> ContactLaw {
+    ContactLaw::hertz_mindlin(1.0, 0.0)
 }
 
 #[test]
@@ -63,10 +60,7 @@ fn b2_restitution_is_reproduced_and_contact_time_matches_table() {
     for (e, ratio) in table {
         let c = collide(
             m.clone(),
-            Interaction {
-                restitution: e,
-                ..Default::default()
-            },
+            ContactLaw::hertz_mindlin(e, 0.0),
             1.0,
             1000.0,
             false,
@@ -86,10 +80,7 @@ fn b2_restitution_is_reproduced_and_contact_time_matches_table() {
     for e in [0.3, 0.5, 0.7, 0.9] {
         let c = collide(
             m.clone(),
-            Interaction {
-                restitution: e,
-                ..Default::default()
-            },
+            ContactLaw::hertz_mindlin(e, 0.0),
             1.0,
             100.0,
             false,
@@ -114,10 +105,12 @@ fn b2b_limit_force_raises_restitution_as_tabulated() {
     for (e, out) in table {
         let c = collide(
             b1_material(),
-            Interaction {
-                restitution: e,
-                limit_force: true,
-                ..Default::default()
+            ContactLaw {
+                damping: Damping {
+                    restitution: e,
+                    limit_force: true,
+                },
+                ..ContactLaw::hertz_mindlin(e, 0.0)
             },
             1.0,
             1000.0,
@@ -155,10 +148,7 @@ fn b3_sphere_on_wall_uses_m_star_m_and_r_star_r() {
     for e in [0.1, 0.5, 0.9] {
         let c = collide(
             m.clone(),
-            Interaction {
-                restitution: e,
-                ..Default::default()
-            },
+            ContactLaw::hertz_mindlin(e, 0.0),
             1.0,
             1000.0,
             true,

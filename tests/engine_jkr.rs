@@ -2,7 +2,7 @@
 
 mod engine_support;
 
-use demcal::dem::{Interaction, ParticleInit, TimeStepRule, Vec3, jkr};
+use demcal::dem::{AdhesiveLoad, ContactLaw, ParticleInit, TimeStepRule, Vec3, jkr};
 use engine_support::*;
 
 const GAMMA: f64 = 0.855;
@@ -70,12 +70,7 @@ fn b7_slow_separation_follows_the_curve_and_releases_at_the_cutoff() {
     let (es, rs) = b7_law();
     let p = jkr::points(GAMMA, es, rs);
     let fc = p.pull_off_force_n;
-    let it = Interaction {
-        restitution: 0.5,
-        static_friction: 0.3,
-        surface_energy_j_m2: GAMMA,
-        ..Default::default()
-    };
+    let it = ContactLaw::jkr_mindlin(0.5, 0.3, GAMMA, AdhesiveLoad::Repulsive);
     let mut w = one_material_world(m, it, Vec3::zeros(), TimeStepRule::Fraction(0.2));
     let r = 1e-3;
     let speed = 1e-5;
@@ -139,12 +134,7 @@ fn b7_slow_separation_follows_the_curve_and_releases_at_the_cutoff() {
 fn b7c_free_pair_rests_at_zero_load_overlap() {
     let (es, rs) = b7_law();
     let p = jkr::points(GAMMA, es, rs);
-    let it = Interaction {
-        restitution: 0.5,
-        static_friction: 0.3,
-        surface_energy_j_m2: GAMMA,
-        ..Default::default()
-    };
+    let it = ContactLaw::jkr_mindlin(0.5, 0.3, GAMMA, AdhesiveLoad::Repulsive);
     let mut w = one_material_world(
         b1_material(),
         it,
@@ -182,11 +172,7 @@ fn b7c_free_pair_rests_at_zero_load_overlap() {
 fn jkr_attracts_across_the_gap_within_the_cutoff() {
     let (es, rs) = b7_law();
     let p = jkr::points(GAMMA, es, rs);
-    let it = Interaction {
-        restitution: 0.5,
-        surface_energy_j_m2: GAMMA,
-        ..Default::default()
-    };
+    let it = ContactLaw::jkr_mindlin(0.5, 0.0, GAMMA, AdhesiveLoad::Repulsive);
     let mut w = one_material_world(
         b1_material(),
         it,

@@ -3,8 +3,8 @@
 //! Kept cheap: soft material (G = 1 MPa), a short fall, and the run stops once at rest.
 
 use demcal::dem::{
-    Control, Interaction, InteractionTable, Material, ParticleInit, RollingModel, TimeStepRule,
-    Vec3, Wall, WallShape, World, WorldConfig,
+    ContactLaw, Control, InteractionTable, Material, ParticleInit, Rolling, RollingLoad,
+    TimeStepRule, Vec3, Wall, WallShape, World, WorldConfig,
 };
 use demcal::lab::generate::{self, RadiusDistribution, Region};
 
@@ -20,14 +20,11 @@ fn poured_box(threads: usize) -> World {
     table.set(
         0,
         0,
-        Interaction {
-            restitution: 0.3,
-            static_friction: 0.5,
-            rolling_friction: 0.1,
-            rolling_model: RollingModel::Epsd,
-            rolling_damping_ratio: 0.3,
-            ..Default::default()
-        },
+        ContactLaw::hertz_mindlin(0.3, 0.5).with_rolling(Rolling::ElasticPlastic {
+            coefficient: 0.1,
+            damping_ratio: 0.3,
+            load: RollingLoad::Elastic,
+        }),
     );
     let config = WorldConfig {
         time_step: TimeStepRule::Fraction(0.2),

@@ -9,8 +9,8 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::{
-    DemError, Interaction, InteractionTable, Material, ParticleInit, RollingModel, TimeStepRule,
-    Vec3, Wall, WallShape, World, WorldConfig,
+    AdhesiveLoad, CdtForm, ContactLaw, DemError, InteractionTable, Material, ParticleInit, Rolling,
+    RollingLoad, TimeStepRule, Vec3, Wall, WallShape, World, WorldConfig,
 };
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -140,19 +140,16 @@ pub fn build(config: &BenchConfig) -> Result<World, DemError> {
         shear_modulus_pa: 1e7,
         poisson: 0.3,
     };
-    let base = Interaction {
-        restitution: 0.4,
-        static_friction: 0.5,
-        rolling_friction: 0.1,
-        rolling_model: RollingModel::Cdt,
-        ..Default::default()
+    let rolling = |load| Rolling::ConstantTorque {
+        coefficient: 0.1,
+        form: CdtForm::Edem,
+        load,
     };
+    let base = ContactLaw::hertz_mindlin(0.4, 0.5).with_rolling(rolling(RollingLoad::Elastic));
     let bed = match config.variant {
         Variant::Hm => base.clone(),
-        Variant::Jkr => Interaction {
-            surface_energy_j_m2: 0.5,
-            ..base.clone()
-        },
+        Variant::Jkr => ContactLaw::jkr_mindlin(0.4, 0.5, 0.5, AdhesiveLoad::Repulsive)
+            .with_rolling(rolling(RollingLoad::Adhesive)),
     };
     // Material 0: particles; material 1: walls (same properties, never cohesive).
     let mut table = InteractionTable::new(2);

@@ -1,5 +1,5 @@
 //! Bonded-particle model, EDEM "Hertz–Mindlin with Bonding" after Potyondy & Cundall (2004),
-//! exactly as physics.md §4 gives it, plus three mechanisms for the model-gap analysis
+//! exactly as docs/physics.md §4 gives it, plus three mechanisms for the model-gap analysis
 //! (plasticity, viscosity, anisotropy), each off by default.
 //!
 //! How the engine drives bonds (the contract):
@@ -31,8 +31,10 @@ use serde::{Deserialize, Serialize};
 
 use super::{DemError, Vec3};
 
-/// Bond parameters of a material pair (§4.1), SI units. Lengths scale with h, stiffnesses per area
-/// with 1/h, stresses not at all (§6; see `crate::lab::scaling`).
+/// Bond parameters of a material pair (docs/physics.md §4.1), SI units. Lengths scale with h,
+/// stiffnesses per area with 1/h, stresses not at all (§6; see `crate::lab::scaling`). The five
+/// section values and the contact radius factor have no default: a calibrated set is data (the
+/// paper's film bond is `crate::lab::film::paper_bond`); every mechanism beyond §4 defaults to off.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BondParams {
@@ -46,9 +48,8 @@ pub struct BondParams {
     pub critical_normal_stress_pa: f64,
     /// Critical shear stress `τ_c` (Pa).
     pub critical_shear_stress_pa: f64,
-    /// Contact radius as a multiple of the physical radius (the paper: 0.25/0.2 = 1.25). A pair
-    /// bonds at formation if `d < f (R_i + R_j)` (§4.1).
-    #[serde(default = "default_contact_radius_factor")]
+    /// Contact radius as a multiple of the physical radius, ≥ 1. A pair bonds at formation if
+    /// `d < f (R_i + R_j)` (docs/physics.md §4.1).
     pub contact_radius_factor: f64,
     /// Bond dashpot damping ratio ζ (§4.4, Guo et al. 2013): `F_d = −2ζ√(m* K_n) v_n`,
     /// `−2ζ√(m* K_t) v_t`, moments `−2ζ√(I* k) ω`. 0 (default) = EDEM's undamped bond.
@@ -87,38 +88,11 @@ pub struct BondParams {
     pub film_normal: [f64; 3],
 }
 
-fn default_contact_radius_factor() -> f64 {
-    1.25
-}
 fn default_machine_direction() -> [f64; 3] {
     [1.0, 0.0, 0.0]
 }
 fn default_film_normal() -> [f64; 3] {
     [0.0, 0.0, 1.0]
-}
-
-impl Default for BondParams {
-    /// The paper's calibrated film bond (Table 6 optimum: S_n = 7.49e7, S_t = 7.52e7 N/m³,
-    /// R_B = 0.243 mm). The paper does not report σ_c, τ_c; 1e5 Pa is a placeholder of the right
-    /// order for its 1.874 N strip (§4.5), to be calibrated.
-    fn default() -> Self {
-        BondParams {
-            normal_stiffness_n_m3: 7.49e7,
-            shear_stiffness_n_m3: 7.52e7,
-            radius_m: 0.243e-3,
-            critical_normal_stress_pa: 1.0e5,
-            critical_shear_stress_pa: 1.0e5,
-            contact_radius_factor: default_contact_radius_factor(),
-            damping_ratio: 0.0,
-            strength_cv: 0.0,
-            strength_seed: 0,
-            plasticity: 0.0,
-            viscosity_pa_s: 0.0,
-            anisotropy: 0.0,
-            machine_direction: default_machine_direction(),
-            film_normal: default_film_normal(),
-        }
-    }
 }
 
 /// Derived section properties and stiffnesses of a bond (§4.1).
@@ -530,11 +504,24 @@ pub fn stable_time_step(
 mod tests {
     use super::*;
 
+    /// The paper's film bond (Table 6 optimum, `crate::lab::film::paper_bond`) with strengths of
+    /// 1 MPa: the numbers docs/physics.md §5.4 works its example with.
     fn params() -> BondParams {
         BondParams {
+            normal_stiffness_n_m3: 7.49e7,
+            shear_stiffness_n_m3: 7.52e7,
+            radius_m: 0.243e-3,
             critical_normal_stress_pa: 1e6,
             critical_shear_stress_pa: 1e6,
-            ..BondParams::default()
+            contact_radius_factor: 1.25,
+            damping_ratio: 0.0,
+            strength_cv: 0.0,
+            strength_seed: 0,
+            plasticity: 0.0,
+            viscosity_pa_s: 0.0,
+            anisotropy: 0.0,
+            machine_direction: [1.0, 0.0, 0.0],
+            film_normal: [0.0, 0.0, 1.0],
         }
     }
 
@@ -636,9 +623,9 @@ mod tests {
 
     #[test]
     fn bond_time_step_matches_section_5_4_example() {
-        // physics.md §5.4: K_n = 13.9 N/m for the paper's film bond; √(m/K_n) ≈ 3.3e-5 s for
+        // docs/physics.md §5.4: K_n = 13.9 N/m for the paper's film bond; √(m/K_n) ≈ 3.3e-5 s for
         // m = 4/3 π (0.2 mm)³ · 910 kg/m³ (one bond, translation governs).
-        let p = BondParams::default();
+        let p = params();
         let sec = p.section();
         assert!(
             (sec.normal_n_m - 13.9).abs() < 0.05,

@@ -1,77 +1,116 @@
-//! One contact evaluation, composed from fixed parts per material pair (design.md "Engine shape"):
-//! geometry → normal (Hertz or JKR) + restitution damping → Mindlin tangential with Coulomb cap →
-//! rolling resistance. Formulas: physics.md §1–§3; sign conventions §0 (n points from j to i,
-//! δ > 0 is overlap, `F_n > 0` is repulsion).
+//! One contact evaluation, composed from the slots of the pair's [`ContactLaw`] resolved into a
+//! [`PairLaw`]: geometry → normal (Hertz or JKR) + restitution damping → Mindlin tangential with
+//! Coulomb cap → rolling resistance. Formulas: docs/physics.md §1–§3; sign conventions §0 (n points
+//! from j to i, δ > 0 is overlap, `F_n > 0` is repulsion).
 //!
 //! Invariant: with every optional part off the arithmetic is exactly the plain Hertz–Mindlin
 //! model (no extra terms are added, not even zeros that could change rounding).
 
 use super::bond::BondParams;
-use super::material::{AdhesiveLoad, CdtForm, FrictionCap, Interaction, Material, RollingModel};
+use super::combine;
+use super::law::{ContactLaw, FrictionLoad, Normal, Rolling, Tangential};
+use super::material::{AdhesiveLoad, CdtForm, FrictionCap, Material, RollingModel};
 use super::{Vec3, jkr};
 
-/// Effective, precomputed parameters of one material pair (§1.1, §1.2).
+/// A [`ContactLaw`] resolved for one material pair into what the pair kernel reads: effective
+/// moduli (docs/physics.md §1.1), the damping factor (§1.2), the slots as flat selectors, and the
+/// JKR constants (§3.1). Built once per pair of materials, so the enum slots cost nothing per
+/// contact.
 #[derive(Debug, Clone)]
 pub struct PairLaw {
-    pub e_star: f64,
-    pub g_star: f64,
+    pub(crate) e_star: f64,
+    pub(crate) g_star: f64,
     /// `−2√(5/6)·β ≥ 0`, with `β = ln e/√(ln²e + π²)`; `γ_n = damping·√(S m*)`.
-    pub damping: f64,
-    pub mu_s: f64,
-    pub mu_r: f64,
-    pub rolling: RollingModel,
-    pub cdt_form: CdtForm,
-    pub eta_r: f64,
-    /// JKR surface energy; 0 = Hertz.
-    pub gamma: f64,
-    pub limit_force: bool,
-    pub friction_cap: FrictionCap,
-    /// Under JKR: which load the Coulomb cap and the rolling law see (§3.1).
-    pub adhesive_load: AdhesiveLoad,
-    pub rescale: bool,
-    pub bond: Option<BondParams>,
+    pub(crate) damping: f64,
+    pub(crate) mu_s: f64,
+    pub(crate) mu_r: f64,
+    pub(crate) rolling: RollingModel,
+    pub(crate) cdt_form: CdtForm,
+    pub(crate) eta_r: f64,
+    /// The JKR surface energy γ; 0 under the Hertz normal (the kernel's branch on `γ > 0` is
+    /// the resolved [`Normal`] slot).
+    pub(crate) gamma: f64,
+    pub(crate) limit_force: bool,
+    /// The Coulomb cap's load under Hertz ([`FrictionLoad::PositiveNormal`] or
+    /// [`FrictionLoad::AbsNormal`]).
+    pub(crate) friction_cap: FrictionCap,
+    /// Under JKR: the load the Coulomb cap and the rolling law see ([`FrictionLoad::Adhesive`],
+    /// §3.1).
+    pub(crate) adhesive_load: AdhesiveLoad,
+    pub(crate) rescale: bool,
+    pub(crate) bond: Option<BondParams>,
     /// `√(S_t/S_n) = √(4G*/E*)`, so `√(S_t m*) = √(S_t/S_n)·√(S_n m*)` costs no extra root.
-    pub sqrt_t_over_n: f64,
+    pub(crate) sqrt_t_over_n: f64,
     /// JKR: `√(πγ/E*)` (the root's `c = 2R*·this`) and `4√(πγE*)` (the attractive coefficient).
-    pub jkr_c_per_r: f64,
-    pub jkr_attract: f64,
+    pub(crate) jkr_c_per_r: f64,
+    pub(crate) jkr_attract: f64,
     /// `2F_c/R* = 6πγ` of the Thornton load `|F_JKR + 2F_c|` (§3.1).
-    pub jkr_two_fc_per_r: f64,
+    pub(crate) jkr_two_fc_per_r: f64,
     /// EDEM cut-off overlap at R* = 1 m, `δ_c(1) < 0`: `δ_c(R*) = δ_c(1)·R*^{1/3}` exactly (a_c ∝
     /// R*^{2/3} in both terms of δ(a_c), §3.1), so the range test needs no root per pair.
-    pub jkr_cutoff_unit: f64,
+    pub(crate) jkr_cutoff_unit: f64,
 }
 
 impl PairLaw {
-    pub fn new(a: &Material, b: &Material, it: &Interaction) -> PairLaw {
-        let (ea, eb) = (a.youngs_modulus_pa(), b.youngs_modulus_pa());
-        let e_star =
-            1.0 / ((1.0 - a.poisson * a.poisson) / ea + (1.0 - b.poisson * b.poisson) / eb);
-        let g_star =
-            1.0 / ((2.0 - a.poisson) / a.shear_modulus_pa + (2.0 - b.poisson) / b.shear_modulus_pa);
-        let ln_e = it.restitution.ln();
+    /// Resolve `law` (checked by [`ContactLaw::validate`]) for a contact of materials `a`, `b`.
+    pub fn new(a: &Material, b: &Material, law: &ContactLaw) -> PairLaw {
+        let e_star = combine::effective_youngs_modulus_pa(a, b);
+        let g_star = combine::effective_shear_modulus_pa(a, b);
+        let ln_e = law.damping.restitution.ln();
         let beta = ln_e / (ln_e * ln_e + std::f64::consts::PI * std::f64::consts::PI).sqrt();
+        let (gamma, adhesive_load) = match law.normal {
+            Normal::Hertz => (0.0, AdhesiveLoad::Repulsive),
+            Normal::Jkr {
+                surface_energy_j_m2,
+                load,
+            } => (surface_energy_j_m2, load),
+        };
+        let Tangential::Mindlin {
+            friction,
+            load,
+            rescale,
+        } = law.tangential;
+        let friction_cap = match load {
+            FrictionLoad::AbsNormal => FrictionCap::AbsNormal,
+            FrictionLoad::PositiveNormal | FrictionLoad::Adhesive => FrictionCap::PositiveNormal,
+        };
+        let (rolling, mu_r, cdt_form, eta_r) = match law.rolling {
+            Rolling::None => (RollingModel::None, 0.0, CdtForm::Edem, 0.0),
+            Rolling::ConstantTorque {
+                coefficient, form, ..
+            } => (RollingModel::Cdt, coefficient, form, 0.0),
+            Rolling::ElasticPlastic {
+                coefficient,
+                damping_ratio,
+                ..
+            } => (
+                RollingModel::Epsd,
+                coefficient,
+                CdtForm::Edem,
+                damping_ratio,
+            ),
+        };
         PairLaw {
             e_star,
             g_star,
             damping: -2.0 * (5.0f64 / 6.0).sqrt() * beta,
-            mu_s: it.static_friction,
-            mu_r: it.rolling_friction,
-            rolling: it.rolling_model,
-            cdt_form: it.cdt_form,
-            eta_r: it.rolling_damping_ratio,
-            gamma: it.surface_energy_j_m2,
-            limit_force: it.limit_force,
-            friction_cap: it.friction_cap,
-            adhesive_load: it.adhesive_load,
-            rescale: it.tangential_rescale,
-            bond: it.bond.clone(),
+            mu_s: friction,
+            mu_r,
+            rolling,
+            cdt_form,
+            eta_r,
+            gamma,
+            limit_force: law.damping.limit_force,
+            friction_cap,
+            adhesive_load,
+            rescale,
+            bond: law.bond.clone(),
             sqrt_t_over_n: (4.0 * g_star / e_star).sqrt(),
-            jkr_c_per_r: 2.0 * (std::f64::consts::PI * it.surface_energy_j_m2 / e_star).sqrt(),
-            jkr_attract: 4.0 * (std::f64::consts::PI * it.surface_energy_j_m2 * e_star).sqrt(),
-            jkr_two_fc_per_r: 6.0 * std::f64::consts::PI * it.surface_energy_j_m2,
-            jkr_cutoff_unit: if it.surface_energy_j_m2 > 0.0 {
-                jkr::cutoff_overlap(it.surface_energy_j_m2, e_star, 1.0)
+            jkr_c_per_r: 2.0 * (std::f64::consts::PI * gamma / e_star).sqrt(),
+            jkr_attract: 4.0 * (std::f64::consts::PI * gamma * e_star).sqrt(),
+            jkr_two_fc_per_r: 6.0 * std::f64::consts::PI * gamma,
+            jkr_cutoff_unit: if gamma > 0.0 {
+                jkr::cutoff_overlap(gamma, e_star, 1.0)
             } else {
                 0.0
             },

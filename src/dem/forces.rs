@@ -1,8 +1,8 @@
 //! Force evaluation over the pair list: the pair kernel (geometry → [`contact::evaluate`] →
-//! bond, physics.md §1–§4), the wall kernel (§1.5), their thread-parallel schedule, and the wall
+//! bond, docs/physics.md §1–§4), the wall kernel (§1.5), their thread-parallel schedule, and the wall
 //! reactions.
 //!
-//! Determinism (issue 2 item 6): the sum of the contributions to one particle is formed in a
+//! Determinism: the sum of the contributions to one particle is formed in a
 //! fixed order — its pairs in pair order, then its walls in wall-pair order — whatever the thread
 //! count, so the results are bit-identical for every thread count, not just for a given one.
 //! [`Schedule::plan`] splits the particles into slot ranges, one per thread (z-slabs after the cell
@@ -14,6 +14,7 @@ use rayon::prelude::*;
 
 use super::Vec3;
 use super::bond::{self, PairKinematics};
+use super::combine;
 use super::contact::{self, ContactHistory, Geometry, PairLaw};
 use super::neighbour::{BONDED, DIRECT_I, DIRECT_J, LIVE, PairIdx, PairList, WallPair};
 use super::pair_batch::{self, Bodies};
@@ -344,8 +345,8 @@ pub(crate) fn compute(
             let g = Geometry {
                 n,
                 delta,
-                r_star: ri * rj / rsum,
-                m_star: mi * mj / (mi + mj),
+                r_star: combine::effective(ri, rj),
+                m_star: combine::effective(mi, mj),
                 l_i: ri - 0.5 * delta,
                 l_j: rj - 0.5 * delta,
                 v_rel: vel[i] - vel[j],

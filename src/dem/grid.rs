@@ -1,4 +1,4 @@
-//! Cell grid for the Verlet neighbour list (physics.md §9 pitfall 4 for the JKR range).
+//! Cell grid for the Verlet neighbour list (docs/physics.md §9 pitfall 4 for the JKR range).
 //!
 //! The grid spans the bounding box of the particles at build time; cells are at least the
 //! interaction diameter wide, so a pair within range lies in the same or an adjacent cell. The

@@ -1,4 +1,4 @@
-//! Guards (issue 2 item 7): the settings a [`super::World`] refuses before it runs, and the
+//! Guards: the settings a [`super::World`] refuses before it runs, and the
 //! divergence test applied to every particle after each step (non-finite state, or a speed above
 //! `max_speed_m_s`). A diverged run names the lowest particle id at fault and the time.
 

@@ -1,5 +1,5 @@
 //! Time integration: velocity Verlet (kick–drift–kick) for translation and rotation of spheres
-//! (physics.md §5.1) and the choice of the time step from the Rayleigh step of the smallest,
+//! (docs/physics.md §5.1) and the choice of the time step from the Rayleigh step of the smallest,
 //! stiffest particle and the bond limit (§5.2, §5.4).
 //!
 //! The forces of step n+1 use the full-step positions and the half-step velocities (the one
@@ -17,13 +17,13 @@ use super::state::Particles;
 use super::{DemError, Vec3};
 
 /// Upper bound on `time_step_fraction` and on an explicit step, as a fraction of the Rayleigh
-/// step: the top of the usual range 0.1–0.4 (physics.md §5.2). Dense frictional packs already
+/// step: the top of the usual range 0.1–0.4 (docs/physics.md §5.2). Dense frictional packs already
 /// jitter at 0.4 (the tangential–rotational contact mode is stiffer than the normal one); the
 /// settling test measured a kinetic-energy plateau of 7e-5 of the potential drop at 0.4 against
 /// < 1e-7 at 0.2, so keep the default 0.2.
 pub const MAX_TIME_STEP_FRACTION: f64 = 0.4;
 
-/// How the time step is chosen (physics.md §5.2).
+/// How the time step is chosen (docs/physics.md §5.2).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum TimeStepRule {
     /// `fraction × T_R` of the smallest/stiffest particle present (default 0.2).

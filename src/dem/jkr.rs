@@ -1,4 +1,4 @@
-//! JKR cohesion, EDEM "Hertz–Mindlin with JKR" V1 (physics.md §3.1): the force–overlap relation
+//! JKR cohesion, EDEM "Hertz–Mindlin with JKR" V1 (docs/physics.md §3.1): the force–overlap relation
 //! through the contact radius `a`, its root solve, and the EDEM cut-off `δ_c`.
 //!
 //! Invariant: [`contact_radius_sqrt`] returns the largest positive root of

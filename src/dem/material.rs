@@ -1,15 +1,20 @@
-//! Materials and per-pair interaction parameters (physics.md §0.1, §1–§3), as the user writes them.
+//! Materials, the flat EDEM-style parameter sheet of one material pair ([`Interaction`], as specs
+//! write it) and the table of the pairs' contact laws (docs/physics.md §0.1, §1–§4).
 //!
 //! Invariant: every optional part of an [`Interaction`] is off by default (`rolling_model = none`,
 //! `surface_energy_j_m2 = 0`, `bond = None`, EDEM conventions), so a zero parameter reproduces the
-//! plain Hertz–Mindlin contact bit for bit. Validation names the offending field.
+//! plain Hertz–Mindlin contact bit for bit. [`Interaction::law`] is the one place that turns the
+//! sheet into a [`ContactLaw`]. Validation names the offending field.
 
 use serde::{Deserialize, Serialize};
 
 use super::DemError;
 use super::bond::BondParams;
+use super::law::{
+    self, ContactLaw, Damping, FrictionLoad, Normal, Rolling, RollingLoad, Tangential,
+};
 
-/// A particle or wall material. EDEM takes the shear modulus, not Young's modulus (physics.md §0.1).
+/// A particle or wall material. EDEM takes the shear modulus, not Young's modulus (docs/physics.md §0.1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Material {
@@ -24,7 +29,7 @@ impl Material {
         2.0 * self.shear_modulus_pa * (1.0 + self.poisson)
     }
 
-    /// Rayleigh time step for a sphere of `radius_m` of this material (physics.md §5.2):
+    /// Rayleigh time step for a sphere of `radius_m` of this material (docs/physics.md §5.2):
     /// `T_R = π R √(ρ/G) / (0.1631 ν + 0.8766)`.
     pub fn rayleigh_time_step_s(&self, radius_m: f64) -> f64 {
         std::f64::consts::PI * radius_m * (self.density_kg_m3 / self.shear_modulus_pa).sqrt()
@@ -44,7 +49,7 @@ impl Material {
     }
 }
 
-/// Rolling resistance model (physics.md §2).
+/// Rolling resistance model (docs/physics.md §2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RollingModel {
@@ -67,7 +72,8 @@ pub enum CdtForm {
     Relative,
 }
 
-/// Normal force used by the Coulomb cap (§1.3 note a; §9 pitfall 12).
+/// Normal force used by the Coulomb cap of a Hertz contact (docs/physics.md §1.3 note a, §9
+/// pitfall 12).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FrictionCap {
@@ -78,7 +84,7 @@ pub enum FrictionCap {
     AbsNormal,
 }
 
-/// Which normal load the Coulomb cap and the rolling law see under JKR cohesion (physics.md §3.1).
+/// Which normal load the Coulomb cap and the rolling law see under JKR cohesion (docs/physics.md §3.1).
 ///
 /// Why it matters: the net JKR force is ≈ 0 at rest and < 0 in tension, so a law fed with it lets
 /// adhesive grains roll and slide as if they had no adhesion (§8 B12). Without cohesion both
@@ -93,7 +99,14 @@ pub enum AdhesiveLoad {
     Thornton,
 }
 
-/// The contact parameters of one material pair. Wall–particle pairs use the same table.
+/// The contact parameters of one material pair as a spec writes them (EDEM's flat sheet), turned
+/// into a [`ContactLaw`] by [`Interaction::law`]. Wall–particle pairs use the same table.
+///
+/// EDEM's convention selects the normal model: `surface_energy_j_m2 = 0` is Hertz–Mindlin, γ > 0
+/// Hertz–Mindlin with JKR, so a calibration can sweep γ through 0. Values a model does not read
+/// (`cdt_form` without CDT, `rolling_damping_ratio` without EPSD, `adhesive_load` without JKR,
+/// `rolling_friction` without a rolling model) are accepted and unused; `friction_cap` under JKR
+/// is refused (it would be ignored: the JKR cap sees `adhesive_load`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Interaction {
@@ -119,10 +132,10 @@ pub struct Interaction {
     /// elastic part (LIGGGHTS `limitForce`, §1.2 table: raises the restitution at low e).
     #[serde(default)]
     pub limit_force: bool,
-    #[serde(default)]
-    pub friction_cap: FrictionCap,
-    /// Under JKR: the load of the Coulomb cap and of rolling resistance (`friction_cap` applies
-    /// to Hertz contacts only).
+    /// The Coulomb cap's load of a Hertz contact (default `positive_normal`); refused under JKR.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub friction_cap: Option<FrictionCap>,
+    /// Under JKR: the load of the Coulomb cap and of rolling resistance (docs/physics.md §3.1).
     #[serde(default)]
     pub adhesive_load: AdhesiveLoad,
     /// Keep the magnitude of the tangential spring when projecting it onto the new contact plane
@@ -145,7 +158,7 @@ impl Default for Interaction {
             cdt_form: CdtForm::Edem,
             surface_energy_j_m2: 0.0,
             limit_force: false,
-            friction_cap: FrictionCap::PositiveNormal,
+            friction_cap: None,
             adhesive_load: AdhesiveLoad::Repulsive,
             tangential_rescale: false,
             bond: None,
@@ -154,27 +167,86 @@ impl Default for Interaction {
 }
 
 impl Interaction {
+    /// Check every value and the one combination the sheet can state that means nothing (a
+    /// `friction_cap` under JKR), naming the field as `{field}.<name>` with its allowed range.
     pub fn validate(&self, field: &str) -> Result<(), DemError> {
-        if !(self.restitution > 0.0 && self.restitution <= 1.0) {
-            return Err(DemError::invalid(
-                format!("{field}.restitution"),
-                format!("must lie in (0, 1], got {}", self.restitution),
-            ));
-        }
-        non_negative(&format!("{field}.static_friction"), self.static_friction)?;
-        non_negative(&format!("{field}.rolling_friction"), self.rolling_friction)?;
-        non_negative(
+        law::check_restitution(&format!("{field}.restitution"), self.restitution)?;
+        law::check_non_negative(&format!("{field}.static_friction"), self.static_friction)?;
+        law::check_non_negative(&format!("{field}.rolling_friction"), self.rolling_friction)?;
+        law::check_non_negative(
             &format!("{field}.rolling_damping_ratio"),
             self.rolling_damping_ratio,
         )?;
-        non_negative(
+        law::check_non_negative(
             &format!("{field}.surface_energy_j_m2"),
             self.surface_energy_j_m2,
         )?;
+        if self.surface_energy_j_m2 > 0.0 && self.friction_cap.is_some() {
+            return Err(DemError::invalid(
+                format!("{field}.friction_cap"),
+                "applies to Hertz contacts only (surface_energy_j_m2 = 0); under JKR the Coulomb \
+                 cap sees adhesive_load (docs/physics.md §3.1)",
+            ));
+        }
         if let Some(b) = &self.bond {
             super::bond::validate(b, &format!("{field}.bond"))?;
         }
         Ok(())
+    }
+
+    /// The contact law this sheet states, checked: the normal model by EDEM's convention (γ > 0:
+    /// JKR whose `adhesive_load` both the Coulomb cap and the rolling law see; γ = 0: Hertz,
+    /// whose cap sees `friction_cap` and whose rolling law sees the elastic force).
+    pub fn law(&self, field: &str) -> Result<ContactLaw, DemError> {
+        self.validate(field)?;
+        let jkr = self.surface_energy_j_m2 > 0.0;
+        let normal = if jkr {
+            Normal::Jkr {
+                surface_energy_j_m2: self.surface_energy_j_m2,
+                load: self.adhesive_load,
+            }
+        } else {
+            Normal::Hertz
+        };
+        let cap = match (jkr, self.friction_cap.unwrap_or_default()) {
+            (true, _) => FrictionLoad::Adhesive,
+            (false, FrictionCap::PositiveNormal) => FrictionLoad::PositiveNormal,
+            (false, FrictionCap::AbsNormal) => FrictionLoad::AbsNormal,
+        };
+        let load = if jkr {
+            RollingLoad::Adhesive
+        } else {
+            RollingLoad::Elastic
+        };
+        let rolling = match self.rolling_model {
+            RollingModel::None => Rolling::None,
+            RollingModel::Cdt => Rolling::ConstantTorque {
+                coefficient: self.rolling_friction,
+                form: self.cdt_form,
+                load,
+            },
+            RollingModel::Epsd => Rolling::ElasticPlastic {
+                coefficient: self.rolling_friction,
+                damping_ratio: self.rolling_damping_ratio,
+                load,
+            },
+        };
+        let law = ContactLaw {
+            normal,
+            damping: Damping {
+                restitution: self.restitution,
+                limit_force: self.limit_force,
+            },
+            tangential: Tangential::Mindlin {
+                friction: self.static_friction,
+                load: cap,
+                rescale: self.tangential_rescale,
+            },
+            rolling,
+            bond: self.bond.clone(),
+        };
+        law.validate(field)?;
+        Ok(law)
     }
 }
 
@@ -189,22 +261,11 @@ fn positive(field: &str, v: f64) -> Result<(), DemError> {
     }
 }
 
-fn non_negative(field: &str, v: f64) -> Result<(), DemError> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(())
-    } else {
-        Err(DemError::invalid(
-            field,
-            format!("must be finite and >= 0, got {v}"),
-        ))
-    }
-}
-
-/// Symmetric table of [`Interaction`]s indexed by material id.
+/// Symmetric table of the [`ContactLaw`]s of the material pairs, indexed by material id.
 #[derive(Debug, Clone, Default)]
 pub struct InteractionTable {
     n: usize,
-    entries: Vec<Option<Interaction>>,
+    entries: Vec<Option<ContactLaw>>,
 }
 
 impl InteractionTable {
@@ -219,18 +280,107 @@ impl InteractionTable {
         self.n
     }
 
-    /// Set the interaction of the pair (a, b) (and (b, a)).
-    pub fn set(&mut self, a: usize, b: usize, interaction: Interaction) {
+    /// Set the law of the pair (a, b) (and (b, a)); checked by [`crate::dem::World::new`].
+    pub fn set(&mut self, a: usize, b: usize, law: ContactLaw) {
         assert!(a < self.n && b < self.n, "material id out of range");
-        self.entries[a * self.n + b] = Some(interaction.clone());
-        self.entries[b * self.n + a] = Some(interaction);
+        self.entries[a * self.n + b] = Some(law.clone());
+        self.entries[b * self.n + a] = Some(law);
     }
 
-    pub fn get(&self, a: usize, b: usize) -> Option<&Interaction> {
+    pub fn get(&self, a: usize, b: usize) -> Option<&ContactLaw> {
         if a < self.n && b < self.n {
             self.entries[a * self.n + b].as_ref()
         } else {
             None
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sheet_maps_onto_the_slots_by_edem_convention() {
+        let hertz = Interaction {
+            restitution: 0.4,
+            static_friction: 0.5,
+            rolling_friction: 0.1,
+            rolling_model: RollingModel::Epsd,
+            rolling_damping_ratio: 0.3,
+            friction_cap: Some(FrictionCap::AbsNormal),
+            ..Default::default()
+        };
+        let law = hertz.law("it").unwrap();
+        assert_eq!(law.normal, Normal::Hertz);
+        assert_eq!(
+            law.tangential,
+            Tangential::Mindlin {
+                friction: 0.5,
+                load: FrictionLoad::AbsNormal,
+                rescale: false
+            }
+        );
+        assert_eq!(
+            law.rolling,
+            Rolling::ElasticPlastic {
+                coefficient: 0.1,
+                damping_ratio: 0.3,
+                load: RollingLoad::Elastic
+            }
+        );
+        let jkr = Interaction {
+            surface_energy_j_m2: 2.0,
+            adhesive_load: AdhesiveLoad::Thornton,
+            rolling_model: RollingModel::Cdt,
+            friction_cap: None,
+            ..hertz.clone()
+        };
+        let law = jkr.law("it").unwrap();
+        assert_eq!(
+            law.normal,
+            Normal::Jkr {
+                surface_energy_j_m2: 2.0,
+                load: AdhesiveLoad::Thornton
+            }
+        );
+        assert!(matches!(
+            law.tangential,
+            Tangential::Mindlin {
+                load: FrictionLoad::Adhesive,
+                ..
+            }
+        ));
+        assert!(matches!(
+            law.rolling,
+            Rolling::ConstantTorque {
+                load: RollingLoad::Adhesive,
+                form: CdtForm::Edem,
+                ..
+            }
+        ));
+    }
+
+    /// The defect this pins: `friction_cap` used to be ignored silently under JKR.
+    #[test]
+    fn friction_cap_under_jkr_is_refused_naming_the_field() {
+        let it = Interaction {
+            surface_energy_j_m2: 1.0,
+            friction_cap: Some(FrictionCap::PositiveNormal),
+            ..Default::default()
+        };
+        let e = it.law("interactions[0]").unwrap_err().to_string();
+        assert!(e.contains("interactions[0].friction_cap"), "{e}");
+        let e = Interaction {
+            surface_energy_j_m2: -1.0,
+            ..Default::default()
+        }
+        .law("it")
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("it.surface_energy_j_m2") && e.contains(">= 0"),
+            "{e}"
+        );
     }
 }

@@ -1,12 +1,14 @@
 //! The discrete-element engine: spheres, Hertz–Mindlin contacts with optional rolling resistance,
 //! JKR cohesion and bonds, analytic walls, a cell grid with Verlet skin and a velocity-Verlet
 //! integrator. Formulas follow `docs/physics.md` (cited by section); the engine knows nothing of
-//! experiments, HTTP or SQL. Longer notes: `docs/engine.md`.
+//! experiments, HTTP or SQL.
 //!
 //! | module | role |
 //! | --- | --- |
-//! | [`material`] | materials, per-pair [`Interaction`] parameters and their validation |
-//! | [`contact`] | one contact evaluation composed of parts (normal, damping, tangential, rolling) |
+//! | [`material`] | materials, the flat [`Interaction`] sheet of a spec, the [`InteractionTable`] |
+//! | [`law`] | the [`ContactLaw`] of a material pair: slots normal, damping, tangential, rolling, bond |
+//! | [`combine`] | combination rules: effective E*, G*, R*, m*; pair values of two materials |
+//! | [`contact`] | one contact evaluation composed of the resolved slots |
 //! | [`jkr`] | JKR V1 force law, root solve, cut-off (§3.1) |
 //! | [`bond`] | bonded-particle hook (§4) |
 //! | [`wall`] | analytic walls (§1.5) |
@@ -20,11 +22,11 @@
 //! | [`benchmark`] | the reference performance scenario (`demcal bench`) |
 //!
 //! ```
-//! use demcal::dem::{Interaction, InteractionTable, Material, ParticleInit, Vec3, Wall, WallShape, World, WorldConfig, Control};
+//! use demcal::dem::{ContactLaw, InteractionTable, Material, ParticleInit, Vec3, Wall, WallShape, World, WorldConfig, Control};
 //!
 //! let soil = Material { density_kg_m3: 2600.0, shear_modulus_pa: 1e7, poisson: 0.3 };
 //! let mut table = InteractionTable::new(1);
-//! table.set(0, 0, Interaction { restitution: 0.5, static_friction: 0.5, ..Default::default() });
+//! table.set(0, 0, ContactLaw::hertz_mindlin(0.5, 0.5));
 //! let mut world = World::new(vec![soil], table, WorldConfig::default()).unwrap();
 //! let floor = world.add_wall(Wall {
 //!     shape: WallShape::Plane { point_m: [0.0; 3], normal: [0.0, 0.0, 1.0] },
@@ -42,6 +44,7 @@
 
 pub mod benchmark;
 pub mod bond;
+pub mod combine;
 pub mod contact;
 pub mod error;
 mod forces;
@@ -49,6 +52,7 @@ mod grid;
 mod guards;
 mod integrator;
 pub mod jkr;
+pub mod law;
 pub mod material;
 mod neighbour;
 mod pair_batch;
@@ -61,6 +65,7 @@ pub mod world;
 pub type Vec3 = nalgebra::Vector3<f64>;
 
 pub use error::DemError;
+pub use law::{ContactLaw, Damping, FrictionLoad, Normal, Rolling, RollingLoad, Tangential};
 pub use material::{
     AdhesiveLoad, CdtForm, FrictionCap, Interaction, InteractionTable, Material, RollingModel,
 };

@@ -1,4 +1,4 @@
-//! Verlet neighbour list with contact history (issue 2 item 4; physics.md §0 for the pair
+//! Verlet neighbour list with contact history (docs/physics.md §0 for the pair
 //! orientation, §9 pitfall 4 for the JKR range, pitfall 10 for history across rebuilds).
 //!
 //! On a rebuild the particles are sorted by cell of a [`CellGrid`] (memory locality, and a

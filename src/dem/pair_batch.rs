@@ -13,6 +13,7 @@
 //! [`contact::evaluate`]: super::contact::evaluate
 
 use super::Vec3;
+use super::combine;
 use super::contact::{ContactHistory, PairLaw};
 use super::material::{CdtForm, FrictionCap, RollingModel};
 use super::simd::{F2, M2, V2};
@@ -65,8 +66,8 @@ pub(super) fn eval2(
     let n = d.scale(F2::splat(1.0) / dist);
     let delta = rsum - dist;
     let (mi, mj) = pair(b.mass);
-    let r_star = ri * rj / rsum;
-    let m_star = mi * mj / (mi + mj);
+    let r_star = combine::effective(ri, rj);
+    let m_star = combine::effective(mi, mj);
     let half = F2::splat(0.5);
     let l_i = ri - half * delta;
     let l_j = rj - half * delta;
@@ -250,14 +251,14 @@ mod tests {
                     CdtForm::Relative
                 },
                 limit_force: case & 4 != 0,
-                friction_cap: if case & 4 != 0 {
+                friction_cap: Some(if case & 4 != 0 {
                     FrictionCap::AbsNormal
                 } else {
                     FrictionCap::PositiveNormal
-                },
+                }),
                 ..Default::default()
             };
-            let law = PairLaw::new(&mat, &mat, &it);
+            let law = PairLaw::new(&mat, &mat, &it.law("it").unwrap());
             assert!(batchable(&law));
             for _ in 0..2000 {
                 let mut pos = vec![Vec3::zeros(); 4];

@@ -1,4 +1,4 @@
-//! Particle state as a structure of arrays (issue 2 item 1; physics.md §0 for units and signs).
+//! Particle state as a structure of arrays (docs/physics.md §0 for units and signs).
 //!
 //! Every array is indexed by *slot*, the storage position. Slots follow the cell order of the last
 //! neighbour-list rebuild ([`super::neighbour`] permutes them), so particles that touch sit close
@@ -22,7 +22,7 @@ pub(crate) struct Particles {
     pub inertia: Vec<f64>,
     pub inv_mass: Vec<f64>,
     pub inv_inertia: Vec<f64>,
-    /// `I + m R²`, the sphere's share of the rolling inertia `I_r` of physics.md §2.2 (fixed per
+    /// `I + m R²`, the sphere's share of the rolling inertia `I_r` of docs/physics.md §2.2 (fixed per
     /// particle, so the pair kernel need not recompute it for every contact).
     pub roll: Vec<f64>,
     pub mat: Vec<u16>,

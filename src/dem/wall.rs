@@ -1,4 +1,4 @@
-//! Analytic walls (physics.md §1.5): infinite plane (one-sided half-space), finite disk and
+//! Analytic walls (docs/physics.md §1.5): infinite plane (one-sided half-space), finite disk and
 //! rectangle (two-sided thin plates), cylinder and cone frustum (thin shells, two-sided; a
 //! cylinder is a frustum with equal radii). Each wall has a material, an optional constant
 //! translation velocity, and accumulates the force and torque particles exert on it.

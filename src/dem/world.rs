@@ -6,10 +6,10 @@
 //! | [`super::state`] | particles as structure of arrays, slot ↔ id |
 //! | [`super::neighbour`] | cell-sorted Verlet pair list with contact histories (Verlet skin) |
 //! | [`super::forces`] | pair and wall kernels, their thread schedule, wall reactions |
-//! | [`super::integrator`] | velocity Verlet, Rayleigh/bond time step (physics.md §5) |
+//! | [`super::integrator`] | velocity Verlet, Rayleigh/bond time step (docs/physics.md §5) |
 //! | [`super::guards`] | settings refused up front, divergence test after each step |
 //!
-//! One step ([`World::step`], physics.md §5.1): half kick + drift → move walls → rebuild the
+//! One step ([`World::step`], docs/physics.md §5.1): half kick + drift → move walls → rebuild the
 //! pair list if the skin is used up → forces → half kick + divergence guard.
 //!
 //! Invariants:
@@ -29,6 +29,7 @@ use super::forces::{self, ForceContext, Reduce, Schedule};
 use super::guards;
 use super::integrator::{self, Kick, KickInputs};
 pub use super::integrator::{MAX_TIME_STEP_FRACTION, TimeStepRule};
+use super::law::ContactLaw;
 use super::material::{InteractionTable, Material};
 use super::neighbour::{self, BONDED, PairList};
 use super::state::Particles;
@@ -175,11 +176,17 @@ impl World {
         for a in 0..nmat {
             for b in 0..nmat {
                 let law = match table.get(a, b) {
-                    Some(it) => {
-                        it.validate(&format!("interactions[{a},{b}]"))?;
-                        PairLaw::new(&materials[a], &materials[b], it)
+                    Some(law) => {
+                        law.validate(&format!("interactions[{a},{b}]"))?;
+                        PairLaw::new(&materials[a], &materials[b], law)
                     }
-                    None => PairLaw::new(&materials[a], &materials[b], &Default::default()),
+                    // Never evaluated: a material pair without a law is refused when both
+                    // materials come into use (`use_material`).
+                    None => PairLaw::new(
+                        &materials[a],
+                        &materials[b],
+                        &ContactLaw::hertz_mindlin(1.0, 0.0),
+                    ),
                 };
                 laws.push(law);
             }
@@ -339,7 +346,7 @@ impl World {
         }
     }
     /// The Rayleigh-based stable limit for the particles present (s), before any fraction:
-    /// `min T_R` over particles (physics.md §5.2), or `None` without particles.
+    /// `min T_R` over particles (docs/physics.md §5.2), or `None` without particles.
     pub fn rayleigh_time_step_s(&self) -> Option<f64> {
         integrator::rayleigh_time_step_s(&self.p, &self.materials)
     }
@@ -596,7 +603,7 @@ impl World {
         }
     }
 
-    /// Form bonds (physics.md §4.1) between every pair of bondable materials that
+    /// Form bonds (docs/physics.md §4.1) between every pair of bondable materials that
     /// [`bond::form`] accepts now, with the search range enlarged by [`bond::formation_gap_m`].
     /// Pairs that broke before never re-form. Returns the number of new bonds.
     pub fn form_bonds(&mut self) -> Result<usize, DemError> {

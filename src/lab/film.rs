@@ -15,6 +15,30 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::LabError;
+use crate::dem::bond::BondParams;
+
+/// The paper's calibrated film bond (Table 6 optimum: S_n = 7.49e7, S_t = 7.52e7 N/m³,
+/// R_B = 0.243 mm; contact radius 0.25 mm on 0.2 mm spheres, factor 1.25). The paper does not
+/// report σ_c, τ_c: 1e5 Pa is a placeholder of the right order for its 1.874 N strip
+/// (physics.md §4.5), to be calibrated. No mechanism beyond §4.
+pub fn paper_bond() -> BondParams {
+    BondParams {
+        normal_stiffness_n_m3: 7.49e7,
+        shear_stiffness_n_m3: 7.52e7,
+        radius_m: 0.243e-3,
+        critical_normal_stress_pa: 1.0e5,
+        critical_shear_stress_pa: 1.0e5,
+        contact_radius_factor: 1.25,
+        damping_ratio: 0.0,
+        strength_cv: 0.0,
+        strength_seed: 0,
+        plasticity: 0.0,
+        viscosity_pa_s: 0.0,
+        anisotropy: 0.0,
+        machine_direction: [1.0, 0.0, 0.0],
+        film_normal: [0.0, 0.0, 1.0],
+    }
+}
 
 /// In-plane lattice of the sheet; layers are stacked directly above each other.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]

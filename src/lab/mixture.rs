@@ -57,6 +57,7 @@ use super::scaling::ParticleScaling;
 use super::soil::{KORLA_LAYERS, SoilLayer, SoilSpec};
 use super::{LabError, RunContext};
 use crate::dem::bond::BondParams;
+use crate::dem::combine::mean_interaction;
 use crate::dem::{
     Interaction, InteractionTable, Material, ParticleInit, RollingModel, TimeStepRule, Vec3, Wall,
     WallShape, World, WorldConfig,
@@ -102,7 +103,7 @@ impl Default for FilmSpec {
             thickness_mm: 0.8,
             particle_radius_mm: 2.5,
             reference_radius_mm: 0.2,
-            bond: BondParams::default(),
+            bond: super::film::paper_bond(),
         }
     }
 }
@@ -700,46 +701,46 @@ fn mixture_world(
     materials.extend(cfg.layers.iter().map(|l| l.soil.material()));
     materials.extend(std::iter::repeat_n(film_mat, piece_classes.len()));
     let mut table = InteractionTable::new(n);
+    let funnel = cfg.walls.funnel.interaction(h).law("walls.funnel")?;
+    let base = cfg.walls.base.interaction(h).law("walls.base")?;
+    let soil_film = cfg
+        .interactions
+        .soil_film
+        .interaction(h)
+        .law("interactions.soil_film")?;
     for a in 0..nl {
         let sa = &cfg.layers[a].soil;
-        table.set(SOIL0 + a, WALL, cfg.walls.funnel.interaction(h));
-        table.set(SOIL0 + a, BASE, cfg.walls.base.interaction(h));
+        table.set(SOIL0 + a, WALL, funnel.clone());
+        table.set(SOIL0 + a, BASE, base.clone());
         for b in a..nl {
             let sb = &cfg.layers[b].soil;
             let mut it = sa.interaction(h);
             if a != b {
-                let other = sb.interaction(h);
-                it.restitution = 0.5 * (it.restitution + other.restitution);
-                it.static_friction = 0.5 * (it.static_friction + other.static_friction);
-                it.rolling_friction = 0.5 * (it.rolling_friction + other.rolling_friction);
-                it.surface_energy_j_m2 = 0.5 * (it.surface_energy_j_m2 + other.surface_energy_j_m2);
+                it = mean_interaction(&it, &sb.interaction(h));
             }
-            table.set(SOIL0 + a, SOIL0 + b, it);
+            table.set(SOIL0 + a, SOIL0 + b, it.law(&format!("layers[{a}].soil"))?);
         }
         for p in 0..piece_classes.len() {
-            table.set(
-                SOIL0 + a,
-                film0 + p,
-                cfg.interactions.soil_film.interaction(h),
-            );
+            table.set(SOIL0 + a, film0 + p, soil_film.clone());
         }
     }
-    let ff = cfg.interactions.film_film.interaction(h);
+    let ff = cfg
+        .interactions
+        .film_film
+        .interaction(h)
+        .law("interactions.film_film")?;
     let bonds: Vec<BondParams> = PieceClass::ALL
         .iter()
         .map(|c| cfg.model_bond(*c, seed))
         .collect::<Result<_, _>>()?;
     for (p, class) in piece_classes.iter().enumerate() {
-        table.set(film0 + p, WALL, cfg.walls.funnel.interaction(h));
-        table.set(film0 + p, BASE, cfg.walls.base.interaction(h));
+        table.set(film0 + p, WALL, funnel.clone());
+        table.set(film0 + p, BASE, base.clone());
         let ci = PieceClass::ALL.iter().position(|c| c == class).unwrap_or(0);
         table.set(
             film0 + p,
             film0 + p,
-            Interaction {
-                bond: Some(bonds[ci].clone()),
-                ..ff.clone()
-            },
+            ff.clone().with_bond(bonds[ci].clone()),
         );
         for q in p + 1..piece_classes.len() {
             table.set(film0 + p, film0 + q, ff.clone());

@@ -165,7 +165,7 @@ mod tests {
         let base = BondParams {
             critical_normal_stress_pa: 1e9,
             critical_shear_stress_pa: 1e9,
-            ..BondParams::default()
+            ..crate::lab::film::paper_bond()
         };
         let r = 2e-4;
         let dt = 2e-7;
@@ -192,7 +192,7 @@ mod tests {
     #[test]
     fn identity_and_table() {
         let one = ParticleScaling::identity();
-        let p = BondParams::default();
+        let p = crate::lab::film::paper_bond();
         assert_eq!(one.bond(&p), p);
         let s = ParticleScaling::new(2.0, "h").unwrap();
         assert_eq!(s.factor(Quantity::Inertia), 32.0);

@@ -249,7 +249,7 @@ pub fn build(spec: &Value, threads: usize) -> Result<Scene, LabError> {
         }
         seen[a * materials.len() + b] = true;
         seen[b * materials.len() + a] = true;
-        table.set(a, b, it);
+        table.set(a, b, it.law(&field).map_err(engine_err)?);
     }
 
     let mut world = World::new(materials, table, config).map_err(engine_err)?;

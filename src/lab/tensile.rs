@@ -314,7 +314,7 @@ pub fn parse_spec(spec: &Value) -> Result<TensileConfig, LabError> {
         ));
     }
     interaction.validate("interaction").map_err(engine_err)?;
-    let bond: BondParams = overlay(BondParams::default(), obj.get("bond"), "bond")?;
+    let bond: BondParams = overlay(super::film::paper_bond(), obj.get("bond"), "bond")?;
     bond::validate(&bond, "bond").map_err(engine_err)?;
     interaction.bond = None;
 
@@ -662,7 +662,7 @@ pub fn build_strip(cfg: &TensileConfig, seed: u64, threads: usize) -> Result<Str
     let mut interaction = cfg.interaction.clone();
     interaction.bond = Some(model_bond.clone());
     let mut table = InteractionTable::new(1);
-    table.set(0, 0, interaction);
+    table.set(0, 0, interaction.law("interaction").map_err(engine_err)?);
     let config = WorldConfig {
         gravity_m_s2: Vec3::new(-cfg.gravity_m_s2, 0.0, 0.0),
         time_step: TimeStepRule::Fraction(cfg.time_step_fraction),

@@ -2,7 +2,7 @@
 #![allow(dead_code)]
 
 use demcal::dem::{
-    Interaction, InteractionTable, Material, ParticleInit, TimeStepRule, Vec3, Wall, WallShape,
+    ContactLaw, InteractionTable, Material, ParticleInit, TimeStepRule, Vec3, Wall, WallShape,
     World, WorldConfig,
 };
 
@@ -17,12 +17,7 @@ pub fn b1_material() -> Material {
     }
 }
 
-pub fn one_material_world(
-    m: Material,
-    it: Interaction,
-    gravity: Vec3,
-    step: TimeStepRule,
-) -> World {
+pub fn one_material_world(m: Material, it: ContactLaw, gravity: Vec3, step: TimeStepRule) -> World {
     let mut table = InteractionTable::new(1);
     table.set(0, 0, it);
     World::new(
@@ -73,7 +68,7 @@ pub struct Collision {
 /// with `dt = t_c / steps_per_contact`.
 pub fn collide(
     m: Material,
-    it: Interaction,
+    it: ContactLaw,
     v: f64,
     steps_per_contact: f64,
     wall: bool,

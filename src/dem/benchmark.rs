@@ -9,8 +9,8 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::{
-    DemError, Interaction, InteractionTable, Material, ParticleInit, RollingModel, TimeStepRule,
-    Vec3, Wall, WallShape, World, WorldConfig,
+    AdhesiveLoad, CdtForm, ContactLaw, DemError, InteractionTable, Material, ParticleInit, Rolling,
+    RollingLoad, TimeStepRule, Vec3, Wall, WallShape, World, WorldConfig,
 };
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -62,7 +62,28 @@ pub struct BenchReport {
     pub wall_contacts: usize,
     /// Neighbour-list rebuilds during the timed phase.
     pub rebuilds_timed: u64,
+    /// [`state_hash`] of the final state: equal hashes mean bit-identical physics.
+    pub state_hash: String,
     pub engine_version: String,
+}
+
+/// SHA-256 (hex) over every particle's position, velocity and angular velocity as f64 bits
+/// (little-endian), in particle-id order: a change of any bit of the dynamics changes it.
+pub fn state_hash(world: &World) -> String {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    for id in 0..world.particle_count() {
+        for v in [
+            world.position(id),
+            world.velocity(id),
+            world.angular_velocity(id),
+        ] {
+            for c in v.iter() {
+                h.update(c.to_bits().to_le_bytes());
+            }
+        }
+    }
+    hex::encode(h.finalize())
 }
 
 /// Parse a packing CSV (`id,x,y,z,radius`, `#` comments, optional header line); `.gz` is
@@ -119,19 +140,16 @@ pub fn build(config: &BenchConfig) -> Result<World, DemError> {
         shear_modulus_pa: 1e7,
         poisson: 0.3,
     };
-    let base = Interaction {
-        restitution: 0.4,
-        static_friction: 0.5,
-        rolling_friction: 0.1,
-        rolling_model: RollingModel::Cdt,
-        ..Default::default()
+    let rolling = |load| Rolling::ConstantTorque {
+        coefficient: 0.1,
+        form: CdtForm::Edem,
+        load,
     };
+    let base = ContactLaw::hertz_mindlin(0.4, 0.5).with_rolling(rolling(RollingLoad::Elastic));
     let bed = match config.variant {
         Variant::Hm => base.clone(),
-        Variant::Jkr => Interaction {
-            surface_energy_j_m2: 0.5,
-            ..base.clone()
-        },
+        Variant::Jkr => ContactLaw::jkr_mindlin(0.4, 0.5, 0.5, AdhesiveLoad::Repulsive)
+            .with_rolling(rolling(RollingLoad::Adhesive)),
     };
     // Material 0: particles; material 1: walls (same properties, never cohesive).
     let mut table = InteractionTable::new(2);
@@ -196,6 +214,7 @@ pub fn run(config: &BenchConfig) -> Result<BenchReport, DemError> {
         contacts_per_particle: 2.0 * world.pair_contact_count() as f64 / n as f64,
         wall_contacts: world.wall_contact_count(),
         rebuilds_timed: world.rebuild_count() - rebuilds0,
+        state_hash: state_hash(&world),
         engine_version: crate::provenance::ENGINE_VERSION.to_string(),
     })
 }

@@ -429,7 +429,7 @@ impl SceneConfig {
             let field = format!("interactions[{k}]");
             let a = self.id_of(&e.pair[0], &format!("{field}.pair[0]"))?;
             let b = self.id_of(&e.pair[1], &format!("{field}.pair[1]"))?;
-            table.set(a, b, e.interaction.clone());
+            table.set(a, b, e.interaction.law(&field).map_err(engine_err)?);
         }
         let mut world = World::new(self.materials.clone(), table, config).map_err(engine_err)?;
         let names = &self.names;

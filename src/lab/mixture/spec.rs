@@ -60,7 +60,7 @@ impl Default for FilmSpec {
             thickness_mm: 0.8,
             particle_radius_mm: 2.5,
             reference_radius_mm: 0.2,
-            bond: BondParams::default(),
+            bond: crate::lab::film::paper_bond(),
         }
     }
 }

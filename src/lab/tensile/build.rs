@@ -56,7 +56,7 @@ pub fn build_strip(cfg: &TensileConfig, seed: u64, threads: usize) -> Result<Str
     let mut interaction = cfg.interaction.clone();
     interaction.bond = Some(model_bond.clone());
     let mut table = InteractionTable::new(1);
-    table.set(0, 0, interaction);
+    table.set(0, 0, interaction.law("interaction").map_err(engine_err)?);
     let config = WorldConfig {
         gravity_m_s2: Vec3::new(-cfg.gravity_m_s2, 0.0, 0.0),
         time_step: TimeStepRule::Fraction(cfg.time_step_fraction),

@@ -163,7 +163,7 @@ impl Default for TensileSpec {
             sheet: StripSpec::default(),
             material: paper_film_material(),
             interaction: paper_film_interaction(),
-            bond: BondParams::default(),
+            bond: crate::lab::film::paper_bond(),
             label: None,
         }
     }

@@ -401,6 +401,11 @@ pub fn render(job_id: &str, r: &Value) -> String {
     cause_section(&mut out, r);
     gain(&mut out, &r["gain"]);
     extended(&mut out, r);
+    let replaced = serde_json::from_value(r["no_heap_replaced"].clone()).unwrap_or_default();
+    let simulations = r["simulations"].as_u64().unwrap_or(0) as usize;
+    if let Some(note) = crate::gap::analysis::no_heap_note(&replaced, simulations) {
+        let _ = write!(out, "<p class=\"no-heap\">{}.</p>", escape(&note));
+    }
     let skipped = items(&r["skipped"]);
     if !skipped.is_empty() {
         let names: Vec<String> = skipped.iter().map(text).collect();

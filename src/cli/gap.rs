@@ -139,6 +139,9 @@ fn summary_table(r: &crate::gap::Report) -> String {
         "baseline misfit: χ² {:.1} over {} residuals, p {:.1e}",
         r.discrepancy.chi2, r.discrepancy.n_residuals, r.discrepancy.p_value
     );
+    if let Some(note) = r.no_heap_note() {
+        let _ = writeln!(t, "{note}");
+    }
     match (&r.cause, &r.remaining) {
         (Some(c), Some(rem)) => {
             let _ = writeln!(

@@ -4,6 +4,7 @@
 //! the extension predicts held-out conditions better, and no other candidate explains the data
 //! as well (otherwise: confounded, with the measurement that would separate them).
 
+use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use serde::{Deserialize, Serialize};
@@ -65,6 +66,10 @@ pub struct Report {
     pub refits: Vec<FitResult>,
     pub verdict: String,
     pub simulations: usize,
+    /// Repose pours that formed no heap and were poured again on a replacement seed
+    /// (`analysis.no_heap_retries`), by measurement id; empty when every pour formed a cone.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub no_heap_replaced: BTreeMap<String, usize>,
     /// Measurements left out by `analysis.experiments`.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub skipped: Vec<String>,
@@ -176,6 +181,7 @@ pub fn analyze(
         refits: Vec::new(),
         verdict: String::new(),
         simulations: 0,
+        no_heap_replaced: BTreeMap::new(),
         skipped,
         plot: PlotData::default(),
     };
@@ -186,7 +192,7 @@ pub fn analyze(
         );
         report.candidates = candidates;
         report.plot = plot_data(&p, &base_pred, None);
-        report.simulations = p.simulations.load(Ordering::Relaxed);
+        tally(&mut report, &p);
         say(1.0, "done");
         return Ok(report);
     }
@@ -223,7 +229,7 @@ pub fn analyze(
         report.candidates = candidates;
         report.refits.push(recal);
         report.plot = plot_data(&p, &base_pred, None);
-        report.simulations = p.simulations.load(Ordering::Relaxed);
+        tally(&mut report, &p);
         say(1.0, "done");
         return Ok(report);
     }
@@ -441,9 +447,38 @@ pub fn analyze(
             .then(cb.explained_fraction.total_cmp(&ca.explained_fraction))
     });
     report.candidates = order.into_iter().map(|i| candidates[i].clone()).collect();
-    report.simulations = p.simulations.load(Ordering::Relaxed);
+    tally(&mut report, &p);
     say(1.0, "done");
     Ok(report)
+}
+
+impl Report {
+    /// One sentence on the pours that formed no heap and were repeated (see [`no_heap_note`]).
+    pub fn no_heap_note(&self) -> Option<String> {
+        no_heap_note(&self.no_heap_replaced, self.simulations)
+    }
+}
+
+/// One sentence on the pours that formed no heap and were poured again (`replaced`, by
+/// measurement id, beside `simulations` kept), for the CLI and HTML summaries; `None` when
+/// there were none.
+pub fn no_heap_note(replaced: &BTreeMap<String, usize>, simulations: usize) -> Option<String> {
+    if replaced.is_empty() {
+        return None;
+    }
+    let total: usize = replaced.values().sum();
+    let each: Vec<String> = replaced.iter().map(|(id, n)| format!("{id} {n}")).collect();
+    Some(format!(
+        "{total} of {} simulated pours formed no heap and were poured again on replacement seeds ({})",
+        simulations + total,
+        each.join(", ")
+    ))
+}
+
+/// The simulation counts of `p` into `report`.
+fn tally(report: &mut Report, p: &Problem) {
+    report.simulations = p.simulations.load(Ordering::Relaxed);
+    report.no_heap_replaced = p.no_heap_replaced();
 }
 
 /// The recalibrated baseline: the calibrated parameters (`nuisance` slots) refitted, no mechanism.

@@ -197,6 +197,11 @@ pub struct AnalysisOptions {
     /// and listed in the report's `skipped` (e.g. a data file with a mixture test when the model
     /// has no mixture template yet).
     pub experiments: Vec<String>,
+    /// A simulated repose pour that forms no heap (a standing column, `lab::heap`) is poured
+    /// again on the next replacement seed, at most this many times (0 = stop the analysis).
+    /// A lab discards such a pour and repeats it, so measured and simulated means are censored
+    /// alike; the report counts the replacements per measurement (`no_heap`).
+    pub no_heap_retries: usize,
 }
 
 impl Default for AnalysisOptions {
@@ -215,6 +220,7 @@ impl Default for AnalysisOptions {
             intervals: "profile".into(),
             candidates: Vec::new(),
             experiments: Vec::new(),
+            no_heap_retries: 10,
         }
     }
 }
@@ -345,6 +351,12 @@ impl Model {
             return Err(GapError::invalid(
                 "analysis.fold_iterations",
                 format!("{} is not in 0..=20", a.fold_iterations),
+            ));
+        }
+        if a.no_heap_retries > 50 {
+            return Err(GapError::invalid(
+                "analysis.no_heap_retries",
+                format!("{} is not in 0..=50", a.no_heap_retries),
             ));
         }
         if let Some(n) = a.heldout_seeds

@@ -131,6 +131,9 @@ pub struct Problem<'a> {
     sim: &'a dyn Simulator,
     cache: Arc<Mutex<HashMap<CacheKey, Arc<SimOutput>>>>,
     pub simulations: Arc<AtomicUsize>,
+    /// Pours replaced because they formed no heap, by measurement index
+    /// ([`super::simulator::SimOutput::no_heap_seeds`]).
+    no_heap: Arc<Mutex<BTreeMap<usize, usize>>>,
     cancel: Option<&'a AtomicBool>,
 }
 
@@ -169,6 +172,7 @@ impl<'a> Problem<'a> {
             sim,
             cache: Arc::new(Mutex::new(HashMap::new())),
             simulations: Arc::new(AtomicUsize::new(0)),
+            no_heap: Arc::default(),
             cancel,
         };
         let base = p.layout.baseline(model);
@@ -202,6 +206,7 @@ impl<'a> Problem<'a> {
             sim: self.sim,
             cache: self.cache.clone(),
             simulations: self.simulations.clone(),
+            no_heap: self.no_heap.clone(),
             cancel: self.cancel,
         }
     }
@@ -264,6 +269,18 @@ impl<'a> Problem<'a> {
         Ok(())
     }
 
+    /// Pours replaced because they formed no heap so far, by measurement id.
+    pub fn no_heap_replaced(&self) -> BTreeMap<String, usize> {
+        self.no_heap
+            .lock()
+            .map(|m| {
+                m.iter()
+                    .map(|(&i, &n)| (self.data.measurements[i].id.clone(), n))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+
     /// Simulate one measurement at one point and seed (cached).
     pub fn simulate_one(
         &self,
@@ -279,6 +296,14 @@ impl<'a> Problem<'a> {
         }
         self.check_cancel()?;
         let out = self.simulate_case(m, &params, &mechs, seed)?;
+        if !out.no_heap_seeds.is_empty() {
+            *self
+                .no_heap
+                .lock()
+                .map_err(|_| poisoned())?
+                .entry(mi)
+                .or_default() += out.no_heap_seeds.len();
+        }
         let out = Arc::new(out);
         self.simulations.fetch_add(1, Ordering::Relaxed);
         self.cache

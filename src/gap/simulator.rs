@@ -32,6 +32,20 @@ pub struct SimOutput {
     pub responses: BTreeMap<String, f64>,
     /// `(x, y)` points, x increasing (jaw displacement mm, force N for tensile).
     pub curve: Option<Vec<[f64; 2]>>,
+    /// Seeds poured before this output's that formed no heap and were replaced
+    /// ([`replacement_seed`]); empty for a first-time success.
+    pub no_heap_seeds: Vec<u64>,
+}
+
+/// Offset between a seed and its replacements: the `k`-th replacement of `seed` is
+/// `seed + k · 2³²`, far from every seed an analysis numbers `seed0, seed0 + 1, …`, so a
+/// replacement never repeats another case's pour.
+pub const NO_HEAP_SEED_STRIDE: u64 = 1 << 32;
+
+/// The `k`-th replacement of `seed` (`None` past `u64::MAX`).
+pub fn replacement_seed(seed: u64, k: u64) -> Option<u64> {
+    k.checked_mul(NO_HEAP_SEED_STRIDE)
+        .and_then(|d| seed.checked_add(d))
 }
 
 pub trait Simulator: Sync {
@@ -46,6 +60,7 @@ pub struct LabSimulator {
     param_paths: BTreeMap<String, Vec<String>>,
     mechanism_paths: BTreeMap<String, Vec<String>>,
     cache: Option<SimCache>,
+    no_heap_retries: usize,
 }
 
 impl LabSimulator {
@@ -79,6 +94,7 @@ impl LabSimulator {
                 })
                 .collect(),
             cache: None,
+            no_heap_retries: model.analysis.no_heap_retries,
         }
     }
 
@@ -146,42 +162,76 @@ impl LabSimulator {
     }
 }
 
-impl Simulator for LabSimulator {
-    fn simulate(&self, case: &SimCase, seed: u64) -> Result<SimOutput, GapError> {
-        let spec = self.spec(case, seed)?;
-        if let Some(hit) = self.cache.as_ref().and_then(|c| c.get(&spec)) {
-            return Ok(output_from_result(&hit));
+impl LabSimulator {
+    /// One run of a full spec (from the cache when it holds the spec).
+    fn run_once(&self, spec: &Value) -> Result<Value, crate::lab::LabError> {
+        if let Some(hit) = self.cache.as_ref().and_then(|c| c.get(spec)) {
+            return Ok(hit);
         }
-        let result =
-            crate::lab::run_experiment(&spec, &RunContext::serial()).map_err(|e| match e {
-                crate::lab::LabError::Invalid { field, message } => GapError::Invalid {
-                    field: format!(
-                        "templates.{} (after overrides of {}): {field}",
-                        case.experiment, case.id
-                    ),
-                    message,
-                },
-                other => GapError::Simulation {
-                    measurement: case.id.to_string(),
-                    seed,
-                    source: other,
-                },
-            })?;
+        let result = crate::lab::run_experiment(spec, &RunContext::serial())?;
         if let Some(c) = &self.cache {
-            c.put(&spec, &result);
+            c.put(spec, &result);
         }
-        Ok(output_from_result(&result))
+        Ok(result)
     }
 }
 
-/// Responses (top-level numbers, or `{mean: …}` summaries) and the curve of a lab result.
+impl Simulator for LabSimulator {
+    /// A pour that forms no heap is repeated on [`replacement_seed`]s, at most
+    /// `analysis.no_heap_retries` times; the output lists the seeds it replaced.
+    fn simulate(&self, case: &SimCase, seed: u64) -> Result<SimOutput, GapError> {
+        let mut no_heap_seeds = Vec::new();
+        let mut tried = seed;
+        let mut k = 0;
+        loop {
+            match self.run_once(&self.spec(case, tried)?) {
+                Ok(result) => {
+                    let mut out = output_from_result(&result);
+                    out.no_heap_seeds = no_heap_seeds;
+                    return Ok(out);
+                }
+                Err(crate::lab::LabError::NoHeap { .. }) if k < self.no_heap_retries => {
+                    no_heap_seeds.push(tried);
+                    k += 1;
+                    tried = replacement_seed(seed, k as u64).ok_or_else(|| {
+                        GapError::invalid(
+                            "seed0",
+                            format!("{seed} leaves no room for a no-heap replacement seed"),
+                        )
+                    })?;
+                }
+                Err(crate::lab::LabError::Invalid { field, message }) => {
+                    return Err(GapError::Invalid {
+                        field: format!(
+                            "templates.{} (after overrides of {}): {field}",
+                            case.experiment, case.id
+                        ),
+                        message,
+                    });
+                }
+                Err(other) => {
+                    return Err(GapError::Simulation {
+                        measurement: case.id.to_string(),
+                        seed: tried,
+                        source: other,
+                    });
+                }
+            }
+        }
+    }
+}
+
+/// Responses (top-level numbers but the seed and the wall clock, or `{mean: …}` summaries) and
+/// the curve of a lab result.
 pub fn output_from_result(result: &Value) -> SimOutput {
     let mut out = SimOutput::default();
     if let Some(obj) = result.as_object() {
         for (k, v) in obj {
             let num = v.as_f64().or_else(|| v.get("mean").and_then(Value::as_f64));
+            // The wall clock is not a function of the spec, so never a response.
             if let Some(x) = num
                 && k != "seed"
+                && k != "wall_time_s"
             {
                 out.responses.insert(k.clone(), x);
             }

@@ -23,7 +23,7 @@ use std::time::Instant;
 use demcal::gap::mechanism::Registry;
 use demcal::gap::simulator::{SimCase, Simulator, replacement_seed};
 use demcal::gap::synth::{Plan, parse_noise, synthesize};
-use demcal::gap::{LabSimulator, MeasurementsFile, Model, Report, SimCache, analyze};
+use demcal::gap::{LabSimulator, MeasurementsFile, Model, Report, SimCache, Unobserved, analyze};
 
 const TRUTH: f64 = 2.5;
 const MOISTURES: [(&str, f64); 8] = [
@@ -120,7 +120,7 @@ fn gap(base: &Model, data: &MeasurementsFile) -> (Report, f64) {
     let registry = Registry::for_model(base, &data.measurements).expect("registry");
     let sim = cached(LabSimulator::new(base, &registry));
     let t = Instant::now();
-    let r = analyze(base, data, &sim, None, None).expect("analysis runs");
+    let r = analyze(base, data, &sim, &Unobserved).expect("analysis runs");
     (r, t.elapsed().as_secs_f64())
 }
 

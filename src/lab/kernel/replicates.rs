@@ -57,6 +57,29 @@ pub fn replicated<T: Send>(
     many(runs, start.elapsed().as_secs_f64())
 }
 
+/// An experiment run seed by seed: what [`run_replicated`] needs of it.
+pub trait Replicated: Sync {
+    type Run: Send;
+    fn plan(&self) -> &ReplicatePlan;
+    /// One seed with `threads` engine threads.
+    fn run_seed(&self, seed: u64, threads: usize, ctx: &RunContext) -> Result<Self::Run, LabError>;
+    /// The result of a single-seed spec.
+    fn one(&self, run: Self::Run) -> Result<Value, LabError>;
+    /// The result of a replicate set (with its wall time, s).
+    fn many(&self, runs: Vec<Self::Run>, wall_time_s: f64) -> Result<Value, LabError>;
+}
+
+/// Run an experiment's replicate plan and assemble its result ([`replicated`]).
+pub fn run_replicated<E: Replicated>(experiment: &E, ctx: &RunContext) -> Result<Value, LabError> {
+    replicated(
+        experiment.plan(),
+        ctx,
+        |seed, threads, sub| experiment.run_seed(seed, threads, sub),
+        |run| experiment.one(run),
+        |runs, wall_time_s| experiment.many(runs, wall_time_s),
+    )
+}
+
 /// One seed's run, as the replicate summary needs it.
 pub trait SeedRun {
     fn seed(&self) -> u64;

@@ -33,7 +33,9 @@ use std::time::Instant;
 
 use serde_json::Value;
 
-use crate::lab::kernel::replicates::{replicated, split_failed};
+use crate::lab::kernel::replicates::{
+    NoHeapSeed, ReplicatePlan, Replicated, run_replicated, split_failed,
+};
 use crate::lab::kernel::rest::Watch;
 use crate::lab::kernel::runner::run_until;
 use crate::lab::{LabError, RunContext};
@@ -101,21 +103,29 @@ pub fn run_seed(
 /// Run a checked config: one seed, or `replicates` seeds in parallel with a summary over the
 /// seeds that formed a heap (a seed without a heap is listed, not averaged).
 pub fn run_config(cfg: &ReposeConfig, ctx: &RunContext) -> Result<Value, LabError> {
-    replicated(
-        &cfg.plan,
-        ctx,
-        |seed, threads, sub| match run_seed(cfg, seed, threads, sub) {
+    run_replicated(cfg, ctx)
+}
+
+impl Replicated for ReposeConfig {
+    type Run = Result<ReposeRun, NoHeapSeed>;
+    fn plan(&self) -> &ReplicatePlan {
+        &self.plan
+    }
+    fn run_seed(&self, seed: u64, threads: usize, ctx: &RunContext) -> Result<Self::Run, LabError> {
+        match run_seed(self, seed, threads, ctx) {
             Ok(run) => Ok(Ok(run)),
             Err(LabError::NoHeap { seed, causes }) => Ok(Err((seed, causes))),
             Err(other) => Err(other),
-        },
-        |one| match one {
-            Ok(run) => Ok(run_json(cfg, &run)),
+        }
+    }
+    fn one(&self, run: Self::Run) -> Result<Value, LabError> {
+        match run {
+            Ok(run) => Ok(run_json(self, &run)),
             Err((seed, causes)) => Err(LabError::NoHeap { seed, causes }),
-        },
-        |outcomes, wall_time_s| {
-            let (runs, failed) = split_failed(outcomes)?;
-            Ok(measure::replicates_json(cfg, &runs, &failed, wall_time_s))
-        },
-    )
+        }
+    }
+    fn many(&self, outcomes: Vec<Self::Run>, wall_time_s: f64) -> Result<Value, LabError> {
+        let (runs, failed) = split_failed(outcomes)?;
+        Ok(measure::replicates_json(self, &runs, &failed, wall_time_s))
+    }
 }

@@ -9,8 +9,8 @@
 mod engine_support;
 
 use demcal::dem::{
-    AdhesiveLoad, ContactLaw, Interaction, Material, ParticleInit, RollingModel, TimeStepRule,
-    Vec3, Wall, WallShape,
+    AdhesiveLoad, ContactLaw, Interaction, Material, ParticleInit, Rolling, RollingModel,
+    TimeStepRule, Vec3, Wall, WallShape,
 };
 use engine_support::*;
 
@@ -64,8 +64,11 @@ fn on_plane(theta_deg: f64, it: ContactLaw, duration_s: f64) -> Vec<(f64, f64)> 
     let th = theta_deg.to_radians();
     let normal = Vec3::new(th.sin(), 0.0, th.cos());
     let downhill = Vec3::new(th.cos(), 0.0, -th.sin());
-    let gamma = it.surface_energy_j_m2;
-    let step = step_for(it.rolling_model);
+    let gamma = it.surface_energy_j_m2();
+    let step = step_for(match it.rolling {
+        Rolling::ElasticPlastic { .. } => RollingModel::Epsd,
+        _ => RollingModel::Cdt,
+    });
     let mut w = one_material_world(soil(), it, Vec3::new(0.0, 0.0, -G), step);
     w.add_wall(Wall {
         shape: WallShape::Plane {

@@ -98,8 +98,7 @@ fn plan() -> String {
 
 fn with_moisture(base: &Model, theta: f64) -> Model {
     let mut m = base.clone();
-    m.mechanism_values
-        .insert("moisture_cohesion".into(), theta);
+    m.mechanism_values.insert("moisture_cohesion".into(), theta);
     m
 }
 
@@ -171,13 +170,17 @@ fn a_column_pour_is_replaced_by_a_seed_that_forms_a_heap() {
     };
     let mut replaced = 0;
     for seed in 1..=4 {
-        let out = sim.simulate(&case, seed).expect("a heap within 10 replacements");
+        let out = sim
+            .simulate(&case, seed)
+            .expect("a heap within 10 replacements");
         let angle = out.responses["angle_deg"];
         assert!((15.0..75.0).contains(&angle), "seed {seed}: {angle}°");
         if let Some(&first) = out.no_heap_seeds.first() {
             assert_eq!(first, seed, "the seed asked for is the first replaced");
             let used = replacement_seed(seed, out.no_heap_seeds.len() as u64).expect("seed");
-            let direct = sim.simulate(&case, used).expect("the replacement seed forms a heap");
+            let direct = sim
+                .simulate(&case, used)
+                .expect("the replacement seed forms a heap");
             assert!(direct.no_heap_seeds.is_empty());
             assert_eq!(direct.responses, out.responses, "seed {seed} → {used}");
         }

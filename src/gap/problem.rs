@@ -505,7 +505,7 @@ fn mean_curve(runs: &[&SimOutput]) -> Option<Vec<[f64; 2]>> {
 }
 
 /// Residual entries and the pure-error degrees of freedom of the estimated noise.
-/// E[J²] / σ² of the second difference of [`sampling_variance`] on pure point noise of sd σ: the
+/// E\[J²\] / σ² of the second difference of [`sampling_variance`] on pure point noise of sd σ: the
 /// smaller-magnitude of `d_j − d_(j−1)` and `d_j − d_(j+1)` (each of variance 6σ²), measured by
 /// Monte Carlo (2 × 10⁵ draws: 3.155).
 pub const NOISE_JUMP2: f64 = 3.155;

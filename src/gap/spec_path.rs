@@ -174,7 +174,11 @@ mod tests {
         assert_eq!(get(&v, "materials.soil.surface_energy"), Some(&json!(0.8)));
         assert_eq!(get(&v, "/a~1b/~0k"), Some(&json!(1)));
         set(&mut v, "/materials/0", json!(2), "f").unwrap();
-        assert_eq!(v["materials"]["0"], json!(2), "a numeric token on an object is a key");
+        assert_eq!(
+            v["materials"]["0"],
+            json!(2),
+            "a numeric token on an object is a key"
+        );
         assert!(set(&mut v, "/interactions/5/e", json!(1), "f").is_err());
         assert!(check("/a//b", "f").is_err());
     }

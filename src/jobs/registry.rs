@@ -1,5 +1,5 @@
 //! The job kinds one server can run, by name. Each kind is a type implementing
-//! [`Kind`](super::kinds::Kind), which owns its hooks (parse, budget, validate, run, plot,
+//! [`Kind`], which owns its hooks (parse, budget, validate, run, plot,
 //! on_success); the registry holds them erased, so the queue and the submission check never name
 //! a kind.
 //!

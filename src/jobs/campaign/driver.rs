@@ -2,7 +2,7 @@
 //! `cancelled`). Each stage's runs are jobs; when all of a stage's jobs have succeeded the driver
 //! reads their responses, does the stage's analysis (closest path point; quadratic fit + ANOVA +
 //! desirability optimum; confirmation against the prediction interval) and writes the results and
-//! the next stage's runs in one fenced transaction ([`Store::advance_campaign`]).
+//! the next stage's runs in one fenced transaction ([`Store::advance_campaign`](crate::store::Store::advance_campaign)).
 //!
 //! Invariants: the driver keeps no state of its own — everything it needs is re-read from the
 //! store, and every analysis is a deterministic function of stored runs — so after a crash it

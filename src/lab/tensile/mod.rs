@@ -1,6 +1,6 @@
 //! `experiment = "tensile"`: a bonded film strip pulled between two jaws (physics.md §7.2).
 //!
-//! The strip (a [`SheetSpec`] lattice, coarsened by h per §6) lies along x. Particles whose lattice
+//! The strip (a [`SheetSpec`](crate::lab::film::SheetSpec) lattice, coarsened by h per §6) lies along x. Particles whose lattice
 //! column lies within `clamp_length_mm` of an end are clamped: the lower jaw's are kinematic at
 //! rest, the upper jaw's kinematic at the simulated jaw speed `V = speed_mm_s × speedup` along +x
 //! (ω = 0). The free particles start on the affine velocity field `v = V (x − x_lo)/(x_hi − x_lo)`,

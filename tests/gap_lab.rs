@@ -20,31 +20,16 @@
 //! The mixture test (`soil_film_adhesion` at three film contents) is `#[ignore]`d: see its doc for
 //! what it measured.
 
-use std::time::Instant;
+mod gap_common;
 
-use demcal::gap::mechanism::Registry;
-use demcal::gap::synth::{Plan, parse_noise, synthesize};
-use demcal::gap::{LabSimulator, MeasurementsFile, Model, Report, SimCache, Unobserved, analyze};
+use demcal::gap::{Model, Report};
+use gap_common::lab::{gap, read, synth};
 
 const NOISE: &str = "peak_force_n=2%,tensile_distance_mm=2%,curve=2%";
-
-fn read(rel: &str) -> String {
-    std::fs::read_to_string(format!("{}/{rel}", env!("CARGO_MANIFEST_DIR")))
-        .expect("config file readable")
-}
 
 fn tiny_model() -> Model {
     Model::parse(&read("configs/gap_tensile_tiny.toml"))
         .expect("configs/gap_tensile_tiny.toml parses")
-}
-
-/// With `GAP_CACHE=DIR`, finished simulations are kept there and reused by a rerun (e.g. after a
-/// change to the held-out folds only the new cases run).
-fn cached(sim: LabSimulator) -> LabSimulator {
-    match std::env::var("GAP_CACHE") {
-        Ok(dir) => sim.with_cache(SimCache::open(dir).expect("GAP_CACHE directory")),
-        Err(_) => sim,
-    }
 }
 
 /// The synthetic data set's seed: `default`, or `GAP_SYNTH_SEED` to repeat a study on other
@@ -54,28 +39,6 @@ fn synth_seed(default: u64) -> u64 {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(default)
-}
-
-/// `demcal synth` in-process: the truth model simulated on the plan with the real lab.
-fn synth(truth: &Model, plan: &str, noise: &str, seed: u64) -> MeasurementsFile {
-    let plan = Plan::parse(plan).expect("plan parses");
-    let sim = cached(LabSimulator::for_plan(truth, &plan).expect("simulator for the plan"));
-    synthesize(
-        truth,
-        &plan,
-        &parse_noise(noise).expect("noise parses"),
-        seed,
-        &sim,
-    )
-    .expect("synth runs")
-}
-
-fn gap(base: &Model, data: &MeasurementsFile) -> (Report, f64) {
-    let registry = Registry::for_model(base, &data.measurements).expect("registry");
-    let sim = cached(LabSimulator::new(base, &registry));
-    let t = Instant::now();
-    let r = analyze(base, data, &sim, &Unobserved).expect("analysis runs");
-    (r, t.elapsed().as_secs_f64())
 }
 
 fn with(base: &Model, mech: &str, value: f64) -> Model {

@@ -18,12 +18,12 @@
 //!
 //! Run: `GAP_CACHE=/tmp/gapcache cargo test --release --test gap_moisture -- --ignored --nocapture`.
 
-use std::time::Instant;
+mod gap_common;
 
 use demcal::gap::mechanism::Registry;
-use demcal::gap::simulator::{SimCase, Simulator, replacement_seed};
-use demcal::gap::synth::{Plan, parse_noise, synthesize};
-use demcal::gap::{LabSimulator, MeasurementsFile, Model, Report, SimCache, Unobserved, analyze};
+use demcal::gap::simulator::{SimCase, SimOutput, Simulator, replacement_seed};
+use demcal::gap::{GapError, LabSimulator, MeasurementsFile, Model, Report};
+use gap_common::lab::{gap, read, synth as synth_plan};
 
 const TRUTH: f64 = 2.5;
 const MOISTURES: [(&str, f64); 8] = [
@@ -36,18 +36,6 @@ const MOISTURES: [(&str, f64); 8] = [
     ("150-200", 0.18),
     ("150-200", 0.20),
 ];
-
-fn read(rel: &str) -> String {
-    std::fs::read_to_string(format!("{}/{rel}", env!("CARGO_MANIFEST_DIR")))
-        .expect("config file readable")
-}
-
-fn cached(sim: LabSimulator) -> LabSimulator {
-    match std::env::var("GAP_CACHE") {
-        Ok(dir) => sim.with_cache(SimCache::open(dir).expect("GAP_CACHE directory")),
-        Err(_) => sim,
-    }
-}
 
 /// The baseline: the tiny heap with one surface energy for every layer (fitted), the moisture
 /// mechanism's step sized to the 0.14 moisture range.
@@ -103,24 +91,7 @@ fn with_moisture(base: &Model, theta: f64) -> Model {
 }
 
 fn synth(truth: &Model, seed: u64) -> MeasurementsFile {
-    let plan = Plan::parse(&plan()).expect("plan parses");
-    let sim = cached(LabSimulator::for_plan(truth, &plan).expect("simulator"));
-    synthesize(
-        truth,
-        &plan,
-        &parse_noise("angle_deg=0.5").expect("noise"),
-        seed,
-        &sim,
-    )
-    .expect("synth runs")
-}
-
-fn gap(base: &Model, data: &MeasurementsFile) -> (Report, f64) {
-    let registry = Registry::for_model(base, &data.measurements).expect("registry");
-    let sim = cached(LabSimulator::new(base, &registry));
-    let t = Instant::now();
-    let r = analyze(base, data, &sim, &Unobserved).expect("analysis runs");
-    (r, t.elapsed().as_secs_f64())
+    synth_plan(truth, &plan(), "angle_deg=0.5", seed)
 }
 
 fn print(name: &str, r: &Report, secs: f64) {
@@ -147,41 +118,36 @@ fn print(name: &str, r: &Report, secs: f64) {
     eprintln!("verdict: {}", r.verdict);
 }
 
+/// One pour of the baseline's tiny heap at γ = 0.45 J/m² on `seed`, with `retries` replacements.
+fn pour_at_045(retries: usize, seed: u64) -> Result<SimOutput, GapError> {
+    let mut base = model();
+    base.analysis.no_heap_retries = retries;
+    let registry = Registry::for_model(&base, &[]).expect("registry");
+    let sim = LabSimulator::new(&base, &registry);
+    let parameters = [("surface_energy".to_string(), 0.45)].into_iter().collect();
+    let case = SimCase {
+        id: "heap",
+        experiment: "repose",
+        conditions: &serde_json::Map::new(),
+        parameters: &parameters,
+        mechanisms: &Default::default(),
+    };
+    sim.simulate(&case, seed)
+}
+
 /// At γ = 0.45 J/m² one of the tiny heap's first four seeds stands as a column (docs/gap.md).
 /// The simulator pours it again on its replacement seed, and the output is that seed's heap.
 #[test]
 fn a_column_pour_is_replaced_by_a_seed_that_forms_a_heap() {
-    let mut base = model();
-    base.parameters
-        .get_mut("surface_energy")
-        .expect("parameter")
-        .value = Some(0.45);
-    let registry = Registry::for_model(&base, &[]).expect("registry");
-    let sim = LabSimulator::new(&base, &registry);
-    let conditions = serde_json::Map::new();
-    let parameters = [("surface_energy".to_string(), 0.45)].into_iter().collect();
-    let mechanisms = Default::default();
-    let case = SimCase {
-        id: "heap",
-        experiment: "repose",
-        conditions: &conditions,
-        parameters: &parameters,
-        mechanisms: &mechanisms,
-    };
     let mut replaced = 0;
     for seed in 1..=4 {
-        let out = sim
-            .simulate(&case, seed)
-            .expect("a heap within 10 replacements");
+        let out = pour_at_045(10, seed).expect("a heap within 10 replacements");
         let angle = out.responses["angle_deg"];
         assert!((15.0..75.0).contains(&angle), "seed {seed}: {angle}°");
         if let Some(&first) = out.no_heap_seeds.first() {
             assert_eq!(first, seed, "the seed asked for is the first replaced");
             let used = replacement_seed(seed, out.no_heap_seeds.len() as u64).expect("seed");
-            let direct = sim
-                .simulate(&case, used)
-                .expect("the replacement seed forms a heap");
-            assert!(direct.no_heap_seeds.is_empty());
+            let direct = pour_at_045(0, used).expect("the replacement seed forms a heap");
             assert_eq!(direct.responses, out.responses, "seed {seed} → {used}");
         }
         replaced += out.no_heap_seeds.len();
@@ -193,22 +159,8 @@ fn a_column_pour_is_replaced_by_a_seed_that_forms_a_heap() {
 /// measurement and the seed.
 #[test]
 fn without_retries_a_column_stops_with_its_seed() {
-    let mut base = model();
-    base.analysis.no_heap_retries = 0;
-    let registry = Registry::for_model(&base, &[]).expect("registry");
-    let sim = LabSimulator::new(&base, &registry);
-    let conditions = serde_json::Map::new();
-    let parameters = [("surface_energy".to_string(), 0.45)].into_iter().collect();
-    let mechanisms = Default::default();
-    let case = SimCase {
-        id: "heap",
-        experiment: "repose",
-        conditions: &conditions,
-        parameters: &parameters,
-        mechanisms: &mechanisms,
-    };
     let errors: Vec<String> = (1..=4)
-        .filter_map(|s| sim.simulate(&case, s).err().map(|e| e.to_string()))
+        .filter_map(|s| pour_at_045(0, s).err().map(|e| e.to_string()))
         .collect();
     assert!(!errors.is_empty(), "no column among seeds 1–4 at γ = 0.45");
     assert!(

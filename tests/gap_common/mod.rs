@@ -3,6 +3,8 @@
 //! curves with the shape of a brittle (or, with plasticity, yielding) strip.
 #![allow(dead_code)]
 
+pub mod lab;
+
 use demcal::gap::measurements::numeric_covariate;
 use demcal::gap::{GapError, SimCase, SimOutput, Simulator};
 

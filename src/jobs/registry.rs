@@ -1,7 +1,6 @@
-//! The job kinds one server can run, by name. Each kind is a type implementing
-//! [`Kind`](super::kinds::Kind), which owns its hooks (parse, budget, validate, run, plot,
-//! on_success); the registry holds them erased, so the queue and the submission check never name
-//! a kind.
+//! The job kinds one server can run, by name. Each kind is a type implementing [`Kind`], which
+//! owns its hooks (parse, budget, validate, run, plot, on_success); the registry holds them
+//! erased, so the queue and the submission check never name a kind.
 //!
 //! Adding a kind: write its type in `src/jobs/kinds/` (a module beside `lab.rs` and `gap.rs`),
 //! then add one line to [`Registry::standard_cached`]:

@@ -38,46 +38,25 @@ impl ReplicatePlan {
     }
 }
 
-/// Run the plan ([`fan_out`]) and assemble its result: `one` for a single seed, `many` for a
-/// replicate set (with the set's wall time, s).
-pub fn replicated<T: Send>(
+/// Run an experiment's replicate plan ([`fan_out`]): `run` for each seed (with the seed, the
+/// engine threads and its sub-context), then `one` for the result of a single-seed plan or
+/// `many` for a replicate set (with the set's wall time, s).
+pub fn replicated<C: Sync, T: Send>(
+    cfg: &C,
     plan: &ReplicatePlan,
     ctx: &RunContext,
-    run: impl Fn(u64, usize, &RunContext) -> Result<T, LabError> + Sync,
-    one: impl FnOnce(T) -> Result<Value, LabError>,
-    many: impl FnOnce(Vec<T>, f64) -> Result<Value, LabError>,
+    run: fn(&C, u64, usize, &RunContext) -> Result<T, LabError>,
+    one: fn(&C, T) -> Result<Value, LabError>,
+    many: fn(&C, Vec<T>, f64) -> Result<Value, LabError>,
 ) -> Result<Value, LabError> {
     let start = Instant::now();
-    let mut runs = fan_out(plan, ctx, run)?;
+    let mut runs = fan_out(plan, ctx, |seed, threads, sub| run(cfg, seed, threads, sub))?;
     if plan.replicates == 1
         && let Some(run) = runs.pop()
     {
-        return one(run);
+        return one(cfg, run);
     }
-    many(runs, start.elapsed().as_secs_f64())
-}
-
-/// An experiment run seed by seed: what [`run_replicated`] needs of it.
-pub trait Replicated: Sync {
-    type Run: Send;
-    fn plan(&self) -> &ReplicatePlan;
-    /// One seed with `threads` engine threads.
-    fn run_seed(&self, seed: u64, threads: usize, ctx: &RunContext) -> Result<Self::Run, LabError>;
-    /// The result of a single-seed spec.
-    fn one(&self, run: Self::Run) -> Result<Value, LabError>;
-    /// The result of a replicate set (with its wall time, s).
-    fn many(&self, runs: Vec<Self::Run>, wall_time_s: f64) -> Result<Value, LabError>;
-}
-
-/// Run an experiment's replicate plan and assemble its result ([`replicated`]).
-pub fn run_replicated<E: Replicated>(experiment: &E, ctx: &RunContext) -> Result<Value, LabError> {
-    replicated(
-        experiment.plan(),
-        ctx,
-        |seed, threads, sub| experiment.run_seed(seed, threads, sub),
-        |run| experiment.one(run),
-        |runs, wall_time_s| experiment.many(runs, wall_time_s),
-    )
+    many(cfg, runs, start.elapsed().as_secs_f64())
 }
 
 /// One seed's run, as the replicate summary needs it.

@@ -169,6 +169,38 @@ fn quoted_key(message: &str) -> Option<&str> {
     rest.split('`').next()
 }
 
+/// `Deref` from a checked config to the spec it holds in its `spec` field, so the config reads
+/// the spec's checked fields directly (`cfg.rest`, `cfg.walls`).
+/// With `settings = method`, also `Serialize` as the result's `settings`: the spec without the
+/// covariate fields ([`RESOLVED_COVARIATES`]) and with the resolved values `method` lists.
+macro_rules! reads_spec {
+    ($config:ty => $spec:ty) => {
+        impl std::ops::Deref for $config {
+            type Target = $spec;
+            fn deref(&self) -> &$spec {
+                &self.spec
+            }
+        }
+    };
+    ($config:ty => $spec:ty, settings = $resolved:ident) => {
+        $crate::lab::kernel::spec::reads_spec!($config => $spec);
+        impl serde::Serialize for $config {
+            fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                $crate::lab::kernel::spec::settings(
+                    &self.spec,
+                    &$crate::lab::kernel::spec::RESOLVED_COVARIATES,
+                    self.$resolved(),
+                )
+                .serialize(s)
+            }
+        }
+    };
+}
+pub(crate) use reads_spec;
+
+/// The fields of a heap test's spec that its settings replace by what the parse resolved.
+pub const RESOLVED_COVARIATES: [&str; 3] = ["experiment", "layer", "moisture"];
+
 /// A checked config as its result records it (`settings`): the spec's own fields with `drop`
 /// removed and the resolved values of `set` in place of what the spec gave.
 pub fn settings<T: Serialize>(spec: &T, drop: &[&str], set: Vec<(&str, Value)>) -> Value {

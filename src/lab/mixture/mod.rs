@@ -54,7 +54,7 @@ use serde_json::Value;
 
 use crate::lab::angle::extract;
 use crate::lab::heap::HeapVerdict;
-use crate::lab::kernel::replicates::{ReplicatePlan, Replicated, run_replicated};
+use crate::lab::kernel::replicates::replicated;
 use crate::lab::kernel::rest::Watch;
 use crate::lab::kernel::runner::run_until;
 use crate::lab::{LabError, RunContext};
@@ -181,26 +181,12 @@ pub fn run_seed(
 
 /// Run a checked config: one seed, or `replicates` seeds in parallel with mean, sd and 95 % CI.
 pub fn run_config(cfg: &MixtureConfig, ctx: &RunContext) -> Result<Value, LabError> {
-    run_replicated(cfg, ctx)
-}
-
-impl Replicated for MixtureConfig {
-    type Run = MixtureRun;
-    fn plan(&self) -> &ReplicatePlan {
-        &self.plan
-    }
-    fn run_seed(
-        &self,
-        seed: u64,
-        threads: usize,
-        ctx: &RunContext,
-    ) -> Result<MixtureRun, LabError> {
-        run_seed(self, seed, threads, ctx)
-    }
-    fn one(&self, run: MixtureRun) -> Result<Value, LabError> {
-        Ok(run_json(self, &run))
-    }
-    fn many(&self, runs: Vec<MixtureRun>, wall_time_s: f64) -> Result<Value, LabError> {
-        Ok(measure::replicates_json(self, &runs, wall_time_s))
-    }
+    replicated(
+        cfg,
+        &cfg.plan,
+        ctx,
+        run_seed,
+        |cfg, run| Ok(run_json(cfg, &run)),
+        |cfg, runs, wall_time_s| Ok(measure::replicates_json(cfg, &runs, wall_time_s)),
+    )
 }

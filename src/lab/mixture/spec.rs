@@ -19,7 +19,7 @@ use crate::lab::kernel::replicates::ReplicatePlan;
 use crate::lab::kernel::rest::RestSpec;
 use crate::lab::kernel::runner::engine_err;
 use crate::lab::kernel::scaling::ParticleScaling;
-use crate::lab::kernel::spec::{SCALING_FACTOR_ALIAS, parse_over, refuse_set, settings};
+use crate::lab::kernel::spec::{SCALING_FACTOR_ALIAS, parse_over, reads_spec, refuse_set};
 use crate::lab::kernel::walls::{GrainContact, WallsSpec};
 use crate::lab::repose::spec::{check_heap_measurement, covariates};
 use crate::lab::soil::{KORLA_LAYERS, SoilLayer, SoilSpec};
@@ -298,24 +298,15 @@ pub struct MixtureConfig {
     pub film_scaling: ParticleScaling,
 }
 
-impl std::ops::Deref for MixtureConfig {
-    type Target = MixtureSpec;
-    fn deref(&self) -> &MixtureSpec {
-        &self.spec
-    }
-}
+reads_spec!(MixtureConfig => MixtureSpec, settings = resolved);
 
-impl Serialize for MixtureConfig {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        settings(
-            &self.spec,
-            &["experiment", "layer", "moisture"],
-            vec![
-                ("layers", json!(self.layers)),
-                ("covariates", self.covariates.clone()),
-            ],
-        )
-        .serialize(s)
+impl MixtureConfig {
+    /// What the parse resolved, recorded in the settings in place of what the spec gave.
+    fn resolved(&self) -> Vec<(&'static str, Value)> {
+        vec![
+            ("layers", json!(self.layers)),
+            ("covariates", self.covariates.clone()),
+        ]
     }
 }
 

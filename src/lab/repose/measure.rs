@@ -7,7 +7,9 @@ use crate::dem::World;
 use crate::lab::LabError;
 use crate::lab::angle::{AngleFit, extract, profile_chart};
 use crate::lab::heap::HeapVerdict;
-use crate::lab::kernel::replicates::{NoHeapSeed, SeedRun, run_entry, seed_warnings, summarize};
+use crate::lab::kernel::replicates::{
+    NoHeapSeed, SeedRun, run_entry, seed_warnings, split_failed, summarize,
+};
 use crate::plot::Plot;
 use crate::provenance;
 
@@ -183,9 +185,31 @@ pub(crate) const SHARED_FIELDS: [&str; 6] = [
     "covariates",
 ];
 
+/// The result of a single seed (a seed without a heap is [`LabError::NoHeap`]).
+pub(super) fn one_json(
+    cfg: &ReposeConfig,
+    outcome: Result<ReposeRun, NoHeapSeed>,
+) -> Result<Value, LabError> {
+    match outcome {
+        Ok(run) => Ok(run_json(cfg, &run)),
+        Err((seed, causes)) => Err(LabError::NoHeap { seed, causes }),
+    }
+}
+
+/// The result of a replicate set: seeds without a heap are listed, never averaged, and the set
+/// stands only while at least half of its seeds formed one ([`split_failed`]).
+pub(super) fn many_json(
+    cfg: &ReposeConfig,
+    outcomes: Vec<Result<ReposeRun, NoHeapSeed>>,
+    wall_time_s: f64,
+) -> Result<Value, LabError> {
+    let (runs, failed) = split_failed(outcomes)?;
+    Ok(replicates_json(cfg, &runs, &failed, wall_time_s))
+}
+
 /// JSON of a replicate set: the angle summarized over the seeds that formed a heap, the failed
 /// seeds listed.
-pub(super) fn replicates_json(
+fn replicates_json(
     cfg: &ReposeConfig,
     runs: &[ReposeRun],
     failed: &[NoHeapSeed],

@@ -33,9 +33,7 @@ use std::time::Instant;
 
 use serde_json::Value;
 
-use crate::lab::kernel::replicates::{
-    NoHeapSeed, ReplicatePlan, Replicated, run_replicated, split_failed,
-};
+use crate::lab::kernel::replicates::{NoHeapSeed, replicated};
 use crate::lab::kernel::rest::Watch;
 use crate::lab::kernel::runner::run_until;
 use crate::lab::{LabError, RunContext};
@@ -103,29 +101,26 @@ pub fn run_seed(
 /// Run a checked config: one seed, or `replicates` seeds in parallel with a summary over the
 /// seeds that formed a heap (a seed without a heap is listed, not averaged).
 pub fn run_config(cfg: &ReposeConfig, ctx: &RunContext) -> Result<Value, LabError> {
-    run_replicated(cfg, ctx)
+    replicated(
+        cfg,
+        &cfg.plan,
+        ctx,
+        run_seed_or_no_heap,
+        measure::one_json,
+        measure::many_json,
+    )
 }
 
-impl Replicated for ReposeConfig {
-    type Run = Result<ReposeRun, NoHeapSeed>;
-    fn plan(&self) -> &ReplicatePlan {
-        &self.plan
-    }
-    fn run_seed(&self, seed: u64, threads: usize, ctx: &RunContext) -> Result<Self::Run, LabError> {
-        match run_seed(self, seed, threads, ctx) {
-            Ok(run) => Ok(Ok(run)),
-            Err(LabError::NoHeap { seed, causes }) => Ok(Err((seed, causes))),
-            Err(other) => Err(other),
-        }
-    }
-    fn one(&self, run: Self::Run) -> Result<Value, LabError> {
-        match run {
-            Ok(run) => Ok(run_json(self, &run)),
-            Err((seed, causes)) => Err(LabError::NoHeap { seed, causes }),
-        }
-    }
-    fn many(&self, outcomes: Vec<Self::Run>, wall_time_s: f64) -> Result<Value, LabError> {
-        let (runs, failed) = split_failed(outcomes)?;
-        Ok(measure::replicates_json(self, &runs, &failed, wall_time_s))
+/// A seed whose heap did not form is a failed measurement, kept for the summary to list.
+fn run_seed_or_no_heap(
+    cfg: &ReposeConfig,
+    seed: u64,
+    threads: usize,
+    ctx: &RunContext,
+) -> Result<Result<ReposeRun, NoHeapSeed>, LabError> {
+    match run_seed(cfg, seed, threads, ctx) {
+        Ok(run) => Ok(Ok(run)),
+        Err(LabError::NoHeap { seed, causes }) => Ok(Err((seed, causes))),
+        Err(other) => Err(other),
     }
 }

@@ -13,7 +13,7 @@ use crate::lab::kernel::range::{self, Range, check_count};
 use crate::lab::kernel::replicates::ReplicatePlan;
 use crate::lab::kernel::rest::RestSpec;
 use crate::lab::kernel::scaling::ParticleScaling;
-use crate::lab::kernel::spec::{SCALING_FACTOR_ALIAS, parse_over, settings};
+use crate::lab::kernel::spec::{SCALING_FACTOR_ALIAS, parse_over, reads_spec};
 use crate::lab::kernel::walls::WallsSpec;
 use crate::lab::soil::{SoilLayer, SoilSpec};
 use crate::provenance;
@@ -222,25 +222,16 @@ pub struct ReposeConfig {
     pub input_hash: String,
 }
 
-impl std::ops::Deref for ReposeConfig {
-    type Target = ReposeSpec;
-    fn deref(&self) -> &ReposeSpec {
-        &self.spec
-    }
-}
+reads_spec!(ReposeConfig => ReposeSpec, settings = resolved);
 
-impl Serialize for ReposeConfig {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        settings(
-            &self.spec,
-            &["experiment", "layer", "moisture"],
-            vec![
-                ("soil", json!(self.soil)),
-                ("particles", json!(self.particles)),
-                ("covariates", self.covariates.clone()),
-            ],
-        )
-        .serialize(s)
+impl ReposeConfig {
+    /// What the parse resolved, recorded in the settings in place of what the spec gave.
+    fn resolved(&self) -> Vec<(&'static str, Value)> {
+        vec![
+            ("soil", json!(self.soil)),
+            ("particles", json!(self.particles)),
+            ("covariates", self.covariates.clone()),
+        ]
     }
 }
 

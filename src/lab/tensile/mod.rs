@@ -36,7 +36,7 @@ use std::time::Instant;
 use serde_json::Value;
 
 use crate::dem::Control;
-use crate::lab::kernel::replicates::{ReplicatePlan, Replicated, run_replicated};
+use crate::lab::kernel::replicates::replicated;
 use crate::lab::kernel::runner::{Progress, Span, run_phase};
 use crate::lab::{LabError, RunContext};
 
@@ -167,26 +167,12 @@ pub fn run_seed(
 
 /// Run a checked config: one seed, or `replicates` seeds in parallel (rayon) with a summary.
 pub fn run_config(cfg: &TensileConfig, ctx: &RunContext) -> Result<Value, LabError> {
-    run_replicated(cfg, ctx)
-}
-
-impl Replicated for TensileConfig {
-    type Run = TensileRun;
-    fn plan(&self) -> &ReplicatePlan {
-        &self.plan
-    }
-    fn run_seed(
-        &self,
-        seed: u64,
-        threads: usize,
-        ctx: &RunContext,
-    ) -> Result<TensileRun, LabError> {
-        run_seed(self, seed, threads, ctx)
-    }
-    fn one(&self, run: TensileRun) -> Result<Value, LabError> {
-        Ok(run_json(self, &run))
-    }
-    fn many(&self, runs: Vec<TensileRun>, wall_time_s: f64) -> Result<Value, LabError> {
-        Ok(measure::replicates_json(self, &runs, wall_time_s))
-    }
+    replicated(
+        cfg,
+        &cfg.plan,
+        ctx,
+        run_seed,
+        |cfg, run| Ok(run_json(cfg, &run)),
+        |cfg, runs, wall_time_s| Ok(measure::replicates_json(cfg, &runs, wall_time_s)),
+    )
 }

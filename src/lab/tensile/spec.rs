@@ -14,7 +14,7 @@ use crate::lab::kernel::range::{self, Range};
 use crate::lab::kernel::replicates::ReplicatePlan;
 use crate::lab::kernel::runner::engine_err;
 use crate::lab::kernel::scaling::ParticleScaling;
-use crate::lab::kernel::spec::{SCALING_FACTOR_ALIAS, parse_over, refuse_set};
+use crate::lab::kernel::spec::{SCALING_FACTOR_ALIAS, parse_over, reads_spec, refuse_set};
 use crate::provenance;
 
 /// Which film direction lies along the pull (the strip's length).
@@ -195,12 +195,7 @@ pub struct TensileConfig {
     pub input_hash: String,
 }
 
-impl std::ops::Deref for TensileConfig {
-    type Target = TensileSpec;
-    fn deref(&self) -> &TensileSpec {
-        &self.spec
-    }
-}
+reads_spec!(TensileConfig => TensileSpec);
 
 impl TensileConfig {
     /// Read and check a tensile spec (nothing is built). Errors name the dotted field.

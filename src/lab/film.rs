@@ -20,7 +20,7 @@ use crate::dem::bond::BondParams;
 /// The paper's calibrated film bond (Table 6 optimum: S_n = 7.49e7, S_t = 7.52e7 N/m³,
 /// R_B = 0.243 mm; contact radius 0.25 mm on 0.2 mm spheres, factor 1.25). The paper does not
 /// report σ_c, τ_c: 1e5 Pa is a placeholder of the right order for its 1.874 N strip
-/// (physics.md §4.5), to be calibrated. No mechanism beyond §4.
+/// (docs/physics.md §4.5), to be calibrated. No mechanism beyond §4.
 pub fn paper_bond() -> BondParams {
     BondParams {
         normal_stiffness_n_m3: 7.49e7,

@@ -636,14 +636,12 @@ const BASE_WALL: usize = 2;
 fn base_world(cfg: &ReposeConfig, threads: usize) -> Result<World, LabError> {
     let h = cfg.scaling_factor;
     let mut table = InteractionTable::new(3);
-    table.set(SOIL, SOIL, cfg.soil.interaction(h).law("soil")?);
+    let soil = cfg.soil.interaction(h).law("soil")?;
     let funnel = cfg.walls.funnel.interaction(h).law("walls.funnel")?;
+    let base = cfg.walls.base.interaction(h).law("walls.base")?;
+    table.set(SOIL, SOIL, soil);
     table.set(SOIL, FUNNEL_WALL, funnel);
-    table.set(
-        SOIL,
-        BASE_WALL,
-        cfg.walls.base.interaction(h).law("walls.base")?,
-    );
+    table.set(SOIL, BASE_WALL, base);
     let config = WorldConfig {
         time_step: TimeStepRule::Fraction(cfg.time_step_fraction),
         threads,

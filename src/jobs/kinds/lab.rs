@@ -1,26 +1,20 @@
 //! The virtual experiments of [`crate::lab`] as job kinds, one per [`ExperimentKind`]
 //! (`scene`, `repose`, `tensile`, `mixture_repose`): the spec is the object `demcal run` reads,
-//! its `experiment` field naming the kind.
+//! its `experiment` field naming the kind. The kind's spec is the experiment's checked config
+//! ([`Experiment`]): read once at submission and once in the worker, and every hook after that
+//! takes the typed value.
 
 use serde_json::Value;
 
 use super::Kind;
-use crate::lab::{self, Budget, ExperimentKind, LabError, RunContext};
+use crate::lab::{self, Budget, Experiment, ExperimentKind, LabError, RunContext};
 
 /// One lab experiment as a job kind.
 #[derive(Debug, Clone, Copy)]
 pub struct LabKind(pub ExperimentKind);
 
-/// A lab spec as the kind's hooks take it: the experiment it names and the spec itself, which
-/// the experiment parses into its own config.
-#[derive(Debug, Clone)]
-pub struct LabSpec {
-    pub experiment: ExperimentKind,
-    pub spec: Value,
-}
-
 impl Kind for LabKind {
-    type Spec = LabSpec;
+    type Spec = Experiment;
 
     fn name(&self) -> &str {
         self.0.as_str()
@@ -30,34 +24,33 @@ impl Kind for LabKind {
         true
     }
 
-    fn parse(&self, spec: &Value) -> Result<LabSpec, LabError> {
-        let experiment = ExperimentKind::of_spec(spec)?;
-        if experiment != self.0 {
+    /// The `experiment` field is checked against this kind first (a cheap, clear error), then
+    /// the whole spec is read into its config ([`Experiment::parse`], which builds nothing).
+    fn parse(&self, spec: &Value) -> Result<Experiment, LabError> {
+        let named = ExperimentKind::of_spec(spec)?;
+        if named != self.0 {
             return Err(LabError::invalid(
                 "experiment",
                 format!(
                     "is {:?} but this is a {:?} job",
-                    experiment.as_str(),
+                    named.as_str(),
                     self.0.as_str()
                 ),
             ));
         }
-        Ok(LabSpec {
-            experiment,
-            spec: spec.clone(),
-        })
+        Experiment::parse(spec)
     }
 
-    fn budget(&self, spec: &LabSpec) -> Result<Budget, LabError> {
-        lab::spec_budget(&spec.spec)
+    fn budget(&self, experiment: &Experiment) -> Result<Budget, LabError> {
+        Ok(experiment.budget())
     }
 
-    fn validate(&self, spec: &LabSpec) -> Result<(), LabError> {
-        lab::validate_spec(&spec.spec).map(|_| ())
+    fn validate(&self, experiment: &Experiment) -> Result<(), LabError> {
+        experiment.check()
     }
 
-    fn run(&self, spec: &LabSpec, ctx: &RunContext) -> Result<Value, LabError> {
-        lab::run_experiment(&spec.spec, ctx)
+    fn run(&self, experiment: &Experiment, ctx: &RunContext) -> Result<Value, LabError> {
+        lab::run(experiment, ctx)
     }
 
     fn plot(&self, result: &Value) -> Option<String> {

@@ -34,7 +34,7 @@ pub use crate::lab::{Budget, LabError, RunContext};
 
 pub use closures::FnKind;
 pub use gap::GapKind;
-pub use lab::{LabKind, LabSpec};
+pub use lab::LabKind;
 
 /// A boxed future that may move between threads (what [`ErasedKind`] returns for
 /// [`Kind::on_success`]).

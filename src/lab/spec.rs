@@ -166,7 +166,10 @@ mod tests {
     fn specs_in(v: &Value, path: &str, out: &mut Vec<(String, Value)>) {
         match v {
             Value::Object(m) => {
-                if m.get("experiment").is_some_and(Value::is_string) {
+                // Target and measurement records name their experiment beside `config` or
+                // `conditions`; they are not specs.
+                let record = m.contains_key("config") || m.contains_key("conditions");
+                if m.get("experiment").is_some_and(Value::is_string) && !record {
                     out.push((path.to_string(), v.clone()));
                     return;
                 }

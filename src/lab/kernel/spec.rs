@@ -130,7 +130,9 @@ pub fn from_value<T: DeserializeOwned>(value: Value) -> Result<T, LabError> {
     serde_path_to_error::deserialize(value).map_err(|e| {
         let message = e.inner().to_string();
         let mut field = dotted(e.path());
-        if let Some(key) = quoted_key(&message) {
+        if let Some(key) = quoted_key(&message)
+            && !(field == key || field.ends_with(&format!(".{key}")))
+        {
             field = if field.is_empty() {
                 key.to_string()
             } else {

@@ -3,7 +3,7 @@
 //! cylinder is a frustum with equal radii). Each wall has a material, an optional constant
 //! translation velocity, and accumulates the force and torque particles exert on it.
 //!
-//! Invariant: [`WallGeom::nearest`] returns the wall point nearest to a sphere centre and the unit
+//! Invariant: `WallGeom::nearest` returns the wall point nearest to a sphere centre and the unit
 //! normal from that point towards the centre, so `δ = R − distance` as in §1.5.
 
 use serde::{Deserialize, Serialize};

@@ -3,21 +3,21 @@
 //!
 //! | module | job |
 //! | --- | --- |
-//! | [`super::state`] | particles as structure of arrays, slot ↔ id |
-//! | [`super::neighbour`] | cell-sorted Verlet pair list with contact histories (Verlet skin) |
-//! | [`super::forces`] | pair and wall kernels, their thread schedule, wall reactions |
-//! | [`super::integrator`] | velocity Verlet, Rayleigh/bond time step (docs/physics.md §5) |
-//! | [`super::guards`] | settings refused up front, divergence test after each step |
+//! | `state` | particles as structure of arrays, slot ↔ id |
+//! | `neighbour` | cell-sorted Verlet pair list with contact histories (Verlet skin) |
+//! | `forces` | pair and wall kernels, their thread schedule, wall reactions |
+//! | `integrator` | velocity Verlet, Rayleigh/bond time step (docs/physics.md §5) |
+//! | `guards` | settings refused up front, divergence test after each step |
 //!
 //! One step ([`World::step`], docs/physics.md §5.1): half kick + drift → move walls → rebuild the
 //! pair list if the skin is used up → forces → half kick + divergence guard.
 //!
 //! Invariants:
 //! - Particle ids are insertion order and never change; every public accessor takes or returns
-//!   ids/input order (storage slots are an internal detail of [`super::state`]).
+//!   ids/input order (storage slots are an internal detail of `state`).
 //! - A listed pair is oriented by id, so its history keeps its sign across reorderings.
 //! - Every particle's force is summed in the same order whatever the thread count, so results are
-//!   bit-identical for any thread count ([`super::forces`]).
+//!   bit-identical for any thread count (`forces`).
 
 use std::collections::BTreeSet;
 

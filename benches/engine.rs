@@ -1,4 +1,4 @@
-//! `cargo bench --bench engine`: the reference scenario of `../shared/bench/README.md` (10k bed,
+//! `cargo bench --bench engine`: the reference scenario of docs/perf/engine.md (10k bed,
 //! `hm` and `jkr`, 1 and 2 threads), one JSON line per configuration — the same code path as
 //! `demcal bench`. Set `DEMCAL_BENCH_PACKING` to use another packing file.
 

@@ -4,7 +4,7 @@
 # request slower than --max-response-time (a hang), status codes, content types, headers and
 # bodies as the spec says. The server must still answer /health at the end.
 #
-#   scripts/schemathesis.sh [SECONDS]      # default 120; .ci/run uses 120, README: 1200 for a long run
+#   scripts/schemathesis.sh [SECONDS]      # default 120; .ci/run uses 120, docs/testing.md: 1200 for a long run
 #
 # schemathesis is installed from PyPI into target/schemathesis-venv on first use. The server runs
 # from target/release/demcal (built if missing) with a fresh database and small limits, so that

@@ -27,7 +27,7 @@ enum Command {
     Run(cli::run::RunArgs),
     /// Fit a quadratic response surface with ANOVA to a CSV of DOE runs.
     Fit(cli::fit::FitArgs),
-    /// Run the engine throughput benchmark of bench/README.md.
+    /// Run the engine throughput benchmark (docs/perf/engine.md).
     Bench(cli::bench::BenchArgs),
     /// Model-gap analysis: what the calibrated model gets wrong, and why.
     Gap(cli::gap::GapArgs),

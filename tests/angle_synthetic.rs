@@ -1,4 +1,4 @@
-//! Angle extraction on synthetic, analytically generated heaps (issue #4: recover the cone slope to
+//! Angle extraction on synthetic, analytically generated heaps (docs/repose.md: recover the cone slope to
 //! within 0.3° from 20° to 60°).
 //!
 //! The synthetic heap is a cone of known slope θ with a rounded top cap, built from polydisperse
@@ -65,7 +65,7 @@ impl Grid {
 }
 
 /// A heap of slope `theta_deg`, base radius `base_radius_d` mean diameters, mean diameter `d`
-/// (20 d: a base diameter of 40 d, physics.md §9.1 asks for ≥ 20–30 d).
+/// (20 d: a base diameter of 40 d, docs/physics.md §9.1 asks for ≥ 20–30 d).
 fn synthetic_heap(theta_deg: f64, d: f64, base_radius_d: f64, seed: u64) -> Heap {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let t = theta_deg.to_radians().tan();

@@ -1,4 +1,4 @@
-//! Bonded chains through the engine: the cantilever of physics.md §8 B9 against an exact linear
+//! Bonded chains through the engine: the cantilever of docs/physics.md §8 B9 against an exact linear
 //! solve of the discrete chain (itself checked against the closed-form B9 value), and a straight
 //! chain in tension against its bonds in series.
 

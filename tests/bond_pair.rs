@@ -1,4 +1,4 @@
-//! A single bonded pair driven kinematically through the engine (physics.md §8 B8, B8b):
+//! A single bonded pair driven kinematically through the engine (docs/physics.md §8 B8, B8b):
 //! stiffness and breakage in tension, bending, twisting and shear; compression never breaks;
 //! broken bonds stay broken; the gap-analysis mechanisms (plasticity, viscosity, anisotropy) do
 //! what their definitions say and are bit-for-bit absent at zero.

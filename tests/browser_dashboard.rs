@@ -1,5 +1,5 @@
 //! The dashboard in a real browser: Debian's Chromium driven over WebDriver (chromedriver, started
-//! here on a free port; the W3C protocol spoken with reqwest). The scenario of issue 22:
+//! here on a free port; the W3C protocol spoken with reqwest). The scenario (docs/server.md, "Dashboard"):
 //!
 //! 1. open `/` before anything exists; submit a small repose campaign over HTTP (as with curl);
 //! 2. see its row appear and its runs progress *without a reload* (a marker set in the page's

@@ -448,7 +448,7 @@ fn table7_gives_table8() {
 #[test]
 fn paper_optimum_and_its_single_verification_run() {
     let fit = table3();
-    // README of the data: Eq. (11) at the reported optimum predicts 44.45°, not 44.42°.
+    // docs/physics.md App. A: Eq. (11) at the reported optimum predicts 44.45°, not 44.42°.
     let p = fit
         .predict_actual(&[0.855, 0.409, 0.126], 0.95, 1)
         .expect("predict");

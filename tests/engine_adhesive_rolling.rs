@@ -1,4 +1,4 @@
-//! Rolling and sliding resistance under JKR adhesion (physics.md §3.1, §8 B12): an adhesive grain
+//! Rolling and sliding resistance under JKR adhesion (docs/physics.md §3.1, §8 B12): an adhesive grain
 //! must stay where it stuck, on an incline, on a vertical wall and on another grain.
 //!
 //! Why these exist: the rolling law used to see the *net* JKR force, which is ≈ 0 at rest and < 0

@@ -1,4 +1,4 @@
-//! Bookkeeping (physics.md §8 B11): elastic, frictionless spheres in a closed box without gravity
+//! Bookkeeping (docs/physics.md §8 B11): elastic, frictionless spheres in a closed box without gravity
 //! keep their kinetic energy across collisions, and contact forces are equal and opposite.
 
 mod engine_support;

@@ -1,4 +1,4 @@
-//! Sliding, rolling and the integrator (physics.md §8 B4): a sphere launched sliding on a plane.
+//! Sliding, rolling and the integrator (docs/physics.md §8 B4): a sphere launched sliding on a plane.
 
 mod engine_support;
 

@@ -1,4 +1,4 @@
-//! Closed-form checks of the Hertz–Mindlin contact (physics.md §8 B1–B3, B10).
+//! Closed-form checks of the Hertz–Mindlin contact (docs/physics.md §8 B1–B3, B10).
 
 mod engine_support;
 
@@ -35,7 +35,7 @@ fn b1_elastic_pair_contact_time_peak_overlap_and_exit_speed() {
         "exit/entry {}",
         c.v_out_over_in
     );
-    // Velocity Verlet at Δt = t_c/50: still 1e-4 (physics.md quotes 3e-6).
+    // Velocity Verlet at Δt = t_c/50: still 1e-4 (docs/physics.md quotes 3e-6).
     let coarse = collide(m, elastic(), v, 50.0, false);
     assert!(
         (coarse.v_out_over_in - 1.0).abs() < 1e-4,

@@ -1,4 +1,4 @@
-//! JKR V1 cohesion (physics.md §3.1, §8 B7–B7c).
+//! JKR V1 cohesion (docs/physics.md §3.1, §8 B7–B7c).
 
 mod engine_support;
 

@@ -82,7 +82,7 @@ fn an_explicit_time_step_above_the_stable_limit_is_rejected_naming_the_field() {
     s.as_object_mut().unwrap().remove("time_step_fraction");
     s["time_step_s"] = json!(1e-3);
     assert_eq!(field_of(&s), "time_step_s");
-    // The Rayleigh step of these 1 mm spheres is ≈ 5.4e-5 s (physics.md §5.2): the limit is
+    // The Rayleigh step of these 1 mm spheres is ≈ 5.4e-5 s (docs/physics.md §5.2): the limit is
     // 0.4 × that ≈ 2.1e-5 s, so 1e-3 s is rejected and 1e-7 s runs.
     s["time_step_s"] = json!(1e-7);
     s["duration_s"] = json!(1e-5);

@@ -1,4 +1,4 @@
-//! Settling (issue #2): 2 000 frictional spheres poured into a box come to rest at a random
+//! Settling: 2 000 frictional spheres poured into a box come to rest at a random
 //! packing fraction, and a run is bit-for-bit reproducible serially and with 2 threads.
 //! Kept cheap: soft material (G = 1 MPa), a short fall, and the run stops once at rest.
 

@@ -74,7 +74,7 @@ fn initial_slope_matches_lattice_and_scales_with_normal_stiffness() {
         (ka - expected).abs() < 0.01 * expected,
         "slope {ka} N/mm, lattice {expected} N/mm"
     );
-    // physics.md §7.2 cross-check: in quasi-static loading the force through every transverse
+    // docs/physics.md §7.2 cross-check: in quasi-static loading the force through every transverse
     // section is the same, so the lower jaw's reaction equals the upper jaw's pull.
     let up: Vec<f64> = serde_json::from_value(a["curve"]["force_n"].clone()).unwrap();
     let low: Vec<f64> = serde_json::from_value(a["curve"]["lower_force_n"].clone()).unwrap();
@@ -275,11 +275,11 @@ fn result_json_and_plot_contract() {
     );
 }
 
-/// Resolution study (physics.md §6; docs/film.md §6, README "Film and the tensile test"): the
+/// Resolution study (docs/physics.md §6; docs/film.md §6): the
 /// default `configs/tensile.toml` at h = 1 (the paper's r = 0.2 mm: 15 000 particles, 37 100
 /// bonds, ~2·10⁵ steps, tens of minutes of CPU), 2 and 4 with the same seed and the same h = 1
 /// bond parameters (§6 scaling and the section factor applied inside the experiment). Asserts the
-/// issue's target: the default configuration's peak force lies within 3 % of the paper-resolution
+/// target (docs/film.md §6): the default configuration's peak force lies within 3 % of the paper-resolution
 /// result. Heavy, so ignored by default:
 /// `cargo test --release --test film_tensile -- --ignored resolution_study --nocapture`
 /// (`DEMCAL_STUDY_H="1,2,4"` chooses the resolutions; h = 1 must be among them).

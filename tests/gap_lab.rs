@@ -1,6 +1,6 @@
 //! The gap analysis on the real lab simulator (`LabSimulator` → `lab::run_experiment`): an effect
 //! is hidden in synthetic data made with `synth` from a truth model (baseline + one mechanism,
-//! plus measurement noise), the analysis gets only the baseline, and must find it (issue #7).
+//! plus measurement noise), the analysis gets only the baseline, and must find it (docs/gap.md, "Tests").
 //!
 //! Tensile tests use `configs/gap_tensile_tiny.toml` (20 × 8 mm strip at h = 4, 60 particles,
 //! ~0.1–0.2 s per simulation, deterministic strip; see that file for why) and the plan

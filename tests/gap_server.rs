@@ -1,4 +1,4 @@
-//! The `gap` job kind over real HTTP (issue #7, "the job kind and report page join the server"):
+//! The `gap` job kind over real HTTP (docs/gap.md, "Server: the gap job kind"):
 //! a gap job is submitted, polled and fetched; its result is the report, `plot.svg` is the report
 //! SVG, `GET /jobs/{id}/report` is the HTML report page, and when a cause is named the baseline
 //! and the extended parameter set are stored with lineage baseline → extended

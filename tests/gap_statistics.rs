@@ -1,6 +1,6 @@
 //! The gap statistics on a closed-form simulator (tests/gap_common): each test hides one effect in
 //! synthetic data (`synth` with a truth model = baseline + one mechanism, with noise), gives the
-//! analysis only the baseline, and checks what issue #7 requires — misfit flagged, the hidden
+//! analysis only the baseline, and checks what docs/gap.md, "Tests" requires — misfit flagged, the hidden
 //! mechanism named out of all registered candidates, its value within 15 %, held-out error after
 //! the extension within 1.5× the noise and at least 50 % below the baseline's — plus a negative
 //! control and a confounded case.

@@ -1,4 +1,4 @@
-//! The coupled soil–film mixture (issue #4, physics.md §7.3): the block generator places exactly
+//! The coupled soil–film mixture (docs/physics.md §7.3; docs/repose.md): the block generator places exactly
 //! the requested film pieces per class and layer, blocks are cached and reused without changing a
 //! number, the same seed gives the same result, a small mixture heap stands at a plausible angle,
 //! and bad input names the field. Run: `cargo test --release --test mixture_generator`.
@@ -129,7 +129,7 @@ fn same_seed_same_mixture_and_cache_reuse_is_exact() {
         assert_eq!(l["film_particles"], json!(2 * 8 + 48));
     }
     // The tiny heap of 5 mm grains with JKR cohesion and film: a plausible soil angle, between
-    // a cohesionless sphere pile (~20°) and a vertical wall. Measured value in the README.
+    // a cohesionless sphere pile (~20°) and a vertical wall.
     let angle = a["angle_deg"].as_f64().expect("angle");
     eprintln!(
         "tiny mixture: {angle:.2}° ± {:.2}°, {} particles, {:.1} s wall",

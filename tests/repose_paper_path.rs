@@ -2,7 +2,7 @@
 //! through demcal's repose test at the Korla configs' resolution: `configs/soil_0_50.toml` with
 //! X1–X3 of each of the six points, 4 seeds each (docs/repose.md, "The paper's path").
 //!
-//! Required (issue 17): the angle rises along the path as EDEM's does (each step's mean above the
+//! Required (docs/repose.md, "The paper's path"): the angle rises along the path as EDEM's does (each step's mean above the
 //! previous one, or within its noise), and the cohesionless point lies within 3° of EDEM's 39.06°.
 //! One soil particle model for all six points: nothing here is tuned per point.
 //!

@@ -1,6 +1,6 @@
 //! Repose test on the tiny configuration (configs/repose_tiny.toml): the angle must rise with the
 //! JKR surface energy and with the rolling friction, over three levels each, by more than the
-//! replicate spread (issue #4). Each level runs 3 seeds in parallel. Surface energy: the tiny
+//! replicate spread. Each level runs 3 seeds in parallel. Surface energy: the tiny
 //! sample's rising pour. Rolling friction and the cohesionless literature check (Type C rolling):
 //! the lifted-cylinder protocol on a 150 g sample (see [`rolling_levels`] for why the tiny pile
 //! is too small for that trend). Run: `cargo test --release --test repose_trends`.
@@ -84,7 +84,7 @@ type LevelResult = (f64, f64, Vec<f64>);
 /// The pile is larger than the tiny configuration (150 g instead of 50 g of 5 mm grains, ~870
 /// grains in a 60 mm cylinder: heap ≈ 6 d tall on a ≈ 23 d base instead of 4 d on 15 d). On the
 /// tiny pile the seed-to-seed scatter of the angle (sd 1–2.3°) was as large as the whole rise from
-/// μ_r = 0.05 to 0.4 (the heap is too small for its exclusion zones, physics.md §9.1: base ≥ 20–30 d),
+/// μ_r = 0.05 to 0.4 (the heap is too small for its exclusion zones, docs/physics.md §9.1: base ≥ 20–30 d),
 /// and the old levels 0.02, 0.15, 0.4 sat on the plateau: with μ_s = 0.5 the angle saturates once
 /// rolling is locked (measured on the tiny pile: 19.8°, 23.0°, 23.1°, 25.2°, 25.4° at μ_r = 0, 0.05,
 /// 0.1, 0.2, 0.4), so 0.15 → 0.4 is a small step by physics, not by noise. The levels 0, 0.1, 0.3
@@ -137,7 +137,7 @@ fn angle_rises_with_rolling_friction() {
 /// Al-Amoudi 2018, "A review on the angle of repose of granular materials", Powder Technology 330,
 /// 397–417 — the review the Korla paper cites for its repose test); the bounds are widened by 2°
 /// for the small heap's scatter. Rolling friction 0 must stand clearly lower: spheres without
-/// rolling resistance flatten (physics.md §2, Wensrich & Katterfeld 2012).
+/// rolling resistance flatten (docs/physics.md §2, Wensrich & Katterfeld 2012).
 #[test]
 fn cohesionless_pile_stands_in_the_literature_range() {
     let levels = rolling_levels();

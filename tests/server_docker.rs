@@ -167,7 +167,7 @@ fn dockerfile_is_a_sound_multi_stage_non_root_build() {
     }
 }
 
-/// `scripts/docker_smoke.sh` (the check that was run against a built image, README "Docker") must
+/// `scripts/docker_smoke.sh` (the check that was run against a built image, docs/server.md, "Docker"; results docs/perf/docker.md) must
 /// test the image this Dockerfile describes: the volume path, the uid, the port and the health
 /// route it probes are the Dockerfile's.
 #[test]

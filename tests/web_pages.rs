@@ -442,7 +442,7 @@ async fn login_cookie_with_tokens_on() {
     .await;
     assert_eq!(r.status, 303, "{}", r.body);
     // A queued job is cancelled at once; one a worker already runs stops at its next progress
-    // check (design.md, "Queue rules"), so wait for that, within 5 s.
+    // check (docs/design.md, "Queue rules"), so wait for that, within 5 s.
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
     let status = loop {
         let v = s

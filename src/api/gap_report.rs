@@ -1,6 +1,6 @@
 //! The gap report page (`GET /api/v1/jobs/{id}/report` for a succeeded `gap` job): one
 //! self-contained HTML page drawn from the stored report JSON alone (the document `demcal gap
-//! --out` writes, issue #7's field names) — what the baseline gets wrong (lack-of-fit test,
+//! --out` writes, the field names of docs/gap.md, "Report") — what the baseline gets wrong (lack-of-fit test,
 //! residual per measurement, trends against covariates, curve findings), the ranked candidate
 //! mechanisms with the share of the misfit each explains and their p-values, the named cause or
 //! why none was named, confounded candidates with the measurement that would separate them, the

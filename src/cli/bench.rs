@@ -1,5 +1,5 @@
 //! `demcal bench [--variant hm|jkr] [--packing FILE] [--threads N] [--warmup N] [--steps N]`:
-//! the engine throughput benchmark of `../shared/bench/README.md`, one JSON object on stdout.
+//! the engine throughput benchmark of docs/perf/engine.md, one JSON object on stdout.
 
 use std::path::PathBuf;
 

@@ -1,4 +1,4 @@
-//! The reference performance scenario of `../shared/bench/README.md`: a settled bed of spheres in
+//! The reference performance scenario (docs/perf/engine.md): a settled bed of spheres in
 //! an open box, Hertz–Mindlin + CDT rolling (`hm`), optionally with JKR between particles (`jkr`),
 //! Δt = 2e-5 s, skin 1 mm, untimed warm-up then timed steps. Shared by `demcal bench` and
 //! `cargo bench`, so both time exactly the same thing.
@@ -123,7 +123,7 @@ pub fn read_packing(bytes: &[u8], gz: bool) -> Result<Vec<(Vec3, f64)>, DemError
     Ok(out)
 }
 
-/// The box side the README pairs with a packing: its x–y extent rounded to whole centimetres
+/// The box side docs/perf/engine.md pairs with a packing: its x–y extent rounded to whole centimetres
 /// (0.08 m for 10k, 0.18 m for 50k; settled spheres overlap the walls slightly).
 pub fn box_side_for(packing: &[(Vec3, f64)]) -> f64 {
     let extent = packing

@@ -2,7 +2,7 @@
 //! (`simd`): geometry (§0), Hertz normal force and restitution damping (§1.2), Mindlin
 //! tangential spring with Coulomb cap (§1.3), CDT rolling resistance (§2.1).
 //!
-//! Why: the serial pair loop is bound by its roots and divisions (README "Engine performance");
+//! Why: the serial pair loop is bound by its roots and divisions (docs/perf/engine.md);
 //! in two lanes each costs about what one scalar one did. Invariant: each lane performs the
 //! operations of the scalar path (`forces::compute`'s pair kernel → [`contact::evaluate`]) in the
 //! same order, with branches turned into lane selects, so its results and the history it leaves

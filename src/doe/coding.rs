@@ -1,5 +1,5 @@
 //! Coding of factors: `coded = (actual − centre) / half_range`, so the design region is the cube
-//! `[−1, 1]ᵏ` (physics.md App. A).
+//! `[−1, 1]ᵏ` (docs/physics.md App. A).
 //!
 //! Invariant: `half_range > 0` and both numbers are finite, so coding is a bijection; a round trip
 //! `actual(code(x))` returns `x` up to one rounding.

@@ -1,4 +1,4 @@
-//! The whole analysis, in the order of issue #7: what the baseline gets wrong → candidate
+//! The whole analysis, in the order of docs/gap.md, "Method": what the baseline gets wrong → candidate
 //! ranking by signatures and score test → refits of the leading candidates together with the
 //! calibrated parameters → held-out gain → a named cause only when the gain is significant,
 //! the extension predicts held-out conditions better, and no other candidate explains the data

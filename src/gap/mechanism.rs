@@ -103,7 +103,7 @@ fn spec(
     }
 }
 
-/// The built-in candidates (issue #7 §2), with the spec paths the lab experiments read.
+/// The built-in candidates (docs/gap.md, "Method", step 3), with the spec paths the lab experiments read.
 pub fn builtin() -> Vec<Mechanism> {
     vec![
         spec(

@@ -1,7 +1,7 @@
 //! The persistent queue and its worker pool, bridging tokio (claims, heartbeats, store writes) and
 //! a dedicated rayon pool (the simulations).
 //!
-//! Invariants (design.md, "Queue rules"):
+//! Invariants (docs/design.md, "Queue rules"):
 //! - one tokio task per worker slot claims a job, hands the simulation to the rayon pool and then
 //!   only waits: the tokio runtime never runs simulation code;
 //! - while a job runs its slot renews the lease and writes progress every `heartbeat` — a tokio

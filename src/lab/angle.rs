@@ -1,4 +1,4 @@
-//! Angle of repose from a pile's free surface — pure geometry, no engine (physics.md §7.1).
+//! Angle of repose from a pile's free surface — pure geometry, no engine (docs/physics.md §7.1).
 //!
 //! Method 1 of §7.1 (the reported value): find the heap axis, split the azimuth into `sectors`
 //! (≥ 8) sectors, bin the radial coordinate (width ≈ one mean diameter), keep the highest particle

@@ -1,4 +1,4 @@
-//! Film generator: a W × L × T sheet of equal spheres on a regular lattice (physics.md §7.2), and
+//! Film generator: a W × L × T sheet of equal spheres on a regular lattice (docs/physics.md §7.2), and
 //! the paper's film pieces for mixtures (10 × 20, 20 × 60, 40 × 90 mm, §7.3).
 //!
 //! Frame: x along the sheet's length, y across its width, z through its thickness; the sheet's

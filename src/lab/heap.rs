@@ -1,5 +1,5 @@
 //! Did a cone form? The verdict a repose measurement needs before its angle means anything
-//! (physics.md §7.1; docs/repose.md "Heaps that did not form").
+//! (docs/physics.md §7.1; docs/repose.md "Heaps that did not form").
 //!
 //! Why: a cohesive sample in a lifted cylinder can stay a standing plug about as wide as the
 //! cylinder. The sector fits of [`super::angle::extract`] then run across its flat top and report

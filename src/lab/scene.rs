@@ -1,5 +1,5 @@
 //! `experiment = "scene"`: a generic scene file (materials, interactions, particles, generators,
-//! walls, probes) run for a fixed duration. The format is documented in the README.
+//! walls, probes) run for a fixed duration. The format is documented in docs/scene.md.
 //!
 //! Invariants: the whole spec is checked (with dotted field paths) before anything runs; particle
 //! ids, probe indices and the output `particles` array follow input order — explicit

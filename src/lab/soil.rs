@@ -1,8 +1,8 @@
 //! Soil materials per plough layer, and the sample-mass → particle-count mapping through the
-//! particle scaling factor (physics.md §6, §0.1, §7.1).
+//! particle scaling factor (docs/physics.md §6, §0.1, §7.1).
 //!
 //! The paper calibrates only three soil parameters per layer — JKR surface energy X1, restitution
-//! X2 and "kinetic friction" X3, read here as EDEM's rolling friction (physics.md §0.1, an
+//! X2 and "kinetic friction" X3, read here as EDEM's rolling friction (docs/physics.md §0.1, an
 //! interpretation) — and gives no soil density, particle size, shear modulus, Poisson ratio or
 //! static friction. Those are the documented defaults of [`SoilLayer::korla`] (see
 //! `docs/repose.md`): they are assumptions, recorded in every result, never data.
@@ -46,21 +46,21 @@ pub struct SoilLayer {
     pub density_kg_m3: f64,
     pub poisson: f64,
     pub shear_modulus_pa: f64,
-    /// Soil–soil JKR surface energy γ (J/m², physics.md §3.1), the paper's X1.
+    /// Soil–soil JKR surface energy γ (J/m², docs/physics.md §3.1), the paper's X1.
     pub surface_energy_j_m2: f64,
     /// Soil–soil restitution, the paper's X2.
     pub restitution: f64,
     /// Soil–soil Coulomb friction (not reported in the paper: assumed).
     pub static_friction: f64,
-    /// Soil–soil rolling friction, the paper's X3 ("kinetic friction", physics.md §0.1).
+    /// Soil–soil rolling friction, the paper's X3 ("kinetic friction", docs/physics.md §0.1).
     pub rolling_friction: f64,
     pub rolling_model: RollingModel,
-    /// Which constant-torque form when `rolling_model = cdt` (physics.md §2.1).
+    /// Which constant-torque form when `rolling_model = cdt` (docs/physics.md §2.1).
     #[serde(default)]
     pub cdt_form: CdtForm,
-    /// EPSD rolling damping ratio η_r (physics.md §2.2).
+    /// EPSD rolling damping ratio η_r (docs/physics.md §2.2).
     pub rolling_damping_ratio: f64,
-    /// Load of the Coulomb cap and of rolling resistance under JKR (physics.md §3.1).
+    /// Load of the Coulomb cap and of rolling resistance under JKR (docs/physics.md §3.1).
     #[serde(default)]
     pub adhesive_load: AdhesiveLoad,
     /// Mean particle radius at the reference size (m); model particles are `h ×` this.
@@ -74,7 +74,7 @@ pub const DEFAULT_DENSITY_KG_M3: f64 = 2600.0;
 /// Default Poisson ratio, the common EDEM soil value 0.3 (assumption).
 pub const DEFAULT_POISSON: f64 = 0.3;
 /// Default shear modulus: a reduced stiffness of 5 MPa, typical of EDEM soil models and enough
-/// to keep overlaps small at pouring speeds (assumption; physics.md §9.3: γ is tied to G).
+/// to keep overlaps small at pouring speeds (assumption; docs/physics.md §9.3: γ is tied to G).
 pub const DEFAULT_SHEAR_MODULUS_PA: f64 = 5e6;
 /// Default soil–soil static friction 0.5 (assumption: sandy loam, friction angle ≈ 27°).
 pub const DEFAULT_STATIC_FRICTION: f64 = 0.5;
@@ -159,7 +159,7 @@ impl SoilLayer {
         Ok(())
     }
 
-    /// The engine material (density, G, ν are scale-invariant, physics.md §6).
+    /// The engine material (density, G, ν are scale-invariant, docs/physics.md §6).
     pub fn material(&self) -> Material {
         Material {
             density_kg_m3: self.density_kg_m3,
@@ -169,7 +169,7 @@ impl SoilLayer {
     }
 
     /// Soil–soil interaction for model particles `h` times the reference size: γ scales by h (the
-    /// only soil parameter that does, physics.md §6 table: JKR is invariant only with γ·h).
+    /// only soil parameter that does, docs/physics.md §6 table: JKR is invariant only with γ·h).
     pub fn interaction(&self, scaling: &ParticleScaling) -> Interaction {
         Interaction {
             restitution: self.restitution,

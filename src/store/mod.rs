@@ -11,7 +11,7 @@
 //! types that read back as the same Rust types; JSON is stored as serde_json text on both, so a
 //! result reads back bit for bit.
 //!
-//! Invariants the methods keep (design.md, "Queue rules"), on both back ends:
+//! Invariants the methods keep (docs/design.md, "Queue rules"), on both back ends:
 //! - every job state change after the claim is fenced on `(id, lease_owner, attempt)` ([`Lease`]);
 //!   a stale worker's write changes nothing and reports `false`;
 //! - a claim is one `UPDATE … WHERE seq = (SELECT … LIMIT 1)`: atomic on SQLite's single writer
@@ -44,7 +44,7 @@
 //!   checkpoint never blocks the writer. Durability is unchanged: a commit is in the WAL whether
 //!   or not it has been checkpointed.
 //!
-//! Measured effect on the submission benchmark: README, "Submission throughput".
+//! Measured effect on the submission benchmark: docs/perf/submission.md.
 
 mod campaigns;
 mod jobs;

@@ -1,6 +1,6 @@
 //! The page handlers. Each reads what it shows through [`crate::store::Store`] with bounded
 //! queries (a page of rows, counts, or one item), so the time to render does not grow with the
-//! store; see the README's "Dashboard" for the measured times at 10 000 jobs.
+//! store; measured times at 10 000 jobs: docs/perf/dashboard.md.
 
 use std::collections::HashMap;
 

@@ -1,4 +1,4 @@
-//! Shared set-ups for the engine tests (physics.md §8).
+//! Shared set-ups for the engine tests (docs/physics.md §8).
 #![allow(dead_code)]
 
 use demcal::dem::{

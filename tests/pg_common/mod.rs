@@ -42,8 +42,8 @@ impl TestDb {
             .await
             .unwrap_or_else(|e| {
                 panic!(
-                    "PostgreSQL at {admin} is not reachable ({e}); start one (see README, \
-                 \"Scaling out\") or set DEMCAL_TEST_PG to a database URL"
+                    "PostgreSQL at {admin} is not reachable ({e}); start one \
+                 (scripts/pg_local.sh, docs/scaling.md) or set DEMCAL_TEST_PG to a database URL"
                 )
             });
         sqlx::query(&format!("CREATE DATABASE {name}"))

@@ -1,8 +1,8 @@
 //! Calibration campaigns: the paper's workflow run unattended. A [`plan::CampaignPlan`] names an
 //! experiment template, the factors (JSON pointers into it), the responses with measured targets
 //! and the stages; [`driver`] expands it into jobs stage by stage and stores every run, fit,
-//! optimum and verification. The plan format: `api/openapi.yaml` (CampaignPlan) and the README
-//! section "Job server and campaigns"; examples in `configs/campaign_*.toml`.
+//! optimum and verification. The plan format: `api/openapi.yaml` (CampaignPlan) and docs/server.md,
+//! "Campaigns"; examples in `configs/campaign_*.toml`.
 
 pub mod driver;
 pub mod plan;

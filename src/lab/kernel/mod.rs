@@ -4,7 +4,7 @@
 //! | --- | --- |
 //! | [`spec`] | read a spec into an experiment's typed spec (one deep-merge rule, errors naming the field, old field names) |
 //! | [`range`] | the allowed range of each quantity set by more than one experiment |
-//! | [`scaling`] | particle scaling by h (physics.md §6): the only place h multiplies anything |
+//! | [`scaling`] | particle scaling by h (docs/physics.md §6): the only place h multiplies anything |
 //! | [`rest`] | rest detection of a settling body |
 //! | [`runner`] | the runner loop on [`crate::dem::World::run_for`]: phases, observers, progress, cancellation, stop reason |
 //! | [`replicates`] | the replicate fan-out over seeds and the replicate summary |

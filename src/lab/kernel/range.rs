@@ -81,7 +81,7 @@ pub fn check_count(field: &str, v: usize, range: RangeInclusive<usize>) -> Resul
     }
 }
 
-/// Particle scaling factor h (model size / reference size, physics.md §6). Why [0.1, 100]: the
+/// Particle scaling factor h (model size / reference size, docs/physics.md §6). Why [0.1, 100]: the
 /// similarity rules hold at any h, so the range only bounds the particle count (h⁻³) and the
 /// grain size; whether a model of that h fits its apparatus (a strip at least one sphere wide, a
 /// funnel outlet of three grains) is each experiment's own geometry check, with its own message.

@@ -1,4 +1,4 @@
-//! Rest detection (physics.md §7.1): a granular body is at rest when the translational kinetic
+//! Rest detection (docs/physics.md §7.1): a granular body is at rest when the translational kinetic
 //! energy per particle stays below `ke_ratio · m̄ g d̄` and its height changes by less than
 //! `height_tolerance_d · d̄`, both for `hold_s`. Every settling phase of every experiment uses
 //! this one criterion ([`Watch`]).

@@ -1,4 +1,4 @@
-//! Particle scaling (coarse graining) by a factor h, physics.md §6 (Feng & Owen 2014 similarity,
+//! Particle scaling (coarse graining) by a factor h, docs/physics.md §6 (Feng & Owen 2014 similarity,
 //! the paper's eqs. 1–2 with λ_L = h, λ_T = h, λ_ρ = 1).
 //!
 //! One transform shared by every experiment, and the only place in the lab where the scaling

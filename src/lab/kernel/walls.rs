@@ -41,7 +41,7 @@ impl WallContact {
         }
     }
 
-    /// Base plate: rough, so the first layer sticks (physics.md §7.1, §9.1).
+    /// Base plate: rough, so the first layer sticks (docs/physics.md §7.1, §9.1).
     pub fn base_default() -> Self {
         WallContact {
             restitution: 0.3,
@@ -71,7 +71,7 @@ impl WallContact {
         }
     }
 
-    /// Interaction with grains at model size (γ scaled, physics.md §6).
+    /// Interaction with grains at model size (γ scaled, docs/physics.md §6).
     pub fn interaction(&self, scaling: &ParticleScaling) -> Interaction {
         GrainContact {
             restitution: self.restitution,
@@ -92,7 +92,7 @@ impl WallContact {
 pub struct GrainContact {
     pub restitution: f64,
     pub static_friction: f64,
-    /// The paper's "kinetic friction", read as rolling friction (physics.md §0.1).
+    /// The paper's "kinetic friction", read as rolling friction (docs/physics.md §0.1).
     pub rolling_friction: f64,
     pub rolling_model: RollingModel,
     /// JKR surface energy at the reference size (J/m²; × scaling_factor in the model).
@@ -100,7 +100,7 @@ pub struct GrainContact {
 }
 
 impl GrainContact {
-    /// The interaction at model size (γ scaled, physics.md §6).
+    /// The interaction at model size (γ scaled, docs/physics.md §6).
     pub fn interaction(&self, scaling: &ParticleScaling) -> Interaction {
         Interaction {
             restitution: self.restitution,

@@ -1,4 +1,4 @@
-//! `experiment = "mixture_repose"`: the paper's coupled soil–residual-film model (physics.md §7.3)
+//! `experiment = "mixture_repose"`: the paper's coupled soil–residual-film model (docs/physics.md §7.3)
 //! and a repose test on it.
 //!
 //! Pipeline, as the paper describes its block-based construction:
@@ -22,7 +22,7 @@
 //!
 //! Interactions (Table 1 of the paper): soil–film restitution 0.31, static friction 0.68, rolling
 //! ("kinetic") 0.28; film–film 0.86, 0.65, 0.43. The soil–film JKR surface energy is not reported:
-//! it is the spec field `interactions.soil_film.surface_energy_j_m2` (default 0, physics.md §7.3
+//! it is the spec field `interactions.soil_film.surface_energy_j_m2` (default 0, docs/physics.md §7.3
 //! UNVERIFIED), the handle of the gap-analysis mechanism `soil_film_adhesion`. Like every surface
 //! energy in demcal it is stated at the reference size and multiplied by `scaling_factor` (§6).
 //! Soil–soil pairs of two different layers use the mean of the two layers' coefficients (not

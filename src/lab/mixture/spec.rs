@@ -185,7 +185,7 @@ impl Default for BlockSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LiftSpec {
-    /// Lift speed (m/s; physics.md §7.1: 0.01–0.05, faster lifts give lower angles).
+    /// Lift speed (m/s; docs/physics.md §7.1: 0.01–0.05, faster lifts give lower angles).
     pub lift_speed_m_s: f64,
 }
 
@@ -214,7 +214,7 @@ pub struct MixtureSpec {
     pub layer: Option<String>,
     /// Moisture covariate (for the soils' moisture law, recorded with the result).
     pub moisture: Option<f64>,
-    /// Particle scaling factor h of the soil (physics.md §6); the old name `h` is accepted.
+    /// Particle scaling factor h of the soil (docs/physics.md §6); the old name `h` is accepted.
     #[serde(alias = "h")]
     pub scaling_factor: f64,
     /// The layer blocks, top (0-50) first.

@@ -1,4 +1,4 @@
-//! `experiment = "repose"`: the virtual angle-of-repose test (physics.md §7.1).
+//! `experiment = "repose"`: the virtual angle-of-repose test (docs/physics.md §7.1).
 //!
 //! Two protocols on a rough base plate (high sliding and rolling friction, so the bottom layer
 //! cannot run away, §7.1/§9.1):

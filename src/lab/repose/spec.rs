@@ -117,7 +117,7 @@ impl Default for FunnelSpec {
 #[serde(deny_unknown_fields)]
 pub struct CylinderSpec {
     pub diameter_mm: f64,
-    /// Lift speed (m/s; physics.md §7.1: 0.01–0.05, faster lifts give lower angles).
+    /// Lift speed (m/s; docs/physics.md §7.1: 0.01–0.05, faster lifts give lower angles).
     pub lift_speed_m_s: f64,
     pub fill_packing: f64,
     pub settle_max_s: f64,
@@ -155,7 +155,7 @@ pub struct ReposeSpec {
     /// The soil: a paper layer to start from and overrides.
     #[serde(rename = "soil")]
     pub soil_spec: SoilSpec,
-    /// Particle scaling factor h (physics.md §6; old name `h`).
+    /// Particle scaling factor h (docs/physics.md §6; old name `h`).
     #[serde(alias = "h")]
     pub scaling_factor: f64,
     pub sample_mass_g: f64,

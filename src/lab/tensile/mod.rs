@@ -1,4 +1,4 @@
-//! `experiment = "tensile"`: a bonded film strip pulled between two jaws (physics.md §7.2).
+//! `experiment = "tensile"`: a bonded film strip pulled between two jaws (docs/physics.md §7.2).
 //!
 //! The strip (a [`SheetSpec`](crate::lab::film::SheetSpec) lattice, coarsened by h per §6) lies along x. Particles whose lattice
 //! column lies within `clamp_length_mm` of an end are clamped: the lower jaw's are kinematic at
@@ -9,8 +9,7 @@
 //!
 //! Measured every `sample_mm` of jaw travel u = V t: the jaw force F (the pull the upper clamp
 //! particles receive from the rest of the strip, −Σ F_x, N), the broken-bond count, the kinetic
-//! energy of the free particles and the elastic bond energy. Definitions (README "Film tensile
-//! test"):
+//! energy of the free particles and the elastic bond energy. Definitions (docs/film.md §4):
 //! - `peak_force_n` = max F; `displacement_at_peak_mm` = u there.
 //! - `tensile_distance_mm` = u at the first sample at which the intact bonds no longer connect the
 //!   two clamp sets (union–find), i.e. jaw travel at complete fracture; `force_drop_distance_mm` =

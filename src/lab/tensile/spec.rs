@@ -85,7 +85,7 @@ pub fn paper_film_material() -> Material {
 }
 
 /// The paper's film–film interaction (Table 1; "kinetic friction" read as EDEM rolling friction,
-/// physics.md §0.1, with EDEM's default Type A model).
+/// docs/physics.md §0.1, with EDEM's default Type A model).
 pub fn paper_film_interaction() -> Interaction {
     Interaction {
         restitution: 0.86,
@@ -106,7 +106,7 @@ pub struct TensileSpec {
     pub experiment: Option<String>,
     pub seed: u64,
     pub replicates: usize,
-    /// Particle scaling factor h (physics.md §6); the old name `h` is accepted.
+    /// Particle scaling factor h (docs/physics.md §6); the old name `h` is accepted.
     #[serde(alias = "h")]
     pub scaling_factor: f64,
     /// Physical jaw speed (mm/s).

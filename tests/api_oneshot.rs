@@ -4,6 +4,8 @@
 //! (`{"error": {"code", "message", "fields"?}}`), and every rejected request for leaving the
 //! store empty.
 
+mod server_common;
+
 use axum::Router;
 use axum::body::Body;
 use axum::http::{Request, StatusCode, header};
@@ -11,6 +13,7 @@ use demcal::api::{AppState, ServerConfig};
 use demcal::jobs::Registry;
 use demcal::store::Role;
 use serde_json::{Value, json};
+use server_common::tiny_scene;
 use tower::ServiceExt;
 
 const BODY_LIMIT: usize = 64 * 1024;
@@ -107,18 +110,6 @@ async fn assert_nothing_stored(app: &App) {
         (0, 0, 0, 0),
         "a rejected request wrote a row"
     );
-}
-
-/// A 20-sphere drop into a cylinder, valid under the limits above.
-fn tiny_scene() -> Value {
-    json!({"experiment": "scene", "seed": 3, "duration_s": 0.1, "gravity_m_s2": [0.0, 0.0, -9.81], "time_step_fraction": 0.2,
-        "materials": {"soil": {"density_kg_m3": 2600.0, "shear_modulus_pa": 1e7, "poisson": 0.3}},
-        "interactions": [{"pair": ["soil", "soil"], "restitution": 0.4, "static_friction": 0.5, "rolling_friction": 0.1}],
-        "generators": [{"material": "soil", "count": 20,
-            "region": {"shape": "cylinder", "center_m": [0.0, 0.0, 0.02], "radius_m": 0.01, "height_m": 0.02},
-            "radius": {"distribution": "uniform", "min_m": 0.0015, "max_m": 0.002}}],
-        "walls": [{"shape": "plane", "material": "soil", "point_m": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]},
-                  {"shape": "cylinder", "material": "soil", "center_m": [0.0, 0.0, 0.0], "axis": [0.0, 0.0, 1.0], "radius_m": 0.012, "height_m": 0.05}]})
 }
 
 /// A valid tiny repose spec (checked, never run here).

@@ -90,6 +90,12 @@ pub struct ParamDef {
     /// Experiments the parameter applies to (default: all).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub experiments: Vec<String>,
+    /// Paths per experiment where its template puts the value elsewhere (the soil's surface
+    /// energy is `/soil/surface_energy_j_m2` in a repose spec and
+    /// `/layers/0/soil/surface_energy_j_m2` in a mixture): an experiment listed here takes these
+    /// instead of `path`/`paths`.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub experiment_paths: BTreeMap<String, Vec<String>>,
 }
 
 fn yes() -> bool {
@@ -97,11 +103,26 @@ fn yes() -> bool {
 }
 
 impl ParamDef {
+    /// The paths the value is written to in a spec of `experiment`.
+    pub fn paths_for(&self, experiment: &str) -> Vec<&str> {
+        match self.experiment_paths.get(experiment) {
+            Some(paths) => paths.iter().map(String::as_str).collect(),
+            None => self
+                .path
+                .iter()
+                .map(String::as_str)
+                .chain(self.paths.iter().map(String::as_str))
+                .collect(),
+        }
+    }
+
+    /// Every path of every experiment (for checking their syntax).
     pub fn all_paths(&self) -> Vec<&str> {
         self.path
             .iter()
+            .chain(&self.paths)
+            .chain(self.experiment_paths.values().flatten())
             .map(String::as_str)
-            .chain(self.paths.iter().map(String::as_str))
             .collect()
     }
     pub fn applies_to(&self, experiment: &str) -> bool {

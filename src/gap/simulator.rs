@@ -11,6 +11,7 @@ use std::collections::BTreeMap;
 use serde_json::{Map, Value};
 
 use super::mechanism::{Mapping, MechanismValues, Registry};
+use super::model::ParamDef;
 use super::sim_cache::SimCache;
 use super::synth::Plan;
 use super::{GapError, Model, spec_path};
@@ -57,7 +58,7 @@ pub trait Simulator: Sync {
 pub struct LabSimulator {
     templates: BTreeMap<String, Value>,
     covariates: Vec<String>,
-    param_paths: BTreeMap<String, Vec<String>>,
+    parameters: BTreeMap<String, ParamDef>,
     mechanism_paths: BTreeMap<String, Vec<String>>,
     cache: Option<SimCache>,
     no_heap_retries: usize,
@@ -75,16 +76,7 @@ impl LabSimulator {
         LabSimulator {
             templates: model.templates.clone(),
             covariates: model.covariates.clone(),
-            param_paths: model
-                .parameters
-                .iter()
-                .map(|(k, p)| {
-                    (
-                        k.clone(),
-                        p.all_paths().into_iter().map(String::from).collect(),
-                    )
-                })
-                .collect(),
+            parameters: model.parameters.clone(),
             mechanism_paths: registry
                 .mechanisms
                 .iter()
@@ -135,7 +127,11 @@ impl LabSimulator {
             )?;
         }
         for (name, v) in case.parameters {
-            for path in self.param_paths.get(name).into_iter().flatten() {
+            let paths = self
+                .parameters
+                .get(name)
+                .map(|p| p.paths_for(case.experiment));
+            for path in paths.into_iter().flatten() {
                 spec_path::set(
                     &mut spec,
                     path,
@@ -180,11 +176,12 @@ impl Simulator for LabSimulator {
     /// A pour that forms no heap is repeated on [`replacement_seed`]s, at most
     /// `analysis.no_heap_retries` times; the output lists the seeds it replaced.
     fn simulate(&self, case: &SimCase, seed: u64) -> Result<SimOutput, GapError> {
+        let mut spec = self.spec(case, seed)?;
         let mut no_heap_seeds = Vec::new();
         let mut tried = seed;
         let mut k = 0;
         loop {
-            match self.run_once(&self.spec(case, tried)?) {
+            match self.run_once(&spec) {
                 Ok(result) => {
                     let mut out = output_from_result(&result);
                     out.no_heap_seeds = no_heap_seeds;
@@ -199,6 +196,7 @@ impl Simulator for LabSimulator {
                             format!("{seed} leaves no room for a no-heap replacement seed"),
                         )
                     })?;
+                    spec["seed"] = Value::from(tried);
                 }
                 Err(crate::lab::LabError::Invalid { field, message }) => {
                     return Err(GapError::Invalid {
@@ -319,6 +317,39 @@ mod tests {
     use crate::gap::measurements::Measurement;
     use crate::gap::params::Layout;
     use serde_json::json;
+
+    /// The Korla model's surface energy lands where each template keeps it
+    /// (`experiment_paths`), and nowhere else.
+    #[test]
+    fn korla_model_writes_gamma_into_each_template() {
+        let model = Model::parse(include_str!("../../configs/gap_korla.toml")).unwrap();
+        let sim = LabSimulator::new(&model, &Registry::for_model(&model, &[]).unwrap());
+        let conditions = Map::new();
+        let parameters = [("surface_energy".to_string(), 0.4)].into_iter().collect();
+        let mechanisms = MechanismValues::new();
+        let spec = |experiment| {
+            let case = SimCase {
+                id: "m",
+                experiment,
+                conditions: &conditions,
+                parameters: &parameters,
+                mechanisms: &mechanisms,
+            };
+            sim.spec(&case, 1).unwrap()
+        };
+        let mixture = spec("mixture_repose");
+        assert_eq!(
+            mixture.pointer("/layers/0/soil/surface_energy_j_m2"),
+            Some(&Value::from(0.4))
+        );
+        assert!(mixture.get("soil").is_none(), "{mixture}");
+        let repose = spec("repose");
+        assert_eq!(
+            repose.pointer("/soil/surface_energy_j_m2"),
+            Some(&Value::from(0.4))
+        );
+        assert!(repose.get("layers").is_none(), "{repose}");
+    }
 
     #[test]
     fn lab_spec_carries_conditions_parameters_and_mechanisms() {

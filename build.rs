@@ -1,11 +1,13 @@
 //! Fingerprints the sources that determine a simulation's numbers (the engine `src/dem`, the
 //! virtual experiments `src/lab`, and the locked dependency versions), so that a stored
 //! simulation can be told apart from one a changed engine would compute
-//! (`demcal::provenance::ENGINE_SOURCE`, used by the gap analysis' simulation cache).
+//! (`demcal::provenance::ENGINE_SOURCE`, used by the gap analysis' simulation cache), and the
+//! same with the gap analysis added (`ANALYSIS_SOURCE`, which a resumed study's records carry).
 
 use std::path::{Path, PathBuf};
 
-const INPUTS: [&str; 3] = ["src/dem", "src/lab", "Cargo.lock"];
+const ENGINE_INPUTS: [&str; 3] = ["src/dem", "src/lab", "Cargo.lock"];
+const ANALYSIS_INPUTS: [&str; 4] = ["src/dem", "src/lab", "src/gap", "Cargo.lock"];
 
 fn files(p: &Path, out: &mut Vec<PathBuf>) {
     if p.is_dir() {
@@ -27,9 +29,9 @@ fn fnv1a(h: &mut u64, bytes: &[u8]) {
     }
 }
 
-fn main() {
+fn fingerprint(inputs: &[&str]) -> u64 {
     let mut paths = Vec::new();
-    for input in INPUTS {
+    for input in inputs {
         println!("cargo:rerun-if-changed={input}");
         files(Path::new(input), &mut paths);
     }
@@ -41,5 +43,12 @@ fn main() {
         fnv1a(&mut h, &std::fs::read(p).unwrap_or_default());
         fnv1a(&mut h, &[0]);
     }
-    println!("cargo:rustc-env=DEMCAL_ENGINE_SOURCE={h:016x}");
+    h
+}
+
+fn main() {
+    let engine = fingerprint(&ENGINE_INPUTS);
+    let analysis = fingerprint(&ANALYSIS_INPUTS);
+    println!("cargo:rustc-env=DEMCAL_ENGINE_SOURCE={engine:016x}");
+    println!("cargo:rustc-env=DEMCAL_ANALYSIS_SOURCE={analysis:016x}");
 }

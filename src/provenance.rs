@@ -12,6 +12,10 @@ pub const ENGINE_VERSION: &str = concat!("demcal ", env!("CARGO_PKG_VERSION"));
 /// reused (`gap::sim_cache`).
 pub const ENGINE_SOURCE: &str = env!("DEMCAL_ENGINE_SOURCE");
 
+/// The same fingerprint with `src/gap` added: what a gap estimate's numbers depend on. A study
+/// that is resumed from its records (`tests/gap_coverage.rs`) reuses only records of this build.
+pub const ANALYSIS_SOURCE: &str = env!("DEMCAL_ANALYSIS_SOURCE");
+
 /// SHA-256 (hex) of the canonical JSON form of `value`.
 ///
 /// Canonical means object keys sorted recursively, so that a TOML file and the equivalent JSON

@@ -9,19 +9,30 @@
 //! with 95 % (the exact binomial two-sided p ≥ 0.05).
 //!
 //! `GAP_CACHE=/tmp/gapcache cargo test --release --test gap_coverage -- --ignored --nocapture`
-//! (40 estimates; `GAP_COVERAGE_SETS=N` for another size, `GAP_COVERAGE_OUT=FILE` writes every
-//! estimate as JSON lines). Only the mechanism's interval is profiled (the analysis profiles
-//! every parameter). Results: docs/gap.md, "Intervals".
+//! (40 estimates, ~4 h of CPU; `GAP_COVERAGE_SETS=N` for another size,
+//! `GAP_COVERAGE_MECHANISMS=bond_viscosity` for one of the two). Only the mechanism's interval is
+//! profiled (the analysis profiles every parameter). Results: docs/gap.md, "Intervals".
+//!
+//! **Resumable.** Every estimate is one JSON line in the record `GAP_COVERAGE_OUT` (default
+//! `docs/data/gap_coverage_lab.jsonl`, which is committed). A run reads the record first and
+//! reuses a line only when it was computed by this build's analysis
+//! (`provenance::ANALYSIS_SOURCE`: `src/dem`, `src/lab`, `src/gap`, `Cargo.lock`) on this study's
+//! setup (the hash of model, plan, noise, mechanism, truth and synth seed); an estimate is a
+//! function of those, so a reused line is exactly what the run would compute. Lines of another
+//! build are dropped from the record, and every new estimate is appended as soon as it is done,
+//! so the study can be run in pieces, across sessions.
 
 mod gap_common;
 
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use demcal::gap::analysis::estimate_mechanism;
 use demcal::gap::mechanism::Registry;
 use demcal::gap::synth::{Plan, parse_noise, synthesize};
 use demcal::gap::{LabSimulator, Model, SimCache};
+use demcal::provenance::{ANALYSIS_SOURCE, input_hash};
+use serde_json::{Value, json};
 
 const NOISE: &str = "peak_force_n=2%,tensile_distance_mm=2%,curve=2%";
 
@@ -62,20 +73,111 @@ struct Tally {
     errors: Vec<f64>,
 }
 
-fn study(
+/// The study's record: reusable estimates by setup hash, and the file new ones are appended to.
+struct Record {
+    reusable: std::collections::HashMap<String, Value>,
+    file: std::fs::File,
+}
+
+impl Record {
+    /// Open the record, keep the lines of this build and rewrite the file with only those.
+    fn open(path: &Path) -> Record {
+        let old = std::fs::read_to_string(path).unwrap_or_default();
+        let mut kept = Vec::new();
+        let mut dropped = 0;
+        for line in old.lines().filter(|l| !l.trim().is_empty()) {
+            match serde_json::from_str::<Value>(line) {
+                Ok(v) if v["analysis_source"] == ANALYSIS_SOURCE => kept.push(v),
+                _ => dropped += 1,
+            }
+        }
+        if dropped > 0 {
+            eprintln!(
+                "{}: {dropped} line(s) of another build or unreadable, dropped",
+                path.display()
+            );
+        }
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).expect("record directory");
+        }
+        let mut file = std::fs::File::create(path).expect("GAP_COVERAGE_OUT");
+        for v in &kept {
+            writeln!(file, "{v}").expect("record");
+        }
+        let reusable = kept
+            .into_iter()
+            .filter_map(|v| Some((v["setup"].as_str()?.to_string(), v)))
+            .collect();
+        Record { reusable, file }
+    }
+}
+
+/// One estimate: reused from the record when this build already made it, else computed and
+/// appended.
+fn estimate(
+    base: &Model,
     mechanism: &str,
     truth: f64,
-    sets: usize,
+    synth_seed: u64,
     cache: Option<&SimCache>,
-    out: &mut Option<std::fs::File>,
-) -> Tally {
-    let base = Model::parse(&read("configs/gap_tensile_tiny.toml")).expect("model");
+    record: &mut Record,
+) -> Value {
+    let setup = input_hash(&json!({
+        "model": read("configs/gap_tensile_tiny.toml"),
+        "plan": read("configs/gap_tensile_plan.toml"),
+        "noise": NOISE, "mechanism": mechanism, "truth": truth, "synth_seed": synth_seed,
+    }));
+    if let Some(v) = record.reusable.get(&setup) {
+        eprintln!("reused {v}");
+        return v.clone();
+    }
     let plan = Plan::parse(&read("configs/gap_tensile_plan.toml")).expect("plan");
     let noise = parse_noise(NOISE).expect("noise");
     let mut truth_model = base.clone();
     truth_model
         .mechanism_values
         .insert(mechanism.to_string(), truth);
+    let skeleton = plan.skeleton();
+    let reg_t = Registry::for_model(&truth_model, &skeleton).expect("registry");
+    let data = synthesize(
+        &truth_model,
+        &plan,
+        &noise,
+        synth_seed,
+        &LabSimulator::new(&truth_model, &reg_t),
+    )
+    .expect("synth");
+    let reg = Registry::for_model(base, &data.measurements).expect("registry");
+    let mut sim = LabSimulator::new(base, &reg);
+    if let Some(c) = cache {
+        sim = sim.with_cache(c.clone());
+    }
+    let started = std::time::Instant::now();
+    let e = estimate_mechanism(base, &data, &sim, mechanism, false).expect("estimate");
+    let m = e.parameters.last().expect("mechanism interval");
+    let line = json!({
+        "mechanism": mechanism, "truth": truth, "synth_seed": synth_seed,
+        "estimate": e.value, "profile": m.interval, "wald": m.wald,
+        "threshold": m.threshold, "sse": e.sse, "min_profile_sse": m.min_sse,
+        "recalibrated_sse": e.recalibrated_sse, "simulations": e.simulations,
+        "wall_s": started.elapsed().as_secs_f64(),
+        "parameters": e.parameters.iter().map(|q| json!({
+            "name": q.name, "value": q.value, "profile": q.interval, "wald": q.wald})).collect::<Vec<_>>(),
+        "analysis_source": ANALYSIS_SOURCE, "setup": setup,
+    });
+    eprintln!("{line}");
+    writeln!(record.file, "{line}").expect("record");
+    line
+}
+
+fn study(
+    mechanism: &str,
+    truth: f64,
+    sets: usize,
+    cache: Option<&SimCache>,
+    record: &mut Record,
+) -> Tally {
+    let base = Model::parse(&read("configs/gap_tensile_tiny.toml")).expect("model");
     let mut t = Tally {
         n: 0,
         profile: 0,
@@ -83,43 +185,20 @@ fn study(
         errors: Vec::new(),
     };
     for set in 0..sets {
-        let synth_seed = 1000 + set as u64;
-        let skeleton = plan.skeleton();
-        let reg_t = Registry::for_model(&truth_model, &skeleton).expect("registry");
-        let data = synthesize(
-            &truth_model,
-            &plan,
-            &noise,
-            synth_seed,
-            &LabSimulator::new(&truth_model, &reg_t),
-        )
-        .expect("synth");
-        let reg = Registry::for_model(&base, &data.measurements).expect("registry");
-        let mut sim = LabSimulator::new(&base, &reg);
-        if let Some(c) = cache {
-            sim = sim.with_cache(c.clone());
-        }
-        let started = std::time::Instant::now();
-        let e = estimate_mechanism(&base, &data, &sim, mechanism, false).expect("estimate");
-        let m = e.parameters.last().expect("mechanism interval");
+        let v = estimate(&base, mechanism, truth, 1000 + set as u64, cache, record);
+        // JSON has no infinity: an open end of an interval is written as null.
+        let interval = |k: &str| {
+            [
+                v[k][0].as_f64().unwrap_or(f64::NEG_INFINITY),
+                v[k][1].as_f64().unwrap_or(f64::INFINITY),
+            ]
+        };
         let inside = |iv: [f64; 2]| iv[0] <= truth && truth <= iv[1];
         t.n += 1;
-        t.profile += usize::from(inside(m.interval));
-        t.wald += usize::from(inside(m.wald));
-        t.errors.push(e.value - truth);
-        let line = serde_json::json!({
-            "mechanism": mechanism, "truth": truth, "synth_seed": synth_seed,
-            "estimate": e.value, "profile": m.interval, "wald": m.wald,
-            "threshold": m.threshold, "sse": e.sse, "min_profile_sse": m.min_sse,
-            "recalibrated_sse": e.recalibrated_sse, "simulations": e.simulations,
-            "wall_s": started.elapsed().as_secs_f64(),
-            "parameters": e.parameters.iter().map(|q| serde_json::json!({
-                "name": q.name, "value": q.value, "profile": q.interval, "wald": q.wald})).collect::<Vec<_>>(),
-        });
-        eprintln!("{line}");
-        if let Some(f) = out.as_mut() {
-            let _ = writeln!(f, "{line}");
-        }
+        t.profile += usize::from(inside(interval("profile")));
+        t.wald += usize::from(inside(interval("wald")));
+        t.errors
+            .push(v["estimate"].as_f64().expect("estimate") - truth);
     }
     t
 }
@@ -131,9 +210,13 @@ fn profile_intervals_cover_the_truth_at_their_nominal_rate() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(20);
-    let mut out = std::env::var("GAP_COVERAGE_OUT")
-        .ok()
-        .map(|p| std::fs::File::create(p).expect("GAP_COVERAGE_OUT"));
+    let record_path = std::env::var_os("GAP_COVERAGE_OUT")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/data/gap_coverage_lab.jsonl")
+        });
+    let mut record = Record::open(&record_path);
+    let only = std::env::var("GAP_COVERAGE_MECHANISMS").ok();
     // Every data set starts from the same baseline, so the baseline, the signatures and most of
     // the first refit steps are the same simulations: keep them (docs/gap.md, "Simulation cache").
     let cache = std::env::var("GAP_CACHE")
@@ -141,7 +224,13 @@ fn profile_intervals_cover_the_truth_at_their_nominal_rate() {
         .map(|d| SimCache::open(Path::new(&d)).expect("GAP_CACHE"));
     let mut failures = Vec::new();
     for (mech, truth) in [("bond_viscosity", 6000.0), ("film_anisotropy", -0.2)] {
-        let t = study(mech, truth, sets, cache.as_ref(), &mut out);
+        if only
+            .as_deref()
+            .is_some_and(|o| !o.split(',').any(|m| m == mech))
+        {
+            continue;
+        }
+        let t = study(mech, truth, sets, cache.as_ref(), &mut record);
         let n = t.n as f64;
         let bias = t.errors.iter().sum::<f64>() / n;
         let sd = (t.errors.iter().map(|e| (e - bias).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();

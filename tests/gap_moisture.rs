@@ -97,6 +97,14 @@ fn synth(truth: &Model, seed: u64) -> MeasurementsFile {
 fn print(name: &str, r: &Report, secs: f64) {
     eprintln!("--- {name} ({secs:.0} s, {} simulations)", r.simulations);
     eprintln!("{}", r.discrepancy.summary);
+    for m in &r.discrepancy.by_measurement {
+        for q in &m.responses {
+            eprintln!(
+                "  {:>12}: measured {:.2}°, simulated {:.2} ± {:.2}°, z {:+.2}",
+                m.id, q.measured, q.simulated, q.simulated_sd, q.z
+            );
+        }
+    }
     if let Some(note) = r.no_heap_note() {
         eprintln!("{note}");
     }

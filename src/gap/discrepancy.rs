@@ -22,7 +22,8 @@ pub struct Discrepancy {
     pub p_value: f64,
     pub rmse: f64,
     pub noise_sd: f64,
-    /// Σ z² and the number of residuals it is taken over.
+    /// `zᵀ R⁻¹ z` (`Σ z²` where seed noise is independent between conditions, the shared seed
+    /// draw counted once where it is not: [`Problem::chi2`]) and the number of residuals.
     pub chi2: f64,
     pub n_residuals: usize,
     /// Pure-error degrees of freedom behind the noise estimate (`null`: declared noise).
@@ -30,6 +31,9 @@ pub struct Discrepancy {
     /// Parameters fitted to these residuals (0 for the baseline as given): the lack-of-fit test
     /// then has `n_residuals − fitted_parameters` degrees of freedom.
     pub fitted_parameters: usize,
+    /// Correlation between conditions' simulation seed noise the statistic allows for (0:
+    /// independent, or not testable).
+    pub seed_correlation: f64,
     pub by_measurement: Vec<MeasurementResidual>,
     pub trends: Vec<Trend>,
     pub summary: String,
@@ -117,7 +121,7 @@ pub fn assess(p: &Problem, pred: &Prediction) -> Discrepancy {
 /// degrees of freedom fewer.
 pub fn assess_fitted(p: &Problem, pred: &Prediction, fitted: usize) -> Discrepancy {
     let z = p.z(pred);
-    let q: f64 = z.iter().map(|v| v * v).sum();
+    let q = p.chi2(&z);
     let n = z.len();
     let dof = n.saturating_sub(fitted).max(1);
     let p_value = stats::lack_of_fit_p(q, dof, p.noise_df);
@@ -126,17 +130,23 @@ pub fn assess_fitted(p: &Problem, pred: &Prediction, fitted: usize) -> Discrepan
     let by_measurement = per_measurement(p, pred, &z);
     let trends = trends(p, &z, alpha);
     let significant = p_value < alpha;
-    let dof_note = if fitted == 0 {
+    let mut dof_note = if fitted == 0 {
         String::new()
     } else {
         format!(", {dof} degrees of freedom after {fitted} fitted")
     };
+    if p.seed_correlation > 0.0 {
+        dof_note.push_str(&format!(
+            ", seed noise shared between conditions (ρ = {:.2}) counted once",
+            p.seed_correlation
+        ));
+    }
     let mut summary = match (significant, fitted) {
         (true, _) => format!(
             "misfit beyond noise: χ² = {q:.1} over {n} residuals{dof_note} (p = {p_value:.2e}), rmse {rmse:.2} vs noise {noise_sd:.2}"
         ),
         (false, 0) => format!(
-            "no misfit beyond noise: χ² = {q:.1} over {n} residuals (p = {p_value:.3}); the model is adequate for these data"
+            "no misfit beyond noise: χ² = {q:.1} over {n} residuals{dof_note} (p = {p_value:.3}); the model is adequate for these data"
         ),
         (false, _) => format!(
             "no misfit beyond noise: χ² = {q:.1} over {n} residuals{dof_note} (p = {p_value:.3}); what remains is consistent with noise"
@@ -162,6 +172,7 @@ pub fn assess_fitted(p: &Problem, pred: &Prediction, fitted: usize) -> Discrepan
         n_residuals: n,
         noise_df: p.noise_df,
         fitted_parameters: fitted,
+        seed_correlation: p.seed_correlation,
         by_measurement,
         trends,
         summary,

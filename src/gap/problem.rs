@@ -71,10 +71,10 @@ fn seed_run(first: u64, n: usize) -> Vec<u64> {
 /// Level of the seed-effect test below which seed noise counts as shared between conditions.
 const SHARED_SEED_LEVEL: f64 = 0.05;
 
-/// The seed-effect test ([`super::stats::seed_effect_p`]) on the baseline's per-seed predictions: one
-/// row per measurement, the mean of its standardised entries (entries of one simulation, such
-/// as the points of a curve, are correlated by construction and must not count as conditions).
-fn seed_sharing(entries: &[Entry], pred: &Prediction) -> Option<f64> {
+/// The baseline's per-seed predictions as one row per measurement, the mean of its standardised
+/// entries (entries of one simulation, such as the points of a curve, are correlated by
+/// construction and must not count as conditions): the table of the seed-effect test.
+fn seed_rows(entries: &[Entry], pred: &Prediction) -> Vec<Vec<f64>> {
     let mut rows: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
     let mut counts: BTreeMap<usize, usize> = BTreeMap::new();
     for (i, e) in entries.iter().enumerate() {
@@ -91,11 +91,25 @@ fn seed_sharing(entries: &[Entry], pred: &Prediction) -> Option<f64> {
         }
         *counts.entry(e.measurement).or_default() += 1;
     }
-    let rows: Vec<Vec<f64>> = rows
-        .into_iter()
+    rows.into_iter()
         .map(|(m, r)| r.into_iter().map(|v| v / counts[&m] as f64).collect())
-        .collect();
-    super::stats::seed_effect_p(&rows)
+        .collect()
+}
+
+/// The seed-effect test ([`super::stats::seed_effect_p`]) on [`seed_rows`].
+fn seed_sharing(entries: &[Entry], pred: &Prediction) -> Option<f64> {
+    super::stats::seed_effect_p(&seed_rows(entries, pred))
+}
+
+/// Correlation of two conditions' seed noise ([`super::stats::seed_intraclass`]) where the
+/// seed-effect test finds it shared, else 0.
+fn seed_correlation(entries: &[Entry], pred: &Prediction, shared_p: Option<f64>) -> f64 {
+    match shared_p {
+        Some(p) if p < SHARED_SEED_LEVEL => {
+            super::stats::seed_intraclass(&seed_rows(entries, pred)).unwrap_or(0.0)
+        }
+        _ => 0.0,
+    }
 }
 
 /// Seed-mean prediction of every entry (NaN where the measurement was not simulated).
@@ -127,6 +141,13 @@ pub struct Problem<'a> {
     /// p-value that the baseline's seed noise is shared between conditions ([`seed_sharing`]);
     /// decides the default seeds of held-out predictions ([`Problem::heldout_seeds`]).
     pub seed_noise_shared_p: Option<f64>,
+    /// Correlation ρ between two conditions' seed noise where it is shared, else 0
+    /// ([`seed_correlation`]).
+    pub seed_correlation: f64,
+    /// Weight of the shared seed draw in each standardised residual, √ρ · (simulation sd of the
+    /// seed mean) / sd; 0 for curve points, which keep their independent weights. The
+    /// lack-of-fit statistic counts the shared draw once ([`Problem::chi2`]).
+    pub shared_weight: Vec<f64>,
     /// Seeds every prediction runs on (`seed0, seed0 + 1, …`; see [`Problem::on_seeds`]).
     seeds: Vec<u64>,
     sim: &'a dyn Simulator,
@@ -167,6 +188,8 @@ impl<'a> Problem<'a> {
             layout,
             sd: vec![0.0; entries.len()],
             seed_noise_shared_p: None,
+            seed_correlation: 0.0,
+            shared_weight: vec![0.0; entries.len()],
             entries,
             noise_df,
             seeds: seed_run(model.seed0, model.seeds),
@@ -180,6 +203,8 @@ impl<'a> Problem<'a> {
         let pred = p.predict(&base, &p.all())?;
         p.sd = p.fixed_sd(&pred);
         p.seed_noise_shared_p = seed_sharing(&p.entries, &pred);
+        p.seed_correlation = seed_correlation(&p.entries, &pred, p.seed_noise_shared_p);
+        p.shared_weight = p.shared_weights(&pred);
         Ok(p)
     }
 
@@ -203,6 +228,8 @@ impl<'a> Problem<'a> {
             noise_df: self.noise_df,
             sd: self.sd.clone(),
             seed_noise_shared_p: self.seed_noise_shared_p,
+            seed_correlation: self.seed_correlation,
+            shared_weight: self.shared_weight.clone(),
             seeds,
             sim: self.sim,
             cache: self.cache.clone(),
@@ -235,10 +262,10 @@ impl<'a> Problem<'a> {
         seed_run(self.model.seed0, n)
     }
 
-    fn fixed_sd(&self, pred: &Prediction) -> Vec<f64> {
-        let s = self.model.seeds as f64;
-        // Simulation variance pooled per response name; curve points keep their own (the spread
-        // between seeds is concentrated near the break, pooling would blur the elastic part).
+    /// Simulation variance of one seed per entry: pooled per response name; curve points keep
+    /// their own (the spread between seeds is concentrated near the break, pooling would blur
+    /// the elastic part).
+    fn seed_var(&self, pred: &Prediction) -> Vec<f64> {
         let mut pool: BTreeMap<String, (f64, usize)> = BTreeMap::new();
         for (i, e) in self.entries.iter().enumerate() {
             let key = pool_key(e, self.data);
@@ -249,18 +276,54 @@ impl<'a> Problem<'a> {
         self.entries
             .iter()
             .enumerate()
-            .map(|(i, e)| {
-                let (sum, n) = pool[&pool_key(e, self.data)];
-                let pooled = sum / n.max(1) as f64;
+            .map(|(i, e)| match e.kind {
+                EntryKind::Response(_) => {
+                    let (sum, n) = pool[&pool_key(e, self.data)];
+                    sum / n.max(1) as f64
+                }
+                EntryKind::CurvePoint { .. } => pred.var[i],
+            })
+            .collect()
+    }
+
+    fn fixed_sd(&self, pred: &Prediction) -> Vec<f64> {
+        let s = self.model.seeds as f64;
+        self.entries
+            .iter()
+            .zip(self.seed_var(pred))
+            .map(|(e, v)| {
                 // A measured curve is one strip: its shape varies between strips as much as
                 // between two simulation seeds, on top of the instrument noise of its points.
                 let sim_var = match e.kind {
-                    EntryKind::Response(_) => pooled / s,
-                    EntryKind::CurvePoint { .. } => pred.var[i] * (1.0 + 1.0 / s),
+                    EntryKind::Response(_) => v / s,
+                    EntryKind::CurvePoint { .. } => v * (1.0 + 1.0 / s),
                 };
                 (e.scale * e.scale / e.n as f64 + e.sampling_var + sim_var).sqrt()
             })
             .collect()
+    }
+
+    fn shared_weights(&self, pred: &Prediction) -> Vec<f64> {
+        let s = self.model.seeds as f64;
+        self.entries
+            .iter()
+            .zip(self.seed_var(pred))
+            .zip(&self.sd)
+            .map(|((e, v), sd)| match e.kind {
+                EntryKind::Response(_) if *sd > 0.0 => (self.seed_correlation * v / s).sqrt() / sd,
+                _ => 0.0,
+            })
+            .collect()
+    }
+
+    /// Lack-of-fit sum of squares of standardised residuals `z` over the entries `keep` selects:
+    /// `Σ z²` where seed noise is independent between conditions, and `zᵀ R⁻¹ z` with the
+    /// shared seed draw counted once where it is not ([`super::stats::chi2_shared`]). Without
+    /// this, conditions that share the seeds of one prediction (identical conditions, a strip's
+    /// strength draw) count its seed error once per condition, and a negative control reads as
+    /// a misfit.
+    pub fn chi2(&self, z: &[f64]) -> f64 {
+        super::stats::chi2_shared(z, &self.shared_weight)
     }
 
     fn check_cancel(&self) -> Result<(), GapError> {
@@ -748,6 +811,21 @@ mod tests {
         let (e, p) = baseline(1.0, 0.2);
         let pv = seed_sharing(&e, &p).expect("testable");
         assert!(pv < 1e-6, "p = {pv}");
+    }
+
+    #[test]
+    fn identical_conditions_on_common_seeds_are_fully_correlated() {
+        let (e, p) = baseline(1.0, 0.0);
+        let shared = seed_sharing(&e, &p);
+        assert_eq!(seed_correlation(&e, &p, shared), 1.0);
+        let (e, p) = baseline(0.0, 1.0);
+        let independent = seed_sharing(&e, &p);
+        assert_eq!(seed_correlation(&e, &p, independent), 0.0);
+        // A shared draw of sd 1 next to an own one of sd 0.5: ρ = 1 / 1.25 = 0.8 in
+        // expectation (16 seeds, 3 conditions: loose bounds).
+        let (e, p) = baseline(1.0, 0.5);
+        let rho = seed_correlation(&e, &p, seed_sharing(&e, &p));
+        assert!((0.5..=1.0).contains(&rho), "ρ = {rho}");
     }
 
     #[test]

@@ -108,11 +108,20 @@ pub fn group_test(groups: &[Vec<f64>]) -> Option<f64> {
 }
 
 /// Two-way analysis of variance without replication on `rows[m][s]` (rows = conditions, columns
-/// = simulation seeds): p-value of the seed (column) effect, F = MS_seed / MS_residual on
-/// (S − 1, (S − 1)(M − 1)) degrees of freedom. Each row is standardised first, so conditions of
-/// different scatter weigh alike. A small p says a seed pushes every condition the same way
-/// (shared seed noise). `None` with fewer than 2 rows, 3 seeds or any row without scatter.
-pub fn seed_effect_p(rows: &[Vec<f64>]) -> Option<f64> {
+/// = simulation seeds), each row standardised first so conditions of different scatter weigh
+/// alike: the seed (column) and residual mean squares, on (S − 1) and (S − 1)(M − 1) degrees of
+/// freedom. `None` with fewer than 2 rows, 3 seeds or any row without scatter.
+struct SeedAnova {
+    rows: usize,
+    ms_seed: f64,
+    ms_resid: f64,
+    d1: f64,
+    d2: f64,
+    /// The residual vanishes: every condition moves with the seed exactly.
+    exact: bool,
+}
+
+fn seed_anova(rows: &[Vec<f64>]) -> Option<SeedAnova> {
     let m = rows.len();
     let s = rows.first()?.len();
     if m < 2 || s < 3 || rows.iter().any(|r| r.len() != s) {
@@ -134,10 +143,53 @@ pub fn seed_effect_p(rows: &[Vec<f64>]) -> Option<f64> {
     let ss_total: f64 = u.iter().flatten().map(|v| v * v).sum();
     let ss_resid = ss_total - ss_seed;
     let (d1, d2) = ((s - 1) as f64, ((s - 1) * (m - 1)) as f64);
-    if ss_resid <= 1e-12 * ss_total {
+    Some(SeedAnova {
+        rows: m,
+        ms_seed: ss_seed / d1,
+        ms_resid: ss_resid.max(0.0) / d2,
+        d1,
+        d2,
+        exact: ss_resid <= 1e-12 * ss_total,
+    })
+}
+
+/// p-value of the seed effect of [`seed_anova`], F = MS_seed / MS_residual. A small p says a seed
+/// pushes every condition the same way (shared seed noise).
+pub fn seed_effect_p(rows: &[Vec<f64>]) -> Option<f64> {
+    let a = seed_anova(rows)?;
+    if a.exact {
         return Some(0.0);
     }
-    Some(f_sf((ss_seed / d1) / (ss_resid / d2), d1, d2))
+    Some(f_sf(a.ms_seed / a.ms_resid, a.d1, a.d2))
+}
+
+/// Correlation between two conditions' seed noise in the random-effects model of
+/// [`seed_anova`] (a shared draw per seed plus one per condition and seed): the intraclass
+/// correlation ICC(1) = (MS_seed − MS_res) / (MS_seed + (M − 1) MS_res), clamped to [0, 1];
+/// 1 when the residual vanishes (identical conditions on the same seeds).
+pub fn seed_intraclass(rows: &[Vec<f64>]) -> Option<f64> {
+    let a = seed_anova(rows)?;
+    if a.exact {
+        return Some(1.0);
+    }
+    let icc = (a.ms_seed - a.ms_resid) / (a.ms_seed + (a.rows - 1) as f64 * a.ms_resid);
+    Some(icc.clamp(0.0, 1.0))
+}
+
+/// Σ-weighted sum of squares `zᵀ R⁻¹ z` of standardised residuals whose correlation matrix is
+/// `R = I − diag(w²) + w wᵀ`: independent unit-variance parts plus one shared draw that enters
+/// residual i with weight `w_i` (the seed noise of predictions on common seeds, shared by every
+/// condition). Sherman–Morrison on the rank-one part. With all `w = 0` it is `Σ z²`; with one
+/// common residual r over n conditions it is the χ²₁ of their mean (tested below).
+pub fn chi2_shared(z: &[f64], w: &[f64]) -> f64 {
+    let (mut q, mut zw, mut ww) = (0.0, 0.0, 0.0);
+    for (zi, wi) in z.iter().zip(w.iter().chain(std::iter::repeat(&0.0))) {
+        let a = (1.0 - wi * wi).max(1e-12);
+        q += zi * zi / a;
+        zw += zi * wi / a;
+        ww += wi * wi / a;
+    }
+    q - zw * zw / (1.0 + ww)
 }
 
 /// Residual of `r` after least-squares projection onto the columns of `j` (pseudo-inverse, so
@@ -262,6 +314,76 @@ mod tests {
         assert_eq!(
             seed_effect_p(&[vec![1.0, 1.0, 1.0], vec![1.0, 2.0, 3.0]]),
             None
+        );
+    }
+
+    /// The same table: MS_seed = 1.8, MS_res = 0.2, M = 2, so ICC = 1.6 / 2.0 = 0.8; identical
+    /// rows give 1, opposite rows 0 (clamped from a negative estimate).
+    #[test]
+    fn seed_intraclass_matches_the_hand_computed_table() {
+        let icc = seed_intraclass(&[vec![1.0, 2.0, 3.0, 4.0], vec![1.0, 3.0, 2.0, 4.0]]).unwrap();
+        assert!((icc - 0.8).abs() < 1e-12, "{icc}");
+        assert_eq!(
+            seed_intraclass(&[vec![1.0, 2.0, 3.0], vec![2.0, 4.0, 6.0]]),
+            Some(1.0)
+        );
+        assert_eq!(
+            seed_intraclass(&[vec![1.0, 2.0, 3.0], vec![3.0, 2.0, 1.0]]),
+            Some(0.0)
+        );
+    }
+
+    /// n conditions that all carry one common residual r, of measurement variance m each and a
+    /// shared prediction variance c²: the statistic is the χ²₁ of their mean, r² / (m/n + c²),
+    /// where `Σ z²` would count the shared draw n times.
+    #[test]
+    fn chi2_with_a_shared_draw_is_the_chi2_of_the_common_mean() {
+        let (n, r, m, c2) = (8usize, 3.2f64, 0.28f64, 1.05f64);
+        let sd = (m + c2).sqrt();
+        let z = vec![r / sd; n];
+        let w = vec![c2.sqrt() / sd; n];
+        let q = chi2_shared(&z, &w);
+        assert!((q - r * r / (m / n as f64 + c2)).abs() < 1e-9, "{q}");
+        assert!((chi2_shared(&z, &[0.0; 8]) - n as f64 * r * r / (m + c2)).abs() < 1e-9);
+    }
+
+    /// A negative control the old `Σ z²` failed: 8 conditions on common seeds whose prediction
+    /// error is one shared draw (the tiny heap's 8 moisture conditions at one surface energy,
+    /// docs/gap.md). Over 4 000 such data sets the shared-draw statistic rejects at its nominal
+    /// 5 % (binomial sd 0.34 %); `Σ z²` rejects about 40 % of them.
+    #[test]
+    fn the_shared_draw_statistic_holds_its_false_alarm_rate() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(19);
+        // Box–Muller.
+        let mut normal = move || {
+            let (u, v): (f64, f64) = (rng.r#gen::<f64>().max(1e-300), rng.r#gen());
+            (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+        };
+        let (n, m, c2) = (8usize, 0.28f64, 1.05f64);
+        let sd = (m + c2).sqrt();
+        let w = vec![c2.sqrt() / sd; n];
+        let draws = 4000;
+        let (mut shared, mut naive) = (0usize, 0usize);
+        for _ in 0..draws {
+            let b = normal();
+            let z: Vec<f64> = (0..n)
+                .map(|_| {
+                    let e = normal();
+                    (c2.sqrt() * b + m.sqrt() * e) / sd
+                })
+                .collect();
+            shared += usize::from(chi2_sf(chi2_shared(&z, &w), n as f64) < 0.05);
+            naive += usize::from(chi2_sf(z.iter().map(|v| v * v).sum(), n as f64) < 0.05);
+        }
+        let rate = shared as f64 / draws as f64;
+        assert!(
+            (0.04..0.06).contains(&rate),
+            "shared-draw false alarms {rate}"
+        );
+        assert!(
+            naive as f64 / draws as f64 > 0.3,
+            "Σ z² false alarms {naive}"
         );
     }
 

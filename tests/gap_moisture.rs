@@ -12,7 +12,8 @@
 //! Why `#[ignore]`: docs/gap.md, "Moisture cohesion on real heaps", has the power calculation.
 //! Pinning θ to 15 % needs the residual of one condition's mean to be ≲ 1.3° against a seed
 //! scatter of ~2.8° per pour, i.e. ~24 measured pours and 6 simulation seeds per condition:
-//! about 4 000 pours per analysis (~1.2 h of CPU), against the ~300 a 3-minute CI budget buys.
+//! about 4 000 pours per analysis by estimate (the run of 2026-12-22 took 8 232, ~2 h of CPU),
+//! against the ~300 a 3-minute CI budget buys.
 //! What CI runs instead is the replacement itself, on a heap known to stand as a column
 //! (`a_column_pour_is_replaced_by_a_seed_that_forms_a_heap`).
 //!
@@ -180,7 +181,7 @@ fn without_retries_a_column_stops_with_its_seed() {
 }
 
 #[test]
-#[ignore = "moisture study: ~4 000 heap pours (~1.2 h of CPU); see the module doc"]
+#[ignore = "moisture study: ~8 000 heap pours (~2 h of CPU); see the module doc"]
 fn moisture_cohesion_hidden_in_heaps_across_layers_is_found() {
     let base = model();
     let data = synth(&with_moisture(&base, TRUTH), 19);
@@ -210,4 +211,8 @@ fn moisture_negative_control_names_nothing() {
     let (r, secs) = gap(&base, &data);
     print("negative control", &r, secs);
     assert!(r.cause.is_none(), "{}", r.verdict);
+    // With no effect every condition is one simulation on the same seeds: its seed error is one
+    // draw shared by all residuals, which the lack-of-fit test must count once (docs/gap.md,
+    // "Method", step 2). Counted per condition, this data set read as a misfit at p = 2e-7.
+    assert!(!r.discrepancy.significant, "{}", r.discrepancy.summary);
 }

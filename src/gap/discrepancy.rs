@@ -22,8 +22,9 @@ pub struct Discrepancy {
     pub p_value: f64,
     pub rmse: f64,
     pub noise_sd: f64,
-    /// `zᵀ R⁻¹ z` (`Σ z²` where seed noise is independent between conditions, the shared seed
-    /// draw counted once where it is not: [`Problem::chi2`]) and the number of residuals.
+    /// `zᵀ R⁻¹ z` (`Σ z²` where the prediction's seed noise is independent between conditions,
+    /// the shared seed draw counted once where it is not: [`Problem::chi2`]) and the number of
+    /// residuals.
     pub chi2: f64,
     pub n_residuals: usize,
     /// Pure-error degrees of freedom behind the noise estimate (`null`: declared noise).
@@ -31,8 +32,8 @@ pub struct Discrepancy {
     /// Parameters fitted to these residuals (0 for the baseline as given): the lack-of-fit test
     /// then has `n_residuals − fitted_parameters` degrees of freedom.
     pub fitted_parameters: usize,
-    /// Correlation between conditions' simulation seed noise the statistic allows for (0:
-    /// independent, or not testable).
+    /// Correlation between conditions' simulation seed noise in the assessed prediction, which
+    /// the statistic allows for (0: independent, or not testable).
     pub seed_correlation: f64,
     pub by_measurement: Vec<MeasurementResidual>,
     pub trends: Vec<Trend>,
@@ -121,7 +122,7 @@ pub fn assess(p: &Problem, pred: &Prediction) -> Discrepancy {
 /// degrees of freedom fewer.
 pub fn assess_fitted(p: &Problem, pred: &Prediction, fitted: usize) -> Discrepancy {
     let z = p.z(pred);
-    let q = p.chi2(&z);
+    let (q, seed_correlation) = p.chi2(&z, pred);
     let n = z.len();
     let dof = n.saturating_sub(fitted).max(1);
     let p_value = stats::lack_of_fit_p(q, dof, p.noise_df);
@@ -135,10 +136,9 @@ pub fn assess_fitted(p: &Problem, pred: &Prediction, fitted: usize) -> Discrepan
     } else {
         format!(", {dof} degrees of freedom after {fitted} fitted")
     };
-    if p.seed_correlation > 0.0 {
+    if seed_correlation > 0.0 {
         dof_note.push_str(&format!(
-            ", seed noise shared between conditions (ρ = {:.2}) counted once",
-            p.seed_correlation
+            ", seed noise shared between conditions (ρ = {seed_correlation:.2}) counted once"
         ));
     }
     let mut summary = match (significant, fitted) {
@@ -172,7 +172,7 @@ pub fn assess_fitted(p: &Problem, pred: &Prediction, fitted: usize) -> Discrepan
         n_residuals: n,
         noise_df: p.noise_df,
         fitted_parameters: fitted,
-        seed_correlation: p.seed_correlation,
+        seed_correlation,
         by_measurement,
         trends,
         summary,

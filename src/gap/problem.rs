@@ -141,13 +141,6 @@ pub struct Problem<'a> {
     /// p-value that the baseline's seed noise is shared between conditions ([`seed_sharing`]);
     /// decides the default seeds of held-out predictions ([`Problem::heldout_seeds`]).
     pub seed_noise_shared_p: Option<f64>,
-    /// Correlation ρ between two conditions' seed noise where it is shared, else 0
-    /// ([`seed_correlation`]).
-    pub seed_correlation: f64,
-    /// Weight of the shared seed draw in each standardised residual, √ρ · (simulation sd of the
-    /// seed mean) / sd; 0 for curve points, which keep their independent weights. The
-    /// lack-of-fit statistic counts the shared draw once ([`Problem::chi2`]).
-    pub shared_weight: Vec<f64>,
     /// Seeds every prediction runs on (`seed0, seed0 + 1, …`; see [`Problem::on_seeds`]).
     seeds: Vec<u64>,
     sim: &'a dyn Simulator,
@@ -188,8 +181,6 @@ impl<'a> Problem<'a> {
             layout,
             sd: vec![0.0; entries.len()],
             seed_noise_shared_p: None,
-            seed_correlation: 0.0,
-            shared_weight: vec![0.0; entries.len()],
             entries,
             noise_df,
             seeds: seed_run(model.seed0, model.seeds),
@@ -203,8 +194,6 @@ impl<'a> Problem<'a> {
         let pred = p.predict(&base, &p.all())?;
         p.sd = p.fixed_sd(&pred);
         p.seed_noise_shared_p = seed_sharing(&p.entries, &pred);
-        p.seed_correlation = seed_correlation(&p.entries, &pred, p.seed_noise_shared_p);
-        p.shared_weight = p.shared_weights(&pred);
         Ok(p)
     }
 
@@ -228,8 +217,6 @@ impl<'a> Problem<'a> {
             noise_df: self.noise_df,
             sd: self.sd.clone(),
             seed_noise_shared_p: self.seed_noise_shared_p,
-            seed_correlation: self.seed_correlation,
-            shared_weight: self.shared_weight.clone(),
             seeds,
             sim: self.sim,
             cache: self.cache.clone(),
@@ -303,27 +290,31 @@ impl<'a> Problem<'a> {
             .collect()
     }
 
-    fn shared_weights(&self, pred: &Prediction) -> Vec<f64> {
+    /// Lack-of-fit sum of squares of the standardised residuals `z` of prediction `pred`, and
+    /// the correlation ρ between conditions' seed noise it allowed for: `Σ z²` where the
+    /// prediction's seed noise is independent between conditions, and `zᵀ R⁻¹ z` with the shared
+    /// seed draw counted once where the seed-effect test finds it shared
+    /// ([`super::stats::chi2_shared`]; the draw enters residual i with weight √ρ · (simulation
+    /// sd of the seed mean) / sd, curve points keep independent weights). Without this,
+    /// conditions that share the seeds of one prediction (identical conditions, a strip's
+    /// strength draw) count its seed error once per condition, and a negative control reads as
+    /// a misfit. ρ is the assessed prediction's own: a baseline with one surface energy for
+    /// every condition moves with the seed as one heap, an extension that gives each condition
+    /// its own does not.
+    pub fn chi2(&self, z: &[f64], pred: &Prediction) -> (f64, f64) {
+        let rho = seed_correlation(&self.entries, pred, seed_sharing(&self.entries, pred));
         let s = self.model.seeds as f64;
-        self.entries
+        let w: Vec<f64> = self
+            .entries
             .iter()
             .zip(self.seed_var(pred))
             .zip(&self.sd)
             .map(|((e, v), sd)| match e.kind {
-                EntryKind::Response(_) if *sd > 0.0 => (self.seed_correlation * v / s).sqrt() / sd,
+                EntryKind::Response(_) if *sd > 0.0 => (rho * v / s).sqrt() / sd,
                 _ => 0.0,
             })
-            .collect()
-    }
-
-    /// Lack-of-fit sum of squares of standardised residuals `z` over the entries `keep` selects:
-    /// `Σ z²` where seed noise is independent between conditions, and `zᵀ R⁻¹ z` with the
-    /// shared seed draw counted once where it is not ([`super::stats::chi2_shared`]). Without
-    /// this, conditions that share the seeds of one prediction (identical conditions, a strip's
-    /// strength draw) count its seed error once per condition, and a negative control reads as
-    /// a misfit.
-    pub fn chi2(&self, z: &[f64]) -> f64 {
-        super::stats::chi2_shared(z, &self.shared_weight)
+            .collect();
+        (super::stats::chi2_shared(z, &w), rho)
     }
 
     fn check_cancel(&self) -> Result<(), GapError> {

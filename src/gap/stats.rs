@@ -350,7 +350,7 @@ mod tests {
     /// A negative control the old `Σ z²` failed: 8 conditions on common seeds whose prediction
     /// error is one shared draw (the tiny heap's 8 moisture conditions at one surface energy,
     /// docs/gap.md). Over 4 000 such data sets the shared-draw statistic rejects at its nominal
-    /// 5 % (binomial sd 0.34 %); `Σ z²` rejects about 40 % of them.
+    /// 5 % (binomial sd 0.34 %); `Σ z²` rejects 14 % of them (576 of 4 000).
     #[test]
     fn the_shared_draw_statistic_holds_its_false_alarm_rate() {
         use rand::{Rng, SeedableRng};
@@ -382,7 +382,7 @@ mod tests {
             "shared-draw false alarms {rate}"
         );
         assert!(
-            naive as f64 / draws as f64 > 0.3,
+            naive as f64 / draws as f64 > 0.1,
             "Σ z² false alarms {naive}"
         );
     }

@@ -174,9 +174,11 @@ async fn scene_repose_and_tensile_submit_poll_result() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn cancelling_real_simulations_queued_and_running() {
     let s = TestServer::start().await;
-    // A repose run that would take well over a minute: a long rest budget and a slow lift.
+    // A repose run that takes well over a minute: a 600 g pour (~3 500 grains, batch by batch;
+    // the test server allows 5 000) with a long rest budget. The tiny 50 g pour finishes in under a second, which once let a
+    // job succeed between its first progress report and the cancel request.
     let mut long = config("repose_tiny.toml");
-    long["cylinder"]["lift_speed_m_s"] = json!(0.002);
+    long["sample_mass_g"] = json!(600.0);
     long["rest"]["max_time_s"] = json!(30.0);
     let mut ids = Vec::new();
     for seed in 0..3 {

@@ -112,27 +112,50 @@ impl Record {
     }
 }
 
+/// The study's inputs, read and parsed once: the model and plan texts (hashed into every
+/// record line's setup) and what they parse to.
+struct Setup {
+    model_text: String,
+    plan_text: String,
+    base: Model,
+    plan: Plan,
+    noise: std::collections::BTreeMap<String, demcal::gap::model::NoiseSpec>,
+}
+
+impl Setup {
+    fn read() -> Setup {
+        let model_text = read("configs/gap_tensile_tiny.toml");
+        let plan_text = read("configs/gap_tensile_plan.toml");
+        Setup {
+            base: Model::parse(&model_text).expect("model"),
+            plan: Plan::parse(&plan_text).expect("plan"),
+            noise: parse_noise(NOISE).expect("noise"),
+            model_text,
+            plan_text,
+        }
+    }
+}
+
 /// One estimate: reused from the record when this build already made it, else computed and
 /// appended.
 fn estimate(
-    base: &Model,
+    setup: &Setup,
     mechanism: &str,
     truth: f64,
     synth_seed: u64,
     cache: Option<&SimCache>,
     record: &mut Record,
 ) -> Value {
-    let setup = input_hash(&json!({
-        "model": read("configs/gap_tensile_tiny.toml"),
-        "plan": read("configs/gap_tensile_plan.toml"),
+    let setup_hash = input_hash(&json!({
+        "model": setup.model_text,
+        "plan": setup.plan_text,
         "noise": NOISE, "mechanism": mechanism, "truth": truth, "synth_seed": synth_seed,
     }));
-    if let Some(v) = record.reusable.get(&setup) {
+    if let Some(v) = record.reusable.get(&setup_hash) {
         eprintln!("reused {v}");
         return v.clone();
     }
-    let plan = Plan::parse(&read("configs/gap_tensile_plan.toml")).expect("plan");
-    let noise = parse_noise(NOISE).expect("noise");
+    let (base, plan, noise) = (&setup.base, &setup.plan, &setup.noise);
     let mut truth_model = base.clone();
     truth_model
         .mechanism_values
@@ -141,8 +164,8 @@ fn estimate(
     let reg_t = Registry::for_model(&truth_model, &skeleton).expect("registry");
     let data = synthesize(
         &truth_model,
-        &plan,
-        &noise,
+        plan,
+        noise,
         synth_seed,
         &LabSimulator::new(&truth_model, &reg_t),
     )
@@ -163,7 +186,7 @@ fn estimate(
         "wall_s": started.elapsed().as_secs_f64(),
         "parameters": e.parameters.iter().map(|q| json!({
             "name": q.name, "value": q.value, "profile": q.interval, "wald": q.wald})).collect::<Vec<_>>(),
-        "analysis_source": ANALYSIS_SOURCE, "setup": setup,
+        "analysis_source": ANALYSIS_SOURCE, "setup": setup_hash,
     });
     eprintln!("{line}");
     writeln!(record.file, "{line}").expect("record");
@@ -171,13 +194,13 @@ fn estimate(
 }
 
 fn study(
+    setup: &Setup,
     mechanism: &str,
     truth: f64,
     sets: usize,
     cache: Option<&SimCache>,
     record: &mut Record,
 ) -> Tally {
-    let base = Model::parse(&read("configs/gap_tensile_tiny.toml")).expect("model");
     let mut t = Tally {
         n: 0,
         profile: 0,
@@ -185,7 +208,7 @@ fn study(
         errors: Vec::new(),
     };
     for set in 0..sets {
-        let v = estimate(&base, mechanism, truth, 1000 + set as u64, cache, record);
+        let v = estimate(setup, mechanism, truth, 1000 + set as u64, cache, record);
         // JSON has no infinity: an open end of an interval is written as null.
         let interval = |k: &str| {
             [
@@ -216,6 +239,7 @@ fn profile_intervals_cover_the_truth_at_their_nominal_rate() {
             Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/data/gap_coverage_lab.jsonl")
         });
     let mut record = Record::open(&record_path);
+    let setup = Setup::read();
     let only = std::env::var("GAP_COVERAGE_MECHANISMS").ok();
     // Every data set starts from the same baseline, so the baseline, the signatures and most of
     // the first refit steps are the same simulations: keep them (docs/gap.md, "Simulation cache").
@@ -230,7 +254,7 @@ fn profile_intervals_cover_the_truth_at_their_nominal_rate() {
         {
             continue;
         }
-        let t = study(mech, truth, sets, cache.as_ref(), &mut record);
+        let t = study(&setup, mech, truth, sets, cache.as_ref(), &mut record);
         let n = t.n as f64;
         let bias = t.errors.iter().sum::<f64>() / n;
         let sd = (t.errors.iter().map(|e| (e - bias).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();

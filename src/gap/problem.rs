@@ -71,7 +71,7 @@ fn seed_run(first: u64, n: usize) -> Vec<u64> {
 /// Level of the seed-effect test below which seed noise counts as shared between conditions.
 const SHARED_SEED_LEVEL: f64 = 0.05;
 
-/// The baseline's per-seed predictions as one row per measurement, the mean of its standardised
+/// A prediction's per-seed values as one row per measurement, the mean of its standardised
 /// entries (entries of one simulation, such as the points of a curve, are correlated by
 /// construction and must not count as conditions): the table of the seed-effect test.
 fn seed_rows(entries: &[Entry], pred: &Prediction) -> Vec<Vec<f64>> {
@@ -102,12 +102,11 @@ fn seed_sharing(entries: &[Entry], pred: &Prediction) -> Option<f64> {
 }
 
 /// Correlation of two conditions' seed noise ([`super::stats::seed_intraclass`]) where the
-/// seed-effect test finds it shared, else 0.
-fn seed_correlation(entries: &[Entry], pred: &Prediction, shared_p: Option<f64>) -> f64 {
-    match shared_p {
-        Some(p) if p < SHARED_SEED_LEVEL => {
-            super::stats::seed_intraclass(&seed_rows(entries, pred)).unwrap_or(0.0)
-        }
+/// seed-effect test on the same [`seed_rows`] finds it shared, else 0.
+fn seed_correlation(entries: &[Entry], pred: &Prediction) -> f64 {
+    let rows = seed_rows(entries, pred);
+    match super::stats::seed_effect_p(&rows) {
+        Some(p) if p < SHARED_SEED_LEVEL => super::stats::seed_intraclass(&rows).unwrap_or(0.0),
         _ => 0.0,
     }
 }
@@ -302,7 +301,7 @@ impl<'a> Problem<'a> {
     /// every condition moves with the seed as one heap, an extension that gives each condition
     /// its own does not.
     pub fn chi2(&self, z: &[f64], pred: &Prediction) -> (f64, f64) {
-        let rho = seed_correlation(&self.entries, pred, seed_sharing(&self.entries, pred));
+        let rho = seed_correlation(&self.entries, pred);
         let s = self.model.seeds as f64;
         let w: Vec<f64> = self
             .entries
@@ -807,15 +806,13 @@ mod tests {
     #[test]
     fn identical_conditions_on_common_seeds_are_fully_correlated() {
         let (e, p) = baseline(1.0, 0.0);
-        let shared = seed_sharing(&e, &p);
-        assert_eq!(seed_correlation(&e, &p, shared), 1.0);
+        assert_eq!(seed_correlation(&e, &p), 1.0);
         let (e, p) = baseline(0.0, 1.0);
-        let independent = seed_sharing(&e, &p);
-        assert_eq!(seed_correlation(&e, &p, independent), 0.0);
+        assert_eq!(seed_correlation(&e, &p), 0.0);
         // A shared draw of sd 1 next to an own one of sd 0.5: ρ = 1 / 1.25 = 0.8 in
         // expectation (16 seeds, 3 conditions: loose bounds).
         let (e, p) = baseline(1.0, 0.5);
-        let rho = seed_correlation(&e, &p, seed_sharing(&e, &p));
+        let rho = seed_correlation(&e, &p);
         assert!((0.5..=1.0).contains(&rho), "ρ = {rho}");
     }
 

@@ -233,6 +233,31 @@ fn pattern_step(
         .min_by(|a, b| a.2.total_cmp(&b.2)))
 }
 
+/// Fraction of a parameter's standard error below which a damped step counts as no move.
+const RESOLVABLE_SE: f64 = 0.05;
+
+fn a_kk(diag: &[f64], k: usize) -> f64 {
+    diag.get(k).copied().unwrap_or(0.0)
+}
+
+/// The smallest move of a variable worth a prediction: a twentieth of its standard error with
+/// the others held, `1/√(GᵀG)ₖₖ` in the units of the standardised residuals, and never below a
+/// millionth of its step.
+///
+/// Why: every trial point costs a full prediction (on the Korla data, 8 mixture heaps), and the
+/// damping loop shrinks the step fourfold per rejection. Without a floor it probed surface
+/// energies differing in the fifth to seventh digit (0.53836…0.53847 J/m², a staircase the seed
+/// noise cannot resolve) for hours; a move of 5 % of the standard error changes the χ² by
+/// ~0.0025 at the optimum.
+fn smallest_move(step: f64, a_kk: f64) -> f64 {
+    let floor = 1e-6 * step;
+    if a_kk > 0.0 && a_kk.is_finite() {
+        (RESOLVABLE_SE / a_kk.sqrt()).max(floor)
+    } else {
+        floor
+    }
+}
+
 /// Levenberg–Marquardt from `start` over the measurements `which`.
 pub fn refit(
     p: &Problem,
@@ -263,6 +288,7 @@ pub fn refit(
             let a = g.transpose() * g;
             let b = g.transpose() * zr;
             let dmax = a.diagonal().max().max(1e-300);
+            let a_diag: Vec<f64> = a.diagonal().iter().copied().collect();
             let mut accepted = false;
             let x0 = vars.get(&point);
             for _ in 0..10 {
@@ -273,11 +299,10 @@ pub fn refit(
                 let step = pinv_sym_scaled(&damped, 1e-12) * &b;
                 let mut x1: Vec<f64> = x0.iter().zip(step.iter()).map(|(a, d)| a + d).collect();
                 clip(&mut x1);
-                let moved = x1
-                    .iter()
-                    .zip(&x0)
-                    .zip(&bs)
-                    .any(|((a, b), s)| (a - b).abs() > 1e-6 * s.2);
+                let moved =
+                    x1.iter().zip(&x0).enumerate().any(|(k, (a, b))| {
+                        (a - b).abs() > smallest_move(bs[k].2, a_kk(&a_diag, k))
+                    });
                 if !moved {
                     break;
                 }
@@ -364,5 +389,21 @@ fn fit_result(
         pred,
         jacobian: jac,
         rows,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_smallest_move_is_a_twentieth_of_the_conditional_standard_error() {
+        // (GᵀG)ₖₖ = 100: conditional sd 0.1, floor 0.005.
+        assert!((smallest_move(1.0, 100.0) - 0.005).abs() < 1e-15);
+        // No information on the variable, or so much that 5 % of its sd is below the step's
+        // millionth: the millionth.
+        assert_eq!(smallest_move(2.0, 0.0), 2e-6);
+        assert_eq!(smallest_move(2.0, f64::INFINITY), 2e-6);
+        assert_eq!(smallest_move(2.0, 1e20), 2e-6);
     }
 }

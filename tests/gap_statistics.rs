@@ -563,3 +563,159 @@ fn a_registered_and_an_unregistered_effect_give_a_partial_explanation() {
     let c1 = r1.cause.as_ref().unwrap();
     assert!(c1.complete, "{}", r1.verdict);
 }
+
+/// Heaps that stand as columns (a lab `NoHeap` failure, after every replacement seed) wherever the
+/// surface energy a repose run receives exceeds `gamma_max`, as the tiny Korla mixture heap did
+/// at γ ≈ 1.33 J/m² while a refit probed it. With `convex` the angle rises as 5γ² instead of the
+/// toy's 10γ, so a Gauss–Newton step from below overshoots the optimum.
+struct ColumnsAbove {
+    gamma_max: f64,
+    convex: bool,
+    /// Runs that stood as columns: the test asserts the search met some.
+    columns: std::sync::atomic::AtomicUsize,
+}
+
+impl ColumnsAbove {
+    fn new(gamma_max: f64, convex: bool) -> ColumnsAbove {
+        ColumnsAbove {
+            gamma_max,
+            convex,
+            columns: Default::default(),
+        }
+    }
+    fn columns(&self) -> usize {
+        self.columns.load(std::sync::atomic::Ordering::Relaxed)
+    }
+}
+
+impl Simulator for ColumnsAbove {
+    fn simulate(&self, case: &SimCase, seed: u64) -> Result<SimOutput, GapError> {
+        let gamma = case
+            .parameters
+            .get("surface_energy")
+            .copied()
+            .unwrap_or(1.0);
+        if case.experiment == "repose" && gamma > self.gamma_max {
+            self.columns
+                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            return Err(GapError::Simulation {
+                measurement: case.id.to_string(),
+                seed,
+                source: demcal::lab::error::LabError::NoHeap {
+                    seed,
+                    causes: format!("standing column at γ = {gamma}"),
+                },
+            });
+        }
+        let mut o = Toy.simulate(case, seed)?;
+        if self.convex
+            && let Some(a) = o.responses.get_mut("angle_deg")
+        {
+            *a = 25.0 + 5.0 * gamma * gamma + 0.3 * gap_common::gauss(seed, 2);
+        }
+        Ok(o)
+    }
+}
+
+const FOUR_MOISTURES: &str = r#"
+[[measurements]]
+experiment = "repose"
+conditions = { moisture = 0.05 }
+responses = ["angle_deg"]
+[[measurements]]
+experiment = "repose"
+conditions = { moisture = 0.10 }
+responses = ["angle_deg"]
+[[measurements]]
+experiment = "repose"
+conditions = { moisture = 0.15 }
+responses = ["angle_deg"]
+[[measurements]]
+experiment = "repose"
+conditions = { moisture = 0.20 }
+responses = ["angle_deg"]
+"#;
+
+/// A trial point where the heap cannot form is a worse point, not the end of the analysis: the
+/// recalibration's first Gauss–Newton step on a convex response lands at γ ≈ 1.62 (closed form:
+/// from γ = 1 the slope is 10°/(J/m²) and the target 36.25° is 6.25° up), above the 1.6 where
+/// heaps stand; the damped steps below it reach the truth, γ = 1.5.
+#[test]
+fn a_trial_point_without_a_heap_is_rejected_like_a_worse_one() {
+    // The one candidate acts on tensile tests only: the analysis recalibrates γ and stops.
+    let base = toy_model("[analysis]\ncandidates = [\"bond_viscosity\"]");
+    let sim = ColumnsAbove::new(1.6, true);
+    let mut truth = base.clone();
+    truth
+        .parameters
+        .get_mut("surface_energy")
+        .expect("toy model has surface_energy")
+        .value = Some(1.5);
+    let d = synthesize(
+        &truth,
+        &Plan::parse(FOUR_MOISTURES).unwrap(),
+        &parse_noise("angle_deg=0.3").unwrap(),
+        3,
+        &sim,
+    )
+    .unwrap();
+    let before = sim.columns();
+    let r = analyze(&base, &d, &sim, &Unobserved).unwrap_or_else(|e| panic!("{e}"));
+    assert!(sim.columns() > before, "the search never proposed γ > 1.6");
+    let recal = r.refits.first().expect("recalibrated baseline");
+    let k = recal
+        .names
+        .iter()
+        .position(|n| n == "surface_energy")
+        .expect("γ refitted");
+    assert!(
+        (recal.values[k] - 1.5).abs() < 0.03,
+        "γ refitted to {} (truth 1.5)",
+        recal.values[k]
+    );
+    // The same search where the failure is not a missing heap still stops, naming it.
+    struct Broken;
+    impl Simulator for Broken {
+        fn simulate(&self, case: &SimCase, seed: u64) -> Result<SimOutput, GapError> {
+            let gamma = case
+                .parameters
+                .get("surface_energy")
+                .copied()
+                .unwrap_or(1.0);
+            if gamma > 1.6 {
+                return Err(GapError::Simulation {
+                    measurement: case.id.to_string(),
+                    seed,
+                    source: demcal::lab::error::LabError::Invalid {
+                        field: "soil.surface_energy_j_m2".into(),
+                        message: "out of range".into(),
+                    },
+                });
+            }
+            ColumnsAbove::new(f64::INFINITY, true).simulate(case, seed)
+        }
+    }
+    let e = analyze(&base, &d, &Broken, &Unobserved).expect_err("an invalid run stops the search");
+    assert!(e.to_string().contains("surface_energy_j_m2"), "{e}");
+}
+
+/// The screen of a mechanism at 16 steps (θ = ±16 moves γ by ±1.2 J/m² at the extreme
+/// moistures, into the columns above γ = 1.6) measures nothing, and the analysis still finds the
+/// hidden moisture cohesion from the signature and the 4-step screens.
+#[test]
+fn screens_where_no_heap_forms_are_skipped() {
+    let base = toy_model("[analysis]\ncandidates = []");
+    let sim = ColumnsAbove::new(1.6, false);
+    let d = synthesize(
+        &truth_with(&base, "moisture_cohesion", 4.0),
+        &Plan::parse(FOUR_MOISTURES).unwrap(),
+        &parse_noise("angle_deg=0.3").unwrap(),
+        5,
+        &sim,
+    )
+    .unwrap();
+    let before = sim.columns();
+    let r = analyze(&base, &d, &sim, &Unobserved).unwrap_or_else(|e| panic!("{e}"));
+    assert!(sim.columns() > before, "no screen reached the columns");
+    assert_found(&r, "moisture_cohesion", 4.0);
+}

@@ -107,7 +107,12 @@ pub fn signatures(
                         if theta < mech.lower || theta > mech.upper {
                             continue;
                         }
-                        let mut pred = p.predict(&base.with_mechanism(name, theta), &which)?;
+                        // A screen the lab test cannot measure (no heap) shows nothing.
+                        let mut pred = match p.predict(&base.with_mechanism(name, theta), &which) {
+                            Ok(pred) => pred,
+                            Err(e) if e.is_no_heap() => continue,
+                            Err(e) => return Err(e),
+                        };
                         for (i, e) in p.entries.iter().enumerate() {
                             if !which.contains(&e.measurement) {
                                 pred.mean[i] = base_pred.mean[i];

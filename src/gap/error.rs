@@ -27,6 +27,20 @@ pub enum GapError {
 }
 
 impl GapError {
+    /// A pour that formed no heap on its seed and on every replacement seed
+    /// (`analysis.no_heap_retries`): the parameter point lies where the lab test cannot measure an
+    /// angle. A search treats such a trial point as one that fits worse (docs/gap.md, step 5);
+    /// anywhere else it stops the analysis.
+    pub fn is_no_heap(&self) -> bool {
+        matches!(
+            self,
+            GapError::Simulation {
+                source: crate::lab::LabError::NoHeap { .. },
+                ..
+            }
+        )
+    }
+
     pub fn invalid(field: impl Into<String>, message: impl Into<String>) -> Self {
         GapError::Invalid {
             field: field.into(),

@@ -241,7 +241,11 @@ impl Fold<'_> {
                 if xt == x {
                     break;
                 }
-                let zt = self.kept_z(p, &xt)?;
+                let zt = match self.kept_z(p, &xt) {
+                    Ok(zt) => zt,
+                    Err(e) if e.is_no_heap() => continue,
+                    Err(e) => return Err(e),
+                };
                 let c = zt.norm_squared();
                 if c < cur {
                     (x, z, cur, accepted) = (xt, zt, c, true);

@@ -165,7 +165,15 @@ pub fn jacobian(
             }
             let mut xk = x.clone();
             xk[k] += h;
-            let pk = p.predict(&vars.set(point, &xk), &affected)?;
+            let (h, pk) = match p.predict(&vars.set(point, &xk), &affected) {
+                Ok(pk) => (h, pk),
+                // No heap one step on: difference backwards when the other side is in bounds.
+                Err(e) if e.is_no_heap() && x[k] - h >= lo && x[k] - h <= hi => {
+                    xk[k] = x[k] - h;
+                    (-h, p.predict(&vars.set(point, &xk), &affected)?)
+                }
+                Err(e) => return Err(e),
+            };
             for (r, &i) in rows.iter().enumerate() {
                 if pk.mean[i].is_finite() {
                     col[r] = (pk.mean[i] - at.mean[i]) / (h * p.sd[i]);
@@ -218,17 +226,23 @@ fn pattern_step(
             })
         })
         .collect();
-    let tried: Vec<(Point, Prediction, f64)> = moves
+    let tried: Vec<Option<(Point, Prediction, f64)>> = moves
         .into_par_iter()
         .map(|x| {
             let cand = vars.set(point, &x);
-            let pred = p.predict(&cand, which)?;
-            let c = sse(p, &pred, rows);
-            Ok((cand, pred, c))
+            match p.predict(&cand, which) {
+                Ok(pred) => {
+                    let c = sse(p, &pred, rows);
+                    Ok(Some((cand, pred, c)))
+                }
+                Err(e) if e.is_no_heap() => Ok(None),
+                Err(e) => Err(e),
+            }
         })
         .collect::<Result<_, GapError>>()?;
     Ok(tried
         .into_iter()
+        .flatten()
         .filter(|t| t.2 < cur)
         .min_by(|a, b| a.2.total_cmp(&b.2)))
 }
@@ -307,7 +321,14 @@ pub fn refit(
                     break;
                 }
                 let cand = vars.set(&point, &x1);
-                let cpred = p.predict(&cand, which)?;
+                let cpred = match p.predict(&cand, which) {
+                    Ok(cpred) => cpred,
+                    Err(e) if e.is_no_heap() => {
+                        lambda *= 4.0;
+                        continue;
+                    }
+                    Err(e) => return Err(e),
+                };
                 let c = sse(p, &cpred, &rows);
                 if c < cur {
                     let gain = cur - c;

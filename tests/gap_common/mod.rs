@@ -10,7 +10,7 @@ use demcal::gap::{GapError, SimCase, SimOutput, Simulator};
 
 pub struct Toy;
 
-fn gauss(seed: u64, salt: u64) -> f64 {
+pub fn gauss(seed: u64, salt: u64) -> f64 {
     // SplitMix64 → two uniforms → Box–Muller.
     let mut x = seed.wrapping_mul(0x9E3779B97F4A7C15) ^ salt.wrapping_mul(0xBF58476D1CE4E5B9);
     let mut next = || {

@@ -182,6 +182,7 @@ fn estimate(
         "mechanism": mechanism, "truth": truth, "synth_seed": synth_seed,
         "estimate": e.value, "profile": m.interval, "wald": m.wald,
         "threshold": m.threshold, "sse": e.sse, "min_profile_sse": m.min_sse,
+        "profile_points": m.points,
         "recalibrated_sse": e.recalibrated_sse, "simulations": e.simulations,
         "wall_s": started.elapsed().as_secs_f64(),
         "parameters": e.parameters.iter().map(|q| json!({
@@ -247,7 +248,11 @@ fn profile_intervals_cover_the_truth_at_their_nominal_rate() {
         .ok()
         .map(|d| SimCache::open(Path::new(&d)).expect("GAP_CACHE"));
     let mut failures = Vec::new();
-    for (mech, truth) in [("bond_viscosity", 6000.0), ("film_anisotropy", -0.2)] {
+    // Truths off the grid of the analysis' starts (the signature step, its 4 and 16 multiples:
+    // 0.05, 0.2, 0.8 for the anisotropy): at -0.2 the refit started at the truth and, its
+    // moves below 5 % of a standard error, stayed there in 11 of 20 sets (docs/gap.md,
+    // "Intervals"), which tests nothing.
+    for (mech, truth) in [("bond_viscosity", 6000.0), ("film_anisotropy", -0.17)] {
         if only
             .as_deref()
             .is_some_and(|o| !o.split(',').any(|m| m == mech))
@@ -281,7 +286,7 @@ fn profile_intervals_cover_the_truth_at_their_nominal_rate() {
 /// The same study on the closed-form strip of `tests/gap_common` (seed noise of 1 % in the
 /// strength, three seeds, forward-difference Jacobians through that noise, curves sampled at 40
 /// points): 40 data sets per mechanism, in CI. Both intervals are counted; the profile interval
-/// must be consistent with 95 % and the Wald interval is reported beside it.
+/// must be consistent with 95 % (binomial p ≥ 0.025 each: family-wise 5 %) and the Wald interval is reported beside it.
 #[test]
 fn toy_profile_intervals_cover_the_truth_at_their_nominal_rate() {
     use demcal::gap::synth::synthesize as synth;
@@ -298,7 +303,17 @@ fn toy_profile_intervals_cover_the_truth_at_their_nominal_rate() {
             let e = estimate_mechanism(&base, &data, &gap_common::Toy, mech, false).unwrap();
             let m = e.parameters.last().unwrap();
             t.0 += 1;
-            t.1 += usize::from(m.interval[0] <= truth && truth <= m.interval[1]);
+            let covered = m.interval[0] <= truth && truth <= m.interval[1];
+            if !covered {
+                eprintln!(
+                    "toy {mech} set {}: {} [{}, {}] misses {truth}",
+                    500 + set,
+                    e.value,
+                    m.interval[0],
+                    m.interval[1]
+                );
+            }
+            t.1 += usize::from(covered);
             t.2 += usize::from(m.wald[0] <= truth && truth <= m.wald[1]);
             t.3.push(e.value - truth);
         }
@@ -314,10 +329,13 @@ fn toy_profile_intervals_cover_the_truth_at_their_nominal_rate() {
         );
         report.push((mech, t.1, t.0));
     }
+    // Two coverage tests in one: each at 0.025, so that a correct 95 % interval fails this
+    // test 5 % of the time, not ~10 % (Bonferroni).
+    let level = 0.05 / report.len() as f64;
     for (mech, k, n) in report {
         assert!(
-            binomial_p(k, n, 0.95) >= 0.05,
-            "{mech}: the profile interval covered the truth {k} of {n} times"
+            binomial_p(k, n, 0.95) >= level,
+            "{mech}: the profile interval covered the truth {k} of {n} times (binomial p < {level})"
         );
     }
 }

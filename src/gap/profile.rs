@@ -122,9 +122,18 @@ pub fn interval(
     let mut ends = [lo, hi];
     for (side, dir) in [(0usize, -1.0f64), (1, 1.0)] {
         let bound = if dir < 0.0 { lo } else { hi };
-        let mut w = (1.96 * wald_sd).max(step);
+        // The first probe at the Wald half-width: the profile's own scale. A mechanism's step
+        // is the scale of its finite difference, which can be far beyond the interval (the lab
+        // strip's viscosity: a step of 10 000 Pa·s against a Wald half-width of 63), and
+        // [`BISECTIONS`] halvings of such a bracket leave it wider than the interval itself.
+        let mut w = if wald_sd > 0.0 && wald_sd.is_finite() {
+            1.96 * wald_sd
+        } else {
+            step
+        };
         let mut inside = x_hat[k];
-        let mut crossed: Option<f64> = None;
+        let mut s_inside = fit.sse;
+        let mut crossed: Option<(f64, f64)> = None;
         for _ in 0..MAX_EXPANSIONS {
             let v = (x_hat[k] + dir * w).clamp(lo, hi);
             if (v - inside).abs() <= 1e-12 * step.max(1e-300) {
@@ -134,10 +143,10 @@ pub fn interval(
             points.push([v, s]);
             min_sse = min_sse.min(s);
             if s - min_sse > threshold {
-                crossed = Some(v);
+                crossed = Some((v, s));
                 break;
             }
-            inside = v;
+            (inside, s_inside) = (v, s);
             if v == bound {
                 break;
             }
@@ -145,19 +154,19 @@ pub fn interval(
         }
         ends[side] = match crossed {
             None => bound,
-            Some(mut out) => {
+            Some((mut out, mut s_out)) => {
                 for _ in 0..BISECTIONS {
                     let mid = 0.5 * (inside + out);
                     let s = profile(mid)?;
                     points.push([mid, s]);
                     min_sse = min_sse.min(s);
                     if s - min_sse > threshold {
-                        out = mid;
+                        (out, s_out) = (mid, s);
                     } else {
-                        inside = mid;
+                        (inside, s_inside) = (mid, s);
                     }
                 }
-                0.5 * (inside + out)
+                crossing(inside, s_inside, out, s_out, min_sse + threshold)
             }
         };
     }
@@ -171,4 +180,33 @@ pub fn interval(
         min_sse,
         points,
     })
+}
+
+/// Where the profile crosses `level` in the last bracket `[inside, out]`: the secant through
+/// its two simulated ends (the profile is near quadratic over a bracket 1/32 of the search
+/// width, so the secant is accurate to the square of that), the midpoint when the ends do not
+/// straddle `level` (the minimum moved during the search). The midpoint alone left the edge
+/// up to half a bracket from the crossing.
+fn crossing(inside: f64, s_inside: f64, out: f64, s_out: f64, level: f64) -> f64 {
+    let (below, above) = (level - s_inside, s_out - level);
+    if below >= 0.0 && above > 0.0 && (below + above).is_finite() {
+        inside + (out - inside) * below / (below + above)
+    } else {
+        0.5 * (inside + out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::crossing;
+
+    #[test]
+    fn the_edge_is_the_secant_crossing_of_the_last_bracket() {
+        // SSE 1 at 0, 5 at 1, level 2: a quarter of the way out.
+        assert!((crossing(0.0, 1.0, 1.0, 5.0, 2.0) - 0.25).abs() < 1e-15);
+        // Downwards too.
+        assert!((crossing(0.0, 1.0, -2.0, 3.0, 2.0) + 1.0).abs() < 1e-15);
+        // Ends that do not straddle the level (the minimum fell below both): the midpoint.
+        assert_eq!(crossing(0.0, 3.0, 1.0, 5.0, 2.0), 0.5);
+    }
 }

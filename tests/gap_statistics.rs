@@ -245,9 +245,8 @@ fn expected_heldout_error_follows_the_folds_leverage() {
     }
 }
 
-#[test]
-fn moisture_cohesion_hidden_across_moistures_is_found() {
-    let plan = r#"
+/// Four repose conditions at moistures 0.05–0.20: the toy moisture-cohesion design.
+const FOUR_MOISTURES: &str = r#"
 [[measurements]]
 experiment = "repose"
 conditions = { moisture = 0.05 }
@@ -265,6 +264,10 @@ experiment = "repose"
 conditions = { moisture = 0.20 }
 responses = ["angle_deg"]
 "#;
+
+#[test]
+fn moisture_cohesion_hidden_across_moistures_is_found() {
+    let plan = FOUR_MOISTURES;
     let base = toy_model("[analysis]\ncandidates = []");
     let d = data(
         &truth_with(&base, "moisture_cohesion", 4.0),
@@ -616,25 +619,6 @@ impl Simulator for ColumnsAbove {
         Ok(o)
     }
 }
-
-const FOUR_MOISTURES: &str = r#"
-[[measurements]]
-experiment = "repose"
-conditions = { moisture = 0.05 }
-responses = ["angle_deg"]
-[[measurements]]
-experiment = "repose"
-conditions = { moisture = 0.10 }
-responses = ["angle_deg"]
-[[measurements]]
-experiment = "repose"
-conditions = { moisture = 0.15 }
-responses = ["angle_deg"]
-[[measurements]]
-experiment = "repose"
-conditions = { moisture = 0.20 }
-responses = ["angle_deg"]
-"#;
 
 /// A trial point where the heap cannot form is a worse point, not the end of the analysis: the
 /// recalibration's first Gauss–Newton step on a convex response lands at γ ≈ 1.62 (closed form:

@@ -822,21 +822,46 @@ components:
           additionalProperties: false
           properties:
             centre_points: { type: integer, minimum: 1, maximum: 20, default: 5 }
+            replicates: { type: integer, minimum: 1, maximum: 5, default: 1, description: Runs per design point, each on its own seed. }
             centre: { type: array, items: { type: number }, description: Required without a steepest path. }
             half_range: { type: array, items: { type: number, exclusiveMinimum: 0 }, description: Required without a steepest path. }
         verification:
           type: object
           additionalProperties: false
           properties:
-            replicates: { type: integer, minimum: 1, maximum: 50, default: 3 }
+            replicates: { type: integer, minimum: 1, maximum: 50, default: 10, description: Fresh seeds per verification. }
             confidence: { type: number, exclusiveMinimum: 0.5, exclusiveMaximum: 1, default: 0.95 }
+        sequential:
+          type: object
+          additionalProperties: false
+          description: "The noisy root search after the one-shot optimum (docs/doe.md, Sequential stage): probes along one factor until a verification on fresh seeds passes (mean within tolerance, target inside its 95 % CI) or max_runs are spent."
+          properties:
+            enabled: { type: boolean, description: "Default: on with one response, off with several (the paper's one-shot method)." }
+            factor: { type: string, description: "The factor searched; default the one with the largest effect at the one-shot optimum." }
+            replicates: { type: integer, minimum: 2, maximum: 20, default: 4, description: Seeds per probe. }
+            max_runs: { type: integer, minimum: 3, maximum: 500, default: 40, description: "Runs per target, verifications and replacement pours included; at least replicates + verification.replicates." }
+            bounds: { type: array, items: { type: number }, minItems: 2, maxItems: 2, description: "[low, high] of the searched factor; default the design box widened to twice its half ranges." }
+        targets:
+          type: array
+          maxItems: 8
+          description: "Several measured values of the one response, calibrated on one shared path and design (e.g. the four Korla layers); each verified target stores the parameter set <name>-<target name>."
+          items:
+            type: object
+            required: [name, value]
+            additionalProperties: false
+            properties:
+              name: { type: string, minLength: 1, maxLength: 100, pattern: "\\S" }
+              value: { type: number }
+              tolerance: { type: number, exclusiveMinimum: 0 }
+              set: { type: object, description: "Template fields (JSON pointer -> value) this target's runs and parameter set carry, e.g. {\"/layer\": \"50-100\"}; labels only." }
+        no_heap_replacements: { type: integer, minimum: 0, maximum: 10, default: 3, description: Replacement pours under no_heap = replace. }
         seed: { type: integer, minimum: 0, default: 1 }
         note: { type: string }
         no_heap:
           type: string
-          enum: [stop, skip]
-          default: stop
-          description: "A repose run whose heap did not form is a failed measurement: stop fails the campaign naming it; skip leaves it out of its stage and lists it in state.no_heap_runs."
+          enum: [replace, stop, skip]
+          default: replace
+          description: "A repose run whose heap did not form is a failed measurement: replace pours it again on a new seed (up to no_heap_replacements times) and records a point where every pour failed as infeasible; skip records it infeasible at once; stop fails the campaign naming it."
     CampaignStatus:
       type: string
       enum: [running, succeeded, failed, cancelled]
@@ -887,7 +912,13 @@ components:
             box_behnken: { type: [object, "null"], description: Centre and half ranges of the design. }
             optimum: { type: [object, "null"], description: "Desirability optimum: coded, actual, predictions." }
             target_set: { type: [object, "null"], description: Share of the design box meeting the targets within tolerance. }
-            no_heap_runs: { type: array, items: { type: object }, description: "Runs left out under no_heap = skip because their heap did not form (stage, run, label, job, error)." }
+            no_heap_runs: { type: array, items: { type: object }, description: "Runs whose heap did not form (stage, run, label, job, seed, causes)." }
+            infeasible: { type: array, items: { type: object }, description: "Design points where every pour formed no heap (stage, label, actual, pours, causes)." }
+            replacements: { type: array, items: { type: object }, description: "Replacement pours (stage, run_order, replaces)." }
+            sequential:
+              type: array
+              items: { type: object }
+              description: "Per target: the searched factor, the line, every round (probe or verification, setting, runs, verdict), the latest proposal (probes, seed sd, bracket, slope) and the outcome (ended_by verified | budget | unreachable, calibrated factors, verification, rule, target_set)." 
             verification:
               type: [array, "null"]
               description: Per response, the mean of the replicates against the fit's prediction interval and the error against the target.

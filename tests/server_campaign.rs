@@ -17,6 +17,7 @@ fn surface_plan() -> Value {
         "steepest": {"start": [0.0, 0.1, 0.0], "step": [0.2, 0.05, 0.1], "points": 5},
         "box_behnken": {"centre_points": 5},
         "verification": {"replicates": 3},
+        "sequential": {"enabled": false},
         "seed": 11
     })
 }
@@ -226,7 +227,8 @@ async fn campaign_on_a_real_scene_runs_every_stage_and_can_be_submitted_as_a_job
         ],
         "responses": [{"name": "kinetic_energy_j", "target": 1e-4}],
         "box_behnken": {"centre": [0.5, 0.5, 0.1], "half_range": [0.2, 0.2, 0.05], "centre_points": 3},
-        "verification": {"replicates": 2}
+        "verification": {"replicates": 2},
+        "sequential": {"enabled": false}
     });
     let (code, c) = s
         .post("/api/v1/jobs", &json!({"kind": "campaign", "spec": plan}))

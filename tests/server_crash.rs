@@ -124,7 +124,7 @@ fn sigkill_mid_campaign_then_restart_finishes_it_without_rerunning_stored_runs()
             {"name": "static_friction", "path": "/interactions/0/static_friction"},
             {"name": "rolling_friction", "path": "/interactions/0/rolling_friction"}
         ],
-        "responses": [{"name": "kinetic_energy_j", "target": 1e-6}],
+        "responses": [{"name": "kinetic_energy_j", "target": 1e-6}], "sequential": {"enabled": false},
         "steepest": {"start": [0.3, 0.3, 0.05], "step": [0.1, 0.1, 0.02], "points": 4},
         "box_behnken": {"centre_points": 3},
         "verification": {"replicates": 2},

@@ -81,7 +81,7 @@ fn scene_plan(scene: Value) -> Value {
         "factors": [{"name": "e", "path": "/interactions/0/restitution"},
                     {"name": "mu", "path": "/interactions/0/static_friction"},
                     {"name": "mur", "path": "/interactions/0/rolling_friction"}],
-        "responses": [{"name": "particles", "target": 20.0}],
+        "responses": [{"name": "particles", "target": 20.0}], "sequential": {"enabled": false},
         "box_behnken": {"centre": [0.4, 0.5, 0.1], "half_range": [0.1, 0.1, 0.05]}
     })
 }
@@ -91,7 +91,7 @@ fn surface_plan() -> Value {
         "name": "surface-check",
         "template": {"experiment": "surface", "x": [0.0, 0.0, 0.0]},
         "factors": [{"name": "a", "path": "/x/0"}, {"name": "b", "path": "/x/1"}, {"name": "c", "path": "/x/2"}],
-        "responses": [{"name": "y", "target": 45.0}],
+        "responses": [{"name": "y", "target": 45.0}], "sequential": {"enabled": false},
         "box_behnken": {"centre": [0.0, 0.0, 0.0], "half_range": [0.2, 0.2, 0.2], "centre_points": 1},
         "verification": {"replicates": 1},
         "seed": 11

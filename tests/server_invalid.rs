@@ -618,8 +618,32 @@ fn shipped_campaign_configs_are_valid_plans_matching_the_paper() {
             }
         }
     }
+    let korla =
+        demcal::jobs::campaign::check_plan(&read("campaign_korla.toml"), &registry, &limits)
+            .expect("korla plan");
+    let targets: Vec<(String, f64)> = korla
+        .targets
+        .iter()
+        .map(|t| (t.name.clone(), t.value))
+        .collect();
+    assert_eq!(
+        targets,
+        [
+            ("0-50", 44.42),
+            ("50-100", 45.84),
+            ("100-150", 47.90),
+            ("150-200", 49.72)
+        ]
+        .map(|(n, v)| (n.to_string(), v))
+    );
+    assert!(korla.sequential_enabled() && korla.verification.replicates >= 10);
+    assert!(korla.run_count() <= limits.max_campaign_runs);
     let film = demcal::jobs::campaign::check_plan(&read("campaign_film.toml"), &registry, &limits)
         .expect("film plan");
+    assert!(
+        !film.sequential_enabled(),
+        "two responses: the one-shot method"
+    );
     assert_eq!(film.kind(), "tensile");
     let (c, h) = (
         film.box_behnken.centre.clone().unwrap(),

@@ -120,7 +120,7 @@ async fn dashboard_pages_on_ten_thousand_jobs() {
         "name": "bench-surface",
         "template": {"experiment": "surface", "x": [0.0, 0.0, 0.0]},
         "factors": [{"name": "a", "path": "/x/0"}, {"name": "b", "path": "/x/1"}, {"name": "c", "path": "/x/2"}],
-        "responses": [{"name": "y", "target": 45.0}],
+        "responses": [{"name": "y", "target": 45.0}], "sequential": {"enabled": false},
         "steepest": {"start": [0.0, 0.1, 0.0], "step": [0.2, 0.05, 0.1], "points": 5},
         "box_behnken": {"centre_points": 5},
         "verification": {"replicates": 3},

@@ -217,7 +217,7 @@ async fn campaign_progress_and_stage_changes_are_sent() {
         "name": "events-surface",
         "template": {"experiment": "slow_surface", "x": [0.0, 0.0, 0.0]},
         "factors": [{"name": "a", "path": "/x/0"}, {"name": "b", "path": "/x/1"}, {"name": "c", "path": "/x/2"}],
-        "responses": [{"name": "y", "target": 45.0}],
+        "responses": [{"name": "y", "target": 45.0}], "sequential": {"enabled": false},
         "steepest": {"start": [0.0, 0.1, 0.0], "step": [0.2, 0.05, 0.1], "points": 3},
         "box_behnken": {"centre_points": 3},
         "verification": {"replicates": 2},

@@ -50,6 +50,7 @@ fn run(stage: DoeStage, order: i64, job: &str, status: JobStatus) -> DoeRunRow {
         job_id: job.into(),
         job_status: status,
         job_error: None,
+        job_failure: None,
         responses: (status == JobStatus::Succeeded).then(|| json!({"angle_deg": 41.5})),
         result: None,
     }

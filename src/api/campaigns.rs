@@ -155,6 +155,9 @@ pub async fn get(
     v["target_set"] = c.state.get("target_set").cloned().unwrap_or(Value::Null);
     v["verification"] = c.state.get("verification").cloned().unwrap_or(Value::Null);
     v["no_heap_runs"] = c.state.get("no_heap_runs").cloned().unwrap_or(json!([]));
+    v["infeasible"] = c.state.get("infeasible").cloned().unwrap_or(json!([]));
+    v["replacements"] = c.state.get("replacements").cloned().unwrap_or(json!([]));
+    v["sequential"] = c.state.get("sequential").cloned().unwrap_or(json!([]));
     v["runs"] = json!(runs.iter().map(run_view).collect::<Vec<_>>());
     v["fits"] = Value::Object(fits.into_iter().collect());
     Ok(Json(v))

@@ -11,6 +11,7 @@ use std::fmt::Write;
 use serde_json::Value;
 
 use crate::doe::Term;
+use crate::jobs::campaign::state::CampaignState;
 use crate::jobs::campaign::{CampaignPlan, driver::campaign_fits};
 use crate::plot::{Chart, Contour, Plot, escape, format_value};
 use crate::store::{CampaignRow, DoeRunRow, DoeStage, JobStatus};
@@ -384,6 +385,10 @@ pub fn render_body(
             let _ = write!(out, "<p>non-uniqueness: {}</p>", escape(s));
         }
     }
+    if let Ok(state) = CampaignState::parse(&c.id, &c.state) {
+        sequential_section(&mut out, &plan, &state);
+        infeasible_section(&mut out, &state);
+    }
     let ver = of(DoeStage::Verification);
     if !ver.is_empty() {
         out.push_str("<h2>Verification</h2>");
@@ -416,4 +421,136 @@ pub fn render_body(
         }
     }
     out
+}
+
+/// Each target's search: the calibrated set beside the measured value, how the search ended, its
+/// verification, the non-uniqueness of one target, and a plot of the probes.
+fn sequential_section(out: &mut String, plan: &CampaignPlan, state: &CampaignState) {
+    if state.sequential.is_empty() {
+        return;
+    }
+    let response = plan.responses.first().map_or("", |r| r.name.as_str());
+    out.push_str("<h2>Sequential stage</h2><table><tr><th>target</th><th>measured</th>");
+    for f in &plan.factors {
+        let _ = write!(out, "<th>{}</th>", escape(&f.name));
+    }
+    out.push_str(
+        "<th>verified mean</th><th>95 % CI</th><th>n</th><th>ended by</th><th>runs</th></tr>",
+    );
+    for s in &state.sequential {
+        let _ = write!(
+            out,
+            "<tr><td>{}</td><td>{}</td>",
+            escape(&s.name),
+            format_value(s.search.target)
+        );
+        let actual = s
+            .outcome
+            .as_ref()
+            .map_or_else(|| s.start.clone(), |o| o.actual.clone());
+        for x in &actual {
+            let _ = write!(out, "<td>{}</td>", format_value(*x));
+        }
+        match s.outcome.as_ref() {
+            Some(o) => {
+                let (mean, ci, n) = o.verification.as_ref().map_or(
+                    ("–".to_string(), "–".to_string(), "–".to_string()),
+                    |v| {
+                        (
+                            format_value(v.mean),
+                            format!("[{}, {}]", format_value(v.ci[0]), format_value(v.ci[1])),
+                            v.n.to_string(),
+                        )
+                    },
+                );
+                let _ = write!(
+                    out,
+                    "<td>{mean}</td><td>{ci}</td><td>{n}</td><td>{:?}</td><td>{}</td></tr>",
+                    o.ended_by, o.runs_used
+                );
+            }
+            None => {
+                let _ = write!(
+                    out,
+                    "<td>–</td><td>–</td><td>–</td><td>searching</td><td>{}</td></tr>",
+                    s.runs_used
+                );
+            }
+        }
+    }
+    out.push_str("</table>");
+    for s in &state.sequential {
+        let _ = write!(
+            out,
+            "<h3>{}: {} = {} along {}</h3><p>one-shot optimum predicted {} there; {} rounds.</p>",
+            escape(&s.name),
+            escape(response),
+            format_value(s.search.target),
+            escape(&s.factor),
+            format_value(s.one_shot_prediction),
+            s.rounds.len()
+        );
+        if let Some(o) = &s.outcome {
+            let _ = write!(out, "<p>rule: {}</p>", escape(&o.rule));
+            if let Some(t) = &o.target_set {
+                let _ = write!(out, "<p>not unique: {}</p>", escape(&t.summary));
+            }
+        }
+        let mut probes = Vec::new();
+        let mut errors = Vec::new();
+        let mut verified = Vec::new();
+        let mut verified_err = Vec::new();
+        for r in &s.rounds {
+            if let Some(v) = &r.verification {
+                verified.push((r.t, v.mean));
+                verified_err.push(v.ci[1] - v.mean);
+            }
+        }
+        if let Some(p) = &s.proposal {
+            for q in &p.probes {
+                probes.push((q.t, q.mean));
+                errors.push(1.96 * q.se);
+            }
+        }
+        if probes.is_empty() && verified.is_empty() {
+            continue;
+        }
+        let mut chart = Chart::new(&format!("{}: {} against {}", s.name, response, s.factor))
+            .x_label(&s.factor)
+            .y_label(response)
+            .points_with_errors("probe means (95 %)", &probes, &errors)
+            .hline("target", s.search.target);
+        if !verified.is_empty() {
+            chart = chart.points_with_errors("verifications (95 % CI)", &verified, &verified_err);
+        }
+        out.push_str(&inline(chart.to_svg()));
+    }
+}
+
+/// Design points where every pour failed to form a heap.
+fn infeasible_section(out: &mut String, state: &CampaignState) {
+    if state.infeasible.is_empty() && state.no_heap_runs.is_empty() {
+        return;
+    }
+    let _ = write!(
+        out,
+        "<h2>Pours without a heap</h2><p>{} pours formed no heap; {} were poured again on new seeds.</p>",
+        state.no_heap_runs.len(),
+        state.replacements.len()
+    );
+    if !state.infeasible.is_empty() {
+        out.push_str("<table><tr><th>stage</th><th>point</th><th>settings</th><th>pours</th><th>causes</th></tr>");
+        for p in &state.infeasible {
+            let _ = write!(
+                out,
+                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                p.stage.as_str(),
+                escape(&p.label),
+                escape(&crate::jobs::campaign::plan::fmt_point(&p.actual)),
+                p.pours,
+                escape(&p.causes.join("; "))
+            );
+        }
+        out.push_str("</table>");
+    }
 }

@@ -49,6 +49,7 @@
 //! | [`optimize`] | desirability optimiser, non-uniqueness of a target |
 //! | [`confirm`](mod@confirm) | confirmation of an optimum by verification runs |
 //! | [`centre`] | centre-point diagnostic: curvature vs a centre offset |
+//! | [`root`] | the noisy root of a monotone response on one factor (the sequential stage) |
 //! | [`report`] | the `demcal fit` JSON report and text table |
 //! | [`contour`](mod@contour) | SVG contour plot of a fitted response over two factors |
 
@@ -65,6 +66,7 @@ mod lsq;
 pub mod named;
 pub mod optimize;
 pub mod report;
+pub mod root;
 mod stats;
 pub mod terms;
 

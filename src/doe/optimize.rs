@@ -498,10 +498,19 @@ pub struct TargetTolerance<'a> {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FactorSpread {
     pub factor: String,
+    /// NaN (JSON `null`) when no setting meets the targets.
+    #[serde(deserialize_with = "range_or_nan")]
     pub coded: [f64; 2],
+    #[serde(deserialize_with = "range_or_nan")]
     pub actual: [f64; 2],
     /// Share of the factor's box range spanned, 0…1.
     pub fraction_of_range: f64,
+}
+
+/// A stored range whose ends JSON wrote as `null` (NaN: nothing met the targets) reads back as NaN.
+fn range_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
+    let [a, b] = <[Option<f64>; 2]>::deserialize(d)?;
+    Ok([a.unwrap_or(f64::NAN), b.unwrap_or(f64::NAN)])
 }
 
 /// How non-unique the answer to "which settings give these targets?" is.

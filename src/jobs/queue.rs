@@ -33,7 +33,7 @@ use super::metrics::Metrics;
 use super::registry::Registry;
 use super::submission::CheckedJob;
 use crate::store::{
-    CancelOutcome, JobRow, JobStatus, Lease, NewJob, RecoveryReport, Store, StoreError,
+    CancelOutcome, JobFailure, JobRow, JobStatus, Lease, NewJob, RecoveryReport, Store, StoreError,
 };
 
 /// A simulation's outcome — the spec as its kind parsed it with the result, or the kind's error;
@@ -495,19 +495,16 @@ impl Queue {
             }
             Ok(Err(e)) => {
                 let msg = e.to_string();
-                self.write_with_retry(|| {
-                    self.store.finish_job(&lease, JobStatus::Failed, Some(&msg))
-                })
-                .await;
+                let failure = failure_of(&e);
+                self.write_with_retry(|| self.store.fail_job(&lease, &msg, &failure))
+                    .await;
                 "failed"
             }
             Err(panic) => {
                 let msg = format!("the simulation panicked: {panic}");
                 error!(job = %job.id, "{msg}");
-                self.write_with_retry(|| {
-                    self.store.finish_job(&lease, JobStatus::Failed, Some(&msg))
-                })
-                .await;
+                self.write_with_retry(|| self.store.fail_job(&lease, &msg, &JobFailure::Panic))
+                    .await;
                 "panicked"
             }
         };
@@ -635,4 +632,19 @@ fn with_engine_source(mut result: Value) -> Value {
             .or_insert_with(|| Value::from(crate::provenance::ENGINE_SOURCE));
     }
     result
+}
+
+/// The typed cause stored with a failed job (`jobs.failure`), from the kind's error.
+fn failure_of(e: &LabError) -> JobFailure {
+    match e {
+        LabError::NoHeap { seed, causes } => JobFailure::NoHeap {
+            seed: *seed,
+            causes: causes.clone(),
+        },
+        LabError::Invalid { field, .. } => JobFailure::Invalid {
+            field: field.clone(),
+        },
+        LabError::Engine(_) => JobFailure::Engine,
+        LabError::Cancelled | LabError::Other(_) => JobFailure::Other,
+    }
 }

@@ -7,6 +7,7 @@ use serde_json::Value;
 use sqlx::Row;
 use sqlx::any::AnyRow;
 
+use super::failure::JobFailure;
 use super::jobs::{JobStatus, NewJob, insert_job_in};
 use super::params::{NewParameterSet, insert_parameter_set_in};
 use super::{Store, StoreError, now_ms, parse_json};
@@ -47,6 +48,8 @@ impl CampaignStatus {
 pub enum CampaignStage {
     Steepest,
     BoxBehnken,
+    /// The one-shot verification, or the sequential stage's probes and verifications (the
+    /// campaign state says which: `state.sequential`).
     Verification,
     Done,
 }
@@ -82,11 +85,12 @@ impl CampaignStage {
 }
 
 /// The design a DOE run belongs to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DoeStage {
     Steepest,
     BoxBehnken,
+    /// Verification runs, and the sequential stage's probes and verifications.
     Verification,
 }
 
@@ -163,6 +167,8 @@ pub struct DoeRunRow {
     pub job_id: String,
     pub job_status: JobStatus,
     pub job_error: Option<String>,
+    /// The typed cause when the job failed (`jobs.failure`).
+    pub job_failure: Option<JobFailure>,
     pub responses: Option<Value>,
     #[serde(skip)]
     pub result: Option<Value>,
@@ -181,7 +187,8 @@ pub struct CampaignAdvance {
     /// `(response name, fit JSON)`.
     pub fits: Vec<(String, Value)>,
     pub new_runs: Vec<NewDoeRun>,
-    pub parameter_set: Option<NewParameterSet>,
+    /// Calibrated sets (one per target), each with its `parent_id` lineage already resolved.
+    pub parameter_sets: Vec<NewParameterSet>,
 }
 
 fn campaign_from_row(row: &AnyRow) -> Result<CampaignRow, StoreError> {
@@ -335,7 +342,7 @@ impl Store {
     /// The design points of a campaign in stage and run order, with their jobs' state and results.
     pub async fn doe_runs(&self, campaign_id: &str) -> Result<Vec<DoeRunRow>, StoreError> {
         let rows = sqlx::query(
-            "SELECT d.*, j.status AS job_status, j.error AS job_error, r.result AS result FROM doe_runs d \
+            "SELECT d.*, j.status AS job_status, j.error AS job_error, j.failure AS job_failure, r.result AS result FROM doe_runs d \
              JOIN jobs j ON j.id = d.job_id LEFT JOIN runs r ON r.job_id = d.job_id \
              WHERE d.campaign_id = $1 ORDER BY d.id",
         )
@@ -349,6 +356,7 @@ impl Store {
                 let responses: Option<String> = row.try_get("responses")?;
                 let result: Option<String> = row.try_get("result")?;
                 let coded: String = row.try_get("coded")?;
+                let failure: Option<String> = row.try_get("job_failure")?;
                 let actual: String = row.try_get("actual")?;
                 Ok(DoeRunRow {
                     id: row.try_get("id")?,
@@ -367,6 +375,7 @@ impl Store {
                         value: status,
                     })?,
                     job_error: row.try_get("job_error")?,
+                    job_failure: JobFailure::from_column(failure.as_deref()),
                     responses: responses
                         .map(|t| parse_json("doe_runs.responses", &t))
                         .transpose()?,
@@ -439,7 +448,7 @@ impl Store {
             .await?;
         }
         insert_doe_runs_in(&mut tx, id, &adv.new_runs, now).await?;
-        if let Some(p) = &adv.parameter_set {
+        for p in &adv.parameter_sets {
             insert_parameter_set_in(&mut tx, self.backend, p, now).await?;
         }
         if adv.status != CampaignStatus::Running {

@@ -47,6 +47,7 @@
 //! Measured effect on the submission benchmark: docs/perf/submission.md.
 
 mod campaigns;
+mod failure;
 mod jobs;
 mod listing;
 mod params;
@@ -64,6 +65,7 @@ pub use campaigns::{
     CampaignAdvance, CampaignRow, CampaignStage, CampaignStatus, DoeRunRow, DoeStage, NewCampaign,
     NewDoeRun,
 };
+pub use failure::JobFailure;
 pub use jobs::{
     CancelOutcome, HeartbeatOutcome, JobFilter, JobRow, JobStatus, Lease, NewJob, RecoveryReport,
     RunRow,

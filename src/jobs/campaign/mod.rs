@@ -6,6 +6,9 @@
 
 pub mod driver;
 pub mod plan;
+pub mod pours;
+pub mod sequential;
+pub mod state;
 
 /// The `kind` that makes `POST /api/v1/jobs` create a campaign (its `spec` the plan) instead of
 /// a job; no registered kind may take this name.

@@ -69,6 +69,10 @@ pub struct BoxBehnkenPlan {
     /// Centre points (replicated runs with distinct seeds; the paper: 5).
     #[serde(default = "five")]
     pub centre_points: usize,
+    /// Runs per design point, each on its own seed (1 = the paper's design). Replicates measure
+    /// the seed noise the fit's ANOVA compares the lack of fit with.
+    #[serde(default = "one_usize")]
+    pub replicates: usize,
     /// Centre of the design; default the chosen steepest-path point. Required without a path.
     #[serde(default)]
     pub centre: Option<Vec<f64>>,
@@ -81,11 +85,15 @@ pub struct BoxBehnkenPlan {
 fn five() -> usize {
     5
 }
+fn one_usize() -> usize {
+    1
+}
 
 impl Default for BoxBehnkenPlan {
     fn default() -> Self {
         BoxBehnkenPlan {
             centre_points: 5,
+            replicates: 1,
             centre: None,
             half_range: None,
         }
@@ -95,7 +103,9 @@ impl Default for BoxBehnkenPlan {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct VerificationPlan {
-    /// Runs at the optimum, each with its own seed.
+    /// Runs at the optimum, each with its own fresh seed (default 10: with a seed sd of 2° the
+    /// mean of 10 is known to ±1.4°, 95 %).
+    #[serde(default = "ten")]
     pub replicates: usize,
     /// Confidence of the prediction interval the mean of the replicates is checked against.
     #[serde(default = "confidence")]
@@ -105,14 +115,82 @@ pub struct VerificationPlan {
 fn confidence() -> f64 {
     0.95
 }
+fn ten() -> usize {
+    10
+}
 
 impl Default for VerificationPlan {
     fn default() -> Self {
         VerificationPlan {
-            replicates: 3,
+            replicates: 10,
             confidence: 0.95,
         }
     }
+}
+
+/// The sequential stage (docs/doe.md, "Sequential stage"): after the one-shot design, a noisy root
+/// search along one factor for the setting whose mean response meets the target, verified on
+/// fresh seeds, repeated until a verification passes or the run budget is spent.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SequentialPlan {
+    /// `false` ends the campaign after the one-shot verification (the paper's method). Default:
+    /// on for a plan with one response (the stage calibrates one response), off otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub enabled: Option<bool>,
+    /// The factor the search moves; default the one with the largest effect on the first
+    /// response at the one-shot optimum. The others stay at the optimum.
+    #[serde(default)]
+    pub factor: Option<String>,
+    /// Seeds per probe point.
+    #[serde(default = "four")]
+    pub replicates: usize,
+    /// Runs the stage may make per target, verifications and replacement pours included.
+    #[serde(default = "forty")]
+    pub max_runs: usize,
+    /// The range the searched factor may take (actual units); default the design box widened to
+    /// twice its half range on each side (and whatever the experiment's validation allows).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bounds: Option<[f64; 2]>,
+}
+
+fn four() -> usize {
+    4
+}
+fn forty() -> usize {
+    40
+}
+
+impl Default for SequentialPlan {
+    fn default() -> Self {
+        SequentialPlan {
+            enabled: None,
+            factor: None,
+            replicates: 4,
+            max_runs: 40,
+            bounds: None,
+        }
+    }
+}
+
+/// One more measured value of the first response, calibrated on the same path and design: the
+/// Korla layers share one soil model and differ only in their measured angle, so one campaign
+/// calibrates all four (`configs/campaign_korla.toml`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TargetPlan {
+    /// Name of the target (`0-50`); its parameter set is `<campaign name>-<target name>`.
+    pub name: String,
+    /// The measured value.
+    pub value: f64,
+    /// Verification tolerance; default the response's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tolerance: Option<f64>,
+    /// Template fields this target's own runs and parameter set carry (JSON pointer → value),
+    /// e.g. `{"/layer" = "50-100"}`. They label the target; they must not change the physics
+    /// the shared design measured.
+    #[serde(default, skip_serializing_if = "serde_json::Map::is_empty")]
+    pub set: serde_json::Map<String, Value>,
 }
 
 /// A checked campaign plan (the body of `POST /api/v1/campaigns`).
@@ -129,6 +207,12 @@ pub struct CampaignPlan {
     pub box_behnken: BoxBehnkenPlan,
     #[serde(default)]
     pub verification: VerificationPlan,
+    #[serde(default)]
+    pub sequential: SequentialPlan,
+    /// Several targets of the first response (one calibration each, sharing path and design);
+    /// empty = the response's own target.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub targets: Vec<TargetPlan>,
     /// Base seed; run seeds are `seed + stage·1000 + run order`.
     #[serde(default = "default_seed")]
     pub seed: u64,
@@ -138,6 +222,13 @@ pub struct CampaignPlan {
     /// What a run whose heap did not form does to the campaign (`lab::heap`).
     #[serde(default)]
     pub no_heap: NoHeapPolicy,
+    /// Replacement pours of a run whose heap did not form, under `no_heap = "replace"`.
+    #[serde(default = "three_usize")]
+    pub no_heap_replacements: usize,
+}
+
+fn three_usize() -> usize {
+    3
 }
 
 /// A repose run without a cone is a failed measurement, never an angle (docs/repose.md, "Heaps
@@ -145,8 +236,12 @@ pub struct CampaignPlan {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum NoHeapPolicy {
-    /// The campaign fails, naming the run and the cause (default).
+    /// The run is poured again on a replacement seed, up to `no_heap_replacements` times; a
+    /// point where every pour fails is recorded as infeasible with its causes and kept out of
+    /// the analysis (default).
     #[default]
+    Replace,
+    /// The campaign fails, naming the run and the cause.
     Stop,
     /// The run is left out of its stage — a path point is not a candidate, a design run is not
     /// fitted, a verification replicate is not averaged — and listed in `state.no_heap_runs`.
@@ -184,6 +279,17 @@ impl CampaignPlan {
         spec
     }
 
+    /// The spec of a run of one target: [`Self::spec_at`] with the target's `set` fields.
+    pub fn target_spec_at(&self, target: Option<&TargetPlan>, actual: &[f64], seed: u64) -> Value {
+        let mut spec = self.spec_at(actual, seed);
+        for (pointer, v) in target.map(|t| &t.set).into_iter().flatten() {
+            if let Some(slot) = spec.pointer_mut(pointer) {
+                *slot = v.clone();
+            }
+        }
+        spec
+    }
+
     /// The steepest-path points in actual units.
     pub fn path(&self) -> Option<Vec<Vec<f64>>> {
         let s = self.steepest.as_ref()?;
@@ -197,11 +303,49 @@ impl CampaignPlan {
         let bbd = (2 * k)
             .saturating_mul(k.saturating_sub(1))
             .saturating_add(self.box_behnken.centre_points);
+        let last = if self.sequential_enabled() {
+            self.sequential
+                .max_runs
+                .saturating_mul(self.calibration_targets().len())
+        } else {
+            self.verification.replicates
+        };
         self.steepest
             .as_ref()
             .map_or(0, |s| s.points)
-            .saturating_add(bbd)
-            .saturating_add(self.verification.replicates)
+            .saturating_add(bbd.saturating_mul(self.box_behnken.replicates))
+            .saturating_add(last)
+    }
+
+    /// Whether the sequential stage runs (see [`SequentialPlan::enabled`]).
+    pub fn sequential_enabled(&self) -> bool {
+        self.sequential.enabled.unwrap_or(self.responses.len() == 1)
+    }
+
+    /// The calibrations this plan runs: each `targets` entry, or the first response's own target
+    /// (named after the campaign).
+    pub fn calibration_targets(&self) -> Vec<TargetPlan> {
+        let first = &self.responses[..self.responses.len().min(1)];
+        if self.targets.is_empty() {
+            first
+                .iter()
+                .map(|r| TargetPlan {
+                    name: self.name.clone(),
+                    value: r.target,
+                    tolerance: r.tolerance,
+                    set: serde_json::Map::new(),
+                })
+                .collect()
+        } else {
+            self.targets.clone()
+        }
+    }
+
+    /// The verification tolerance of a target: its own, the first response's, or 1 % of it.
+    pub fn tolerance_of(&self, t: &TargetPlan) -> f64 {
+        t.tolerance
+            .or_else(|| self.responses.first().and_then(|r| r.tolerance))
+            .unwrap_or(0.01 * t.value.abs().max(1e-12))
     }
 }
 
@@ -409,6 +553,21 @@ pub fn check_plan(
             "must be in [1, 20]".into(),
         );
     }
+    if !(1..=5).contains(&plan.box_behnken.replicates) {
+        err(
+            &mut errors,
+            "box_behnken.replicates".into(),
+            "must be in [1, 5]".into(),
+        );
+    }
+    check_sequential(&plan, &mut errors);
+    if !(0..=10).contains(&plan.no_heap_replacements) {
+        err(
+            &mut errors,
+            "no_heap_replacements".into(),
+            "must be in [0, 10]".into(),
+        );
+    }
     if !(1..=50).contains(&plan.verification.replicates) {
         err(
             &mut errors,
@@ -561,4 +720,119 @@ pub fn fmt_point(p: &[f64]) -> String {
         .map(|x| format!("{x:.6}"))
         .collect::<Vec<_>>()
         .join(", ")
+}
+
+/// The sequential stage and the targets: a known factor, sizes in range, one response when
+/// several targets share the design, distinct finite targets.
+fn check_sequential(plan: &CampaignPlan, errors: &mut Vec<FieldError>) {
+    let q = &plan.sequential;
+    if let Some(f) = &q.factor
+        && !plan.factors.iter().any(|g| &g.name == f)
+    {
+        errors.push(FieldError::new(
+            "sequential.factor",
+            format!(
+                "{f:?} is not a factor of this plan (one of: {})",
+                plan.factor_names().join(", ")
+            ),
+        ));
+    }
+    if !(2..=20).contains(&q.replicates) {
+        errors.push(FieldError::new(
+            "sequential.replicates",
+            "must be in [2, 20]: the seed noise is measured from the replicates",
+        ));
+    }
+    let least = q.replicates + plan.verification.replicates;
+    if q.max_runs < least || q.max_runs > 500 {
+        errors.push(FieldError::new(
+            "sequential.max_runs",
+            format!(
+                "must be in [{least}, 500]: at least one probe ({}) and one verification ({})",
+                q.replicates, plan.verification.replicates
+            ),
+        ));
+    }
+    if let Some([lo, hi]) = q.bounds
+        && !(lo.is_finite() && hi.is_finite() && lo < hi)
+    {
+        errors.push(FieldError::new(
+            "sequential.bounds",
+            "must be [low, high] with finite low < high",
+        ));
+    }
+    if q.enabled == Some(true) && plan.responses.len() != 1 {
+        errors.push(FieldError::new(
+            "sequential.enabled",
+            format!(
+                "the sequential stage calibrates one response; this plan has {} (set it false for the one-shot method)",
+                plan.responses.len()
+            ),
+        ));
+    }
+    if !plan.targets.is_empty() && !plan.sequential_enabled() {
+        errors.push(FieldError::new(
+            "targets",
+            "several targets need the sequential stage (sequential.enabled)",
+        ));
+    }
+    if !plan.targets.is_empty() && plan.responses.len() != 1 {
+        errors.push(FieldError::new(
+            "targets",
+            format!(
+                "several targets calibrate one response; this plan has {} responses",
+                plan.responses.len()
+            ),
+        ));
+    }
+    if plan.targets.len() > 8 {
+        errors.push(FieldError::new("targets", "at most 8 targets per campaign"));
+    }
+    for (i, t) in plan.targets.iter().enumerate() {
+        if t.name.trim().is_empty() || t.name.chars().count() > 100 {
+            errors.push(FieldError::new(
+                format!("targets[{i}].name"),
+                "must be a non-empty string of at most 100 characters",
+            ));
+        }
+        if plan.targets[..i].iter().any(|u| u.name == t.name) {
+            errors.push(FieldError::new(
+                format!("targets[{i}].name"),
+                format!("{:?} is used twice", t.name),
+            ));
+        }
+        if !t.value.is_finite() {
+            errors.push(FieldError::new(
+                format!("targets[{i}].value"),
+                "must be a finite number",
+            ));
+        }
+        if t.tolerance.is_some_and(|x| !(x > 0.0 && x.is_finite())) {
+            errors.push(FieldError::new(
+                format!("targets[{i}].tolerance"),
+                "must be a positive number",
+            ));
+        }
+        for (pointer, v) in &t.set {
+            let field = format!("targets[{i}].set.{pointer}");
+            match plan.template.pointer(pointer) {
+                None => errors.push(FieldError::new(
+                    field,
+                    "does not exist in the template (a JSON pointer such as /layer)",
+                )),
+                Some(old) if std::mem::discriminant(old) != std::mem::discriminant(v) => errors
+                    .push(FieldError::new(
+                        field,
+                        "must have the template value's type",
+                    )),
+                Some(_) => {}
+            }
+            if plan.factors.iter().any(|f| &f.path == pointer) || pointer == "/seed" {
+                errors.push(FieldError::new(
+                    format!("targets[{i}].set.{pointer}"),
+                    "is a factor or the seed, which the campaign sets itself",
+                ));
+            }
+        }
+    }
 }

@@ -133,7 +133,7 @@ async fn a_small_real_campaign_runs_the_sequential_stage_to_a_verdict() {
     );
     let runs = c["runs"].as_array().unwrap();
     let sequential = runs.iter().filter(|r| r["stage"] == "verification").count();
-    assert!(sequential >= 3 && sequential <= 15, "{sequential}");
+    assert!((3..=15).contains(&sequential), "{sequential}");
     assert_eq!(o["runs_used"].as_u64().unwrap() as usize, sequential);
     // Every sequential run lies on the searched line: only the searched factor moves.
     let j = seq["factor_index"].as_u64().unwrap() as usize;

@@ -153,6 +153,22 @@ fn design_factors(plan: &CampaignPlan, b: &DesignBox) -> Result<Vec<Factor>, Str
     box_behnken_points(plan, &b.centre, &b.half_range).map(|(f, _)| f)
 }
 
+/// The stored design box's coded factors, or the failed transition naming `stage`.
+pub(crate) fn design_of(
+    step: &Step,
+    state: &CampaignState,
+    stage: &str,
+) -> Result<Vec<Factor>, Box<CampaignAdvance>> {
+    let Some(design) = &state.box_behnken else {
+        return Err(Box::new(step.fail(
+            state,
+            format!("{stage}: the design box is not in the state"),
+        )));
+    };
+    design_factors(step.plan, design)
+        .map_err(|e| Box::new(step.fail(state, format!("{stage}: {e}"))))
+}
+
 /// A new campaign row and its first runs (steepest path, or the Box–Behnken design if no path).
 pub fn new_campaign(
     plan: &CampaignPlan,
@@ -684,15 +700,9 @@ fn after_box_behnken(
     measured: &[(i64, DoeRunRow)],
 ) -> Option<CampaignAdvance> {
     let plan = step.plan;
-    let Some(design) = state.box_behnken.clone() else {
-        return Some(step.fail(
-            &state,
-            "box_behnken: the design box is not in the state".into(),
-        ));
-    };
-    let factors = match design_factors(plan, &design) {
+    let factors = match design_of(step, &state, "box_behnken") {
         Ok(f) => f,
-        Err(e) => return Some(step.fail(&state, format!("box_behnken: {e}"))),
+        Err(failed) => return Some(*failed),
     };
     let rows: Vec<&DoeRunRow> = measured.iter().map(|(_, r)| r).collect();
     let fits = match fit_all(plan, &factors, &rows) {
@@ -767,15 +777,9 @@ fn after_one_shot_verification(
     measured: &[(i64, DoeRunRow)],
 ) -> Option<CampaignAdvance> {
     let plan = step.plan;
-    let Some(design) = state.box_behnken.clone() else {
-        return Some(step.fail(
-            &state,
-            "verification: the design box is not in the state".into(),
-        ));
-    };
-    let factors = match design_factors(plan, &design) {
+    let factors = match design_of(step, &state, "verification") {
         Ok(f) => f,
-        Err(e) => return Some(step.fail(&state, format!("verification: {e}"))),
+        Err(failed) => return Some(*failed),
     };
     let bbd: Vec<&DoeRunRow> = runs
         .iter()

@@ -21,22 +21,24 @@ use crate::doe::root::{self, Probe, Search};
 use crate::doe::{Factor, Fit};
 use crate::store::{CampaignAdvance, CampaignStage, DoeRunRow, DoeStage, NewDoeRun};
 
-/// The factor with the largest effect on `fit` at `coded` (central difference in coded units),
-/// and that effect per actual unit.
-fn steepest_factor(fit: &Fit, coded: &[f64], factors: &[Factor]) -> (usize, f64) {
+/// d(fit)/d(coded factor j) at `coded`, by central difference.
+fn coded_slope(fit: &Fit, coded: &[f64], j: usize) -> f64 {
     let h = 1e-3;
-    let slopes: Vec<f64> = (0..coded.len())
-        .map(|j| {
-            let (mut up, mut down) = (coded.to_vec(), coded.to_vec());
-            up[j] += h;
-            down[j] -= h;
-            (fit.value(&up) - fit.value(&down)) / (2.0 * h)
+    let (mut up, mut down) = (coded.to_vec(), coded.to_vec());
+    up[j] += h;
+    down[j] -= h;
+    (fit.value(&up) - fit.value(&down)) / (2.0 * h)
+}
+
+/// The factor with the largest effect on `fit` at `coded` (in coded units).
+fn steepest_factor(fit: &Fit, coded: &[f64]) -> usize {
+    (0..coded.len())
+        .max_by(|&a, &b| {
+            coded_slope(fit, coded, a)
+                .abs()
+                .total_cmp(&coded_slope(fit, coded, b).abs())
         })
-        .collect();
-    let j = (0..slopes.len())
-        .max_by(|&a, &b| slopes[a].abs().total_cmp(&slopes[b].abs()))
-        .unwrap_or(0);
-    (j, slopes[j] / factors[j].half_range)
+        .unwrap_or(0)
 }
 
 /// The seed sd the design measured: its pure error (replicated and centre runs) when it has at
@@ -98,17 +100,13 @@ pub(crate) fn start(
     let mut searches = Vec::new();
     for (target, optimum) in targets.iter().zip(optima) {
         let base = shared.as_ref().unwrap_or(optimum);
-        let (auto, auto_slope) = steepest_factor(fit, &base.coded, factors);
         let j = q
             .factor
             .as_ref()
             .and_then(|name| plan.factors.iter().position(|f| &f.name == name))
-            .unwrap_or(auto);
-        let slope = if j == auto {
-            auto_slope
-        } else {
-            steepest_factor_at(fit, &base.coded, factors, j)
-        };
+            .unwrap_or_else(|| steepest_factor(fit, &base.coded));
+        // The effect per actual unit of the searched factor.
+        let slope = coded_slope(fit, &base.coded, j) / factors[j].half_range;
         let f = &factors[j];
         let bounds = q
             .bounds
@@ -176,14 +174,6 @@ pub(crate) fn start(
     Some(step.go(CampaignStage::Verification, &state, fit_rows, new_runs))
 }
 
-fn steepest_factor_at(fit: &Fit, coded: &[f64], factors: &[Factor], j: usize) -> f64 {
-    let h = 1e-3;
-    let (mut up, mut down) = (coded.to_vec(), coded.to_vec());
-    up[j] += h;
-    down[j] -= h;
-    (fit.value(&up) - fit.value(&down)) / (2.0 * h) / factors[j].half_range
-}
-
 /// The setting nearest `t` on the way back to `safe` whose spec passes the experiment's check.
 fn runnable(step: &Step, s: &TargetSearch, t: f64, safe: f64) -> Option<f64> {
     let mut t = t;
@@ -196,6 +186,14 @@ fn runnable(step: &Step, s: &TargetSearch, t: f64, safe: f64) -> Option<f64> {
     None
 }
 
+/// Seeds a round of `kind` runs.
+fn round_size(plan: &super::plan::CampaignPlan, kind: RoundKind) -> usize {
+    match kind {
+        RoundKind::Probe => plan.sequential.replicates,
+        RoundKind::Verification => plan.verification.replicates,
+    }
+}
+
 fn push_round(
     step: &Step,
     factors: &[Factor],
@@ -206,10 +204,7 @@ fn push_round(
     new_runs: &mut Vec<NewDoeRun>,
 ) {
     let plan = step.plan;
-    let n = match kind {
-        RoundKind::Probe => plan.sequential.replicates,
-        RoundKind::Verification => plan.verification.replicates,
-    };
+    let n = round_size(plan, kind);
     let number = s.rounds.iter().filter(|r| r.kind == kind).count() + 1;
     let what = match kind {
         RoundKind::Probe => "probe",
@@ -257,21 +252,9 @@ pub(crate) fn after_round(
     measured: &[(i64, DoeRunRow)],
 ) -> Option<CampaignAdvance> {
     let plan = step.plan;
-    let Some(design) = state.box_behnken.clone() else {
-        return Some(step.fail(
-            &state,
-            "sequential: the design box is not in the state".into(),
-        ));
-    };
-    let factors: Vec<Factor> = match plan
-        .factors
-        .iter()
-        .zip(design.centre.iter().zip(&design.half_range))
-        .map(|(f, (c, h))| Factor::new(&f.name, c - h.abs(), c + h.abs()))
-        .collect::<Result<Vec<_>, _>>()
-    {
+    let factors = match super::driver::design_of(step, &state, "sequential") {
         Ok(f) => f,
-        Err(e) => return Some(step.fail(&state, format!("sequential: {e}"))),
+        Err(failed) => return Some(*failed),
     };
     let name = plan.responses[0].name.clone();
     let value_of = |root: i64| -> Option<f64> {
@@ -416,10 +399,7 @@ pub(crate) fn after_round(
         } else {
             RoundKind::Probe
         };
-        let size = match kind {
-            RoundKind::Probe => plan.sequential.replicates,
-            RoundKind::Verification => plan.verification.replicates,
-        };
+        let size = round_size(plan, kind);
         if runs_used + size > plan.sequential.max_runs {
             s.outcome = Some(outcome(
                 plan,

@@ -109,6 +109,7 @@ fn b2b_limit_force_raises_restitution_as_tabulated() {
                 damping: Damping {
                     restitution: e,
                     limit_force: true,
+                    model: Default::default(),
                 },
                 ..ContactLaw::hertz_mindlin(e, 0.0)
             },

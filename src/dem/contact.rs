@@ -8,7 +8,7 @@
 
 use super::bond::BondParams;
 use super::combine;
-use super::law::{ContactLaw, FrictionLoad, Normal, Rolling, Tangential};
+use super::law::{ContactLaw, DampingModel, FrictionLoad, JkrForm, Normal, Rolling, Tangential};
 use super::material::{AdhesiveLoad, CdtForm, FrictionCap, Material, RollingModel};
 use super::{Vec3, jkr};
 
@@ -20,16 +20,23 @@ use super::{Vec3, jkr};
 pub struct PairLaw {
     pub(crate) e_star: f64,
     pub(crate) g_star: f64,
-    /// `−2√(5/6)·β ≥ 0`, with `β = ln e/√(ln²e + π²)`; `γ_n = damping·√(S m*)`.
+    /// `γ_n = damping·√(S_n m*)`: EDEM `−2√(5/6)·β ≥ 0`, `β = ln e/√(ln²e + π²)`; Tsuji
+    /// `(2/√3)·α(e)` (√2 α √(m* (4/3)E*a) with `S_n = 2E*a`, §1.2).
     pub(crate) damping: f64,
     pub(crate) mu_s: f64,
     pub(crate) mu_r: f64,
     pub(crate) rolling: RollingModel,
+    /// sds: k_roll (N/m) and γ_roll (N·s/m) (§2.4).
+    pub(crate) k_roll: f64,
+    pub(crate) gamma_roll: f64,
     pub(crate) cdt_form: CdtForm,
     pub(crate) eta_r: f64,
     /// The JKR surface energy γ; 0 under the Hertz normal (the kernel's branch on `γ > 0` is
     /// the resolved [`Normal`] slot).
     pub(crate) gamma: f64,
+    /// JKR in LAMMPS's hysteretic form (§3.2): forms at touch, stiffnesses from `a`, active in
+    /// the gap down to the pull-off overlap.
+    pub(crate) jkr_hysteretic: bool,
     pub(crate) limit_force: bool,
     /// The Coulomb cap's load under Hertz ([`FrictionLoad::PositiveNormal`] or
     /// [`FrictionLoad::AbsNormal`]).
@@ -47,7 +54,8 @@ pub struct PairLaw {
     /// `2F_c/R* = 6πγ` of the Thornton load `|F_JKR + 2F_c|` (§3.1).
     pub(crate) jkr_two_fc_per_r: f64,
     /// EDEM cut-off overlap at R* = 1 m, `δ_c(1) < 0`: `δ_c(R*) = δ_c(1)·R*^{1/3}` exactly (a_c ∝
-    /// R*^{2/3} in both terms of δ(a_c), §3.1), so the range test needs no root per pair.
+    /// R*^{2/3} in both terms of δ(a_c), §3.1), so the range test needs no root per pair. Under
+    /// the hysteretic form the pull-off overlap at R* = 1 m, also ∝ R*^{1/3} (§3.2).
     pub(crate) jkr_cutoff_unit: f64,
 }
 
@@ -58,12 +66,18 @@ impl PairLaw {
         let g_star = combine::effective_shear_modulus_pa(a, b);
         let ln_e = law.damping.restitution.ln();
         let beta = ln_e / (ln_e * ln_e + std::f64::consts::PI * std::f64::consts::PI).sqrt();
-        let (gamma, adhesive_load) = match law.normal {
-            Normal::Hertz => (0.0, AdhesiveLoad::Repulsive),
+        let (gamma, adhesive_load, form) = match law.normal {
+            Normal::Hertz => (0.0, AdhesiveLoad::Repulsive, JkrForm::EdemV1),
             Normal::Jkr {
                 surface_energy_j_m2,
                 load,
-            } => (surface_energy_j_m2, load),
+                form,
+            } => (surface_energy_j_m2, load, form),
+        };
+        let jkr_hysteretic = form == JkrForm::Hysteretic;
+        let damping = match law.damping.model {
+            DampingModel::Restitution => -2.0 * (5.0f64 / 6.0).sqrt() * beta,
+            DampingModel::Tsuji => 2.0 / 3.0f64.sqrt() * tsuji_alpha(law.damping.restitution),
         };
         let Tangential::Mindlin {
             friction,
@@ -74,8 +88,17 @@ impl PairLaw {
             FrictionLoad::AbsNormal => FrictionCap::AbsNormal,
             FrictionLoad::PositiveNormal | FrictionLoad::Adhesive => FrictionCap::PositiveNormal,
         };
+        let (mut k_roll, mut gamma_roll) = (0.0, 0.0);
         let (rolling, mu_r, cdt_form, eta_r) = match law.rolling {
             Rolling::None => (RollingModel::None, 0.0, CdtForm::Edem, 0.0),
+            Rolling::Sds {
+                stiffness_n_m,
+                damping_n_s_m,
+                coefficient,
+            } => {
+                (k_roll, gamma_roll) = (stiffness_n_m, damping_n_s_m);
+                (RollingModel::Sds, coefficient, CdtForm::Edem, 0.0)
+            }
             Rolling::ConstantTorque {
                 coefficient, form, ..
             } => (RollingModel::Cdt, coefficient, form, 0.0),
@@ -93,13 +116,16 @@ impl PairLaw {
         PairLaw {
             e_star,
             g_star,
-            damping: -2.0 * (5.0f64 / 6.0).sqrt() * beta,
+            damping,
             mu_s: friction,
             mu_r,
             rolling,
+            k_roll,
+            gamma_roll,
             cdt_form,
             eta_r,
             gamma,
+            jkr_hysteretic,
             limit_force: law.damping.limit_force,
             friction_cap,
             adhesive_load,
@@ -109,23 +135,37 @@ impl PairLaw {
             jkr_c_per_r: 2.0 * (std::f64::consts::PI * gamma / e_star).sqrt(),
             jkr_attract: 4.0 * (std::f64::consts::PI * gamma * e_star).sqrt(),
             jkr_two_fc_per_r: 6.0 * std::f64::consts::PI * gamma,
-            jkr_cutoff_unit: if gamma > 0.0 {
-                jkr::cutoff_overlap(gamma, e_star, 1.0)
-            } else {
+            jkr_cutoff_unit: if gamma <= 0.0 {
                 0.0
+            } else if jkr_hysteretic {
+                jkr::pull_off_overlap(gamma, e_star, 1.0)
+            } else {
+                jkr::cutoff_overlap(gamma, e_star, 1.0)
             },
         }
     }
 
-    /// Extra gap beyond touching within which this law acts (|δ_c| for JKR, §3.1), for a pair
-    /// whose effective radius is at most `r_star_max`.
+    /// Extra gap beyond touching within which this law acts (|δ_c| for JKR V1, §3.1; the
+    /// pull-off overlap for the hysteretic form, §3.2), for a pair whose effective radius is at
+    /// most `r_star_max`.
     pub fn range_m(&self, r_star_max: f64) -> f64 {
-        if self.gamma > 0.0 {
-            -jkr::cutoff_overlap(self.gamma, self.e_star, r_star_max)
-        } else {
+        if self.gamma <= 0.0 {
             0.0
+        } else if self.jkr_hysteretic {
+            -jkr::pull_off_overlap(self.gamma, self.e_star, r_star_max)
+        } else {
+            -jkr::cutoff_overlap(self.gamma, self.e_star, r_star_max)
         }
     }
+}
+
+/// Tsuji's fit of the damping constant to the restitution, as LAMMPS `damping tsuji` evaluates
+/// it (Marshall 2009 eq. 53): `α(e) = 1.2728 − 4.2783e + 11.087e² − 22.348e³ + 27.467e⁴ −
+/// 18.022e⁵ + 4.8218e⁶` (docs/physics.md §1.2).
+pub fn tsuji_alpha(e: f64) -> f64 {
+    1.2728 - 4.2783 * e + 11.087 * e * e - 22.348 * e.powi(3) + 27.467 * e.powi(4)
+        - 18.022 * e.powi(5)
+        + 4.8218 * e.powi(6)
 }
 
 /// Per-contact history ("state"), keyed by the ordered pair (min id, max id) and carried across
@@ -134,11 +174,12 @@ impl PairLaw {
 pub struct ContactHistory {
     /// Tangential spring ξ (m), in the current contact plane (§1.3).
     pub xi: Vec3,
-    /// EPSD accumulated spring torque `M_k` (N·m, §2.2).
+    /// EPSD accumulated spring torque `M_k` (N·m, §2.2); sds rolling displacement `ξ_r` (m, §2.4).
     pub roll: Vec3,
     /// JKR warm start: √a of the previous step (§3.1).
     pub jkr_x: f64,
-    /// The contact is live (δ > 0, or within the JKR range).
+    /// The contact is live (δ > 0, or within the JKR range); under the hysteretic JKR form also
+    /// "formed": a contact that is not live forms only at touch (§3.2).
     pub active: bool,
     /// Boxed so that the history of an ordinary contact stays small (one cache line plus a
     /// pointer): bonds are rare, contacts are the hot loop.
@@ -218,7 +259,12 @@ pub fn evaluate(
     // S_n, S_t). The root is taken in each branch: a shared `if` after them was compiled into two
     // roots and a select.
     let (f_e, adhesive, sqrt_rd) = if law.gamma > 0.0 {
-        // δ < δ_c(R*) ⇔ (δ/δ_c(1))³ > R* for δ < 0 (δ_c(1) < 0).
+        // The hysteretic form forms only at touch (§3.2).
+        if law.jkr_hysteretic && !h.active && delta <= 0.0 {
+            h.end();
+            return None;
+        }
+        // δ < δ_c(R*) ⇔ (δ/δ_c(1))³ > R* for δ < 0 (δ_c(1) < 0); δ_po likewise (§3.2).
         if delta < 0.0 {
             let q = delta / law.jkr_cutoff_unit;
             if q * q * q > g.r_star {
@@ -238,8 +284,12 @@ pub fn evaluate(
         };
         // EPSD's secant k_n of the Hertz part, (4/3)E*·a: positive whenever a > 0, in the gap too.
         let k_n = 4.0 / 3.0 * law.e_star * a;
-        // NaN in the attractive gap (δ < 0), where it is not used.
-        let srd = (g.r_star * delta).sqrt();
+        // V1: NaN in the attractive gap (δ < 0), where it is not used; hysteretic: a (§3.2).
+        let srd = if law.jkr_hysteretic {
+            a
+        } else {
+            (g.r_star * delta).sqrt()
+        };
         (f_jkr, AdhesiveContact { load, k_n }, srd)
     } else {
         if delta <= 0.0 {
@@ -252,7 +302,7 @@ pub fn evaluate(
         (f_e, AdhesiveContact::default(), srd)
     };
     h.active = true;
-    if delta <= 0.0 {
+    if delta <= 0.0 && !law.jkr_hysteretic {
         // JKR in the gap: no dashpot, no tangential spring (§3.1, UNVERIFIED choice), but the
         // rolling law still sees the repulsive load (§3.1, §8 B12).
         h.xi = Vec3::zeros();
@@ -260,7 +310,16 @@ pub fn evaluate(
             force: f_e * g.n,
             ..Default::default()
         };
-        if law.rolling != RollingModel::None && adhesive.load > 0.0 {
+        if law.rolling == RollingModel::Sds {
+            sds(
+                law,
+                g,
+                h,
+                (f_e + law.jkr_two_fc_per_r * g.r_star).abs(),
+                dt,
+                &mut out,
+            );
+        } else if law.rolling != RollingModel::None && adhesive.load > 0.0 {
             rolling(law, g, h, adhesive.load, adhesive.k_n, dt, inv_dt, &mut out);
         } else {
             h.roll = Vec3::zeros();
@@ -318,7 +377,15 @@ pub fn evaluate(
         torque_j: -g.l_j * nxft,
         couple_i: Vec3::zeros(),
     };
-    if law.rolling != RollingModel::None {
+    if law.rolling == RollingModel::Sds {
+        // LAMMPS's critical normal force (§2.4).
+        let f_crit = if law.gamma > 0.0 {
+            (f_e + law.jkr_two_fc_per_r * g.r_star).abs()
+        } else {
+            f_n.abs()
+        };
+        sds(law, g, h, f_crit, dt, &mut out);
+    } else if law.rolling != RollingModel::None {
         if law.gamma > 0.0 {
             if adhesive.load > 0.0 {
                 rolling(law, g, h, adhesive.load, adhesive.k_n, dt, inv_dt, &mut out);
@@ -356,7 +423,7 @@ fn rolling(
 ) {
     let n = g.n;
     match law.rolling {
-        RollingModel::None => {}
+        RollingModel::None | RollingModel::Sds => {}
         RollingModel::Cdt => match law.cdt_form {
             CdtForm::Edem => {
                 // τ_i = −μ_r F_n^e l_i ω̂_i, limited so it cannot reverse the spin in one step.
@@ -402,6 +469,54 @@ fn rolling(
             out.couple_i += c;
         }
     }
+}
+
+/// LAMMPS `rolling sds` (§2.4) under the critical normal force `f_crit`: the rolling displacement
+/// `ξ_r` (in `h.roll`) is turned into the new contact plane keeping its length (when its normal
+/// part matters, `|ξ_r·n| k_roll > 1e−10 F_r,crit`), advanced by `v_rl Δt`, `v_rl = R*(ω_rel × n)`;
+/// `F_r = −k_roll ξ_r − γ_roll v_rl`, and above `F_r,crit = μ_roll f_crit` scaled onto it with
+/// `ξ_r` reset to match (or zero if `ξ_r = 0`). The couple `R* n × F_r` acts on i, its opposite
+/// on j.
+#[inline(always)]
+fn sds(
+    law: &PairLaw,
+    g: &Geometry,
+    h: &mut ContactHistory,
+    f_crit: f64,
+    dt: f64,
+    out: &mut ContactForce,
+) {
+    let n = g.n;
+    let v_rl = g.r_star * (g.omega_i - g.omega_j).cross(&n);
+    let cap = law.mu_r * f_crit;
+    let mut xi = h.roll;
+    let normal_part = xi.dot(&n);
+    if normal_part.abs() * law.k_roll > 1e-10 * cap {
+        let length = xi.norm();
+        xi -= normal_part * n;
+        let projected = xi.norm();
+        xi *= if projected > 0.0 {
+            length / projected
+        } else {
+            0.0
+        };
+    }
+    xi += v_rl * dt;
+    let mut f_r = -law.k_roll * xi - law.gamma_roll * v_rl;
+    let f_r_norm = f_r.norm();
+    if f_r_norm > cap {
+        if xi.norm() != 0.0 {
+            xi = -(cap * f_r / f_r_norm + law.gamma_roll * v_rl) / law.k_roll;
+            f_r *= cap / f_r_norm;
+        } else {
+            f_r = Vec3::zeros();
+        }
+    }
+    h.roll = xi;
+    let c = g.r_star * n.cross(&f_r);
+    out.torque_i += c;
+    out.torque_j -= c;
+    out.couple_i += c;
 }
 
 /// `−M ω̂`, with |M| reduced so that `|M| dt ≤ I |ω|` (§2.1 moment limiter).

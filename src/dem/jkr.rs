@@ -29,6 +29,13 @@ pub fn cutoff_overlap(gamma: f64, e_star: f64, r_star: f64) -> f64 {
     overlap(cutoff_radius(gamma, e_star, r_star), gamma, e_star, r_star)
 }
 
+/// Pull-off overlap of the hysteretic form (LAMMPS `jkr`, docs/physics.md §3.2), the overlap of
+/// maximum tension: `δ_po = −(3π²γ²R*/(16E*²))^{1/3}` (< 0), where
+/// `a = (9πγR*²/(4E*))^{1/3}` and `F = −F_c`. A formed contact breaks below it.
+pub fn pull_off_overlap(gamma: f64, e_star: f64, r_star: f64) -> f64 {
+    -(3.0 * PI * PI * gamma * gamma * r_star / (16.0 * e_star * e_star)).cbrt()
+}
+
 /// √a of the stable branch at overlap `delta`, by Newton from `warm` (the previous step's root,
 /// or 0). Started where f' > 0 (above `x_m = (c/4)^{1/3}`), f is increasing and convex, so
 /// Newton converges monotonically after at most one overshoot (§3.1).

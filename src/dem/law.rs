@@ -44,7 +44,50 @@ pub enum Normal {
         /// ([`FrictionLoad::Adhesive`], [`RollingLoad::Adhesive`]): one load for both, as
         /// docs/physics.md §3.1 prescribes.
         load: AdhesiveLoad,
+        /// EDEM V1 (default; §3.1) or LAMMPS's hysteretic `jkr` (§3.2). Left out of the JSON at
+        /// the default, so results and hashes of EDEM-V1 specs are unchanged.
+        #[serde(default, skip_serializing_if = "JkrForm::is_edem_v1")]
+        form: JkrForm,
     },
+}
+
+/// Which JKR algorithm the normal model runs (docs/physics.md §3.1, §3.2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JkrForm {
+    /// EDEM "Hertz–Mindlin with JKR" V1: attracts from the cut-off δ_c on approach, stiffnesses
+    /// from √(R*δ), no dashpot or tangential spring in the gap (§3.1).
+    #[default]
+    EdemV1,
+    /// LAMMPS `pair granular jkr`: forms only at touch (δ > 0), then holds into the gap until the
+    /// pull-off overlap `−(3π²γ²R*/(16E*²))^{1/3}`; stiffnesses `S_n = 2E*a`, `S_t = 8G*a` from
+    /// the contact radius, dashpot and tangential spring over the whole range (§3.2).
+    Hysteretic,
+}
+
+impl JkrForm {
+    pub fn is_edem_v1(&self) -> bool {
+        *self == JkrForm::EdemV1
+    }
+}
+
+/// How the normal dashpot is tied to the restitution (docs/physics.md §1.2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DampingModel {
+    /// EDEM: `γ_n = −2√(5/6) β √(S_n m*)`, `β = ln e/√(ln²e + π²)` (default).
+    #[default]
+    Restitution,
+    /// LAMMPS `damping tsuji` (Tsuji 1992): `γ_n = √2·α(e) √(m* k_n)`, `k_n = (4/3)E*a`, with
+    /// Tsuji's polynomial `α(e)` (§1.2). The tangential dashpot keeps demcal's ratio
+    /// `γ_t = √(S_t/S_n) γ_n`.
+    Tsuji,
+}
+
+impl DampingModel {
+    pub fn is_restitution(&self) -> bool {
+        *self == DampingModel::Restitution
+    }
 }
 
 /// Normal and tangential dashpots tied to restitution (docs/physics.md §1.2, §1.3):
@@ -57,6 +100,9 @@ pub struct Damping {
     /// Clamp the total normal force so that damping never makes it more attractive than the
     /// elastic part (LIGGGHTS `limitForce`; raises the restitution at low e, docs/physics.md §1.2).
     pub limit_force: bool,
+    /// The dashpot's form; left out of the JSON at the default (EDEM's β(e)).
+    #[serde(default, skip_serializing_if = "DampingModel::is_restitution")]
+    pub model: DampingModel,
 }
 
 /// Tangential force (docs/physics.md §1.3).
@@ -122,6 +168,18 @@ pub enum Rolling {
         damping_ratio: f64,
         load: RollingLoad,
     },
+    /// LAMMPS `rolling sds`: spring–dashpot–slider on the rolling displacement
+    /// `ξ_r ← rot⊥(ξ_r) + R*(ω_rel × n) Δt`, `F_r = −k_roll ξ_r − γ_roll R*(ω_rel × n)`, capped at
+    /// `μ_roll F_n,crit` (LAMMPS's critical normal force: `|F_n|` under Hertz, `|F_JKR + 2F_c|`
+    /// under JKR), couple `R* n × F_r` (docs/physics.md §2.4).
+    Sds {
+        /// k_roll > 0 (N/m), at model size.
+        stiffness_n_m: f64,
+        /// γ_roll ≥ 0 (N·s/m), at model size.
+        damping_n_s_m: f64,
+        /// μ_roll ≥ 0.
+        coefficient: f64,
+    },
 }
 
 impl ContactLaw {
@@ -134,6 +192,7 @@ impl ContactLaw {
             damping: Damping {
                 restitution,
                 limit_force: false,
+                model: DampingModel::Restitution,
             },
             tangential: Tangential::Mindlin {
                 friction,
@@ -157,6 +216,7 @@ impl ContactLaw {
             normal: Normal::Jkr {
                 surface_energy_j_m2,
                 load,
+                form: JkrForm::EdemV1,
             },
             tangential: Tangential::Mindlin {
                 friction,
@@ -258,6 +318,16 @@ impl ContactLaw {
                 check_non_negative(&format!("{field}.rolling.damping_ratio"), damping_ratio)?;
                 Some(load)
             }
+            Rolling::Sds {
+                stiffness_n_m,
+                damping_n_s_m,
+                coefficient,
+            } => {
+                check_positive(&format!("{field}.rolling.stiffness_n_m"), stiffness_n_m)?;
+                check_non_negative(&format!("{field}.rolling.damping_n_s_m"), damping_n_s_m)?;
+                check_non_negative(&format!("{field}.rolling.coefficient"), coefficient)?;
+                None
+            }
         };
         if let Some(load) = load {
             let want = self.rolling_load();
@@ -291,6 +361,18 @@ pub(crate) fn check_restitution(field: &str, e: f64) -> Result<(), DemError> {
         Err(DemError::invalid(
             field,
             format!("must lie in (0, 1], got {e}"),
+        ))
+    }
+}
+
+/// A finite value > 0 (the sds rolling stiffness: its slider divides by it).
+pub(crate) fn check_positive(field: &str, v: f64) -> Result<(), DemError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(DemError::invalid(
+            field,
+            format!("must be finite and > 0, got {v}"),
         ))
     }
 }

@@ -11,7 +11,8 @@ use serde::{Deserialize, Serialize};
 use super::DemError;
 use super::bond::BondParams;
 use super::law::{
-    self, ContactLaw, Damping, FrictionLoad, Normal, Rolling, RollingLoad, Tangential,
+    self, ContactLaw, Damping, DampingModel, FrictionLoad, JkrForm, Normal, Rolling, RollingLoad,
+    Tangential,
 };
 
 /// A particle or wall material. EDEM takes the shear modulus, not Young's modulus (docs/physics.md §0.1).
@@ -59,6 +60,8 @@ pub enum RollingModel {
     Cdt,
     /// Type C, elastic–plastic spring–dashpot (§2.2).
     Epsd,
+    /// LAMMPS `rolling sds`, spring–dashpot–slider on the rolling displacement (§2.4).
+    Sds,
 }
 
 /// Which form of the constant directional torque (§2.1).
@@ -145,6 +148,22 @@ pub struct Interaction {
     /// Bonded-particle parameters (§4); `None` = the pair never bonds.
     #[serde(default)]
     pub bond: Option<BondParams>,
+    /// Under JKR: EDEM V1 (default, §3.1) or LAMMPS's hysteretic form (§3.2).
+    #[serde(default, skip_serializing_if = "JkrForm::is_edem_v1")]
+    pub jkr_form: JkrForm,
+    /// EDEM's β(e) dashpot (default) or LAMMPS `tsuji` (§1.2).
+    #[serde(default, skip_serializing_if = "DampingModel::is_restitution")]
+    pub damping_model: DampingModel,
+    /// sds rolling stiffness k_roll (N/m, model size; > 0 under `rolling_model = sds`, §2.4).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub rolling_stiffness_n_m: f64,
+    /// sds rolling dashpot γ_roll (N·s/m, model size, §2.4).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub rolling_damping_n_s_m: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Default for Interaction {
@@ -162,11 +181,33 @@ impl Default for Interaction {
             adhesive_load: AdhesiveLoad::Repulsive,
             tangential_rescale: false,
             bond: None,
+            jkr_form: JkrForm::EdemV1,
+            damping_model: DampingModel::Restitution,
+            rolling_stiffness_n_m: 0.0,
+            rolling_damping_n_s_m: 0.0,
         }
     }
 }
 
 impl Interaction {
+    /// The same sheet with the LAMMPS-equivalent dashpot, sds rolling values and spring rescale
+    /// (§1.2, §1.3, §2.4).
+    pub fn with_lammps_options(
+        self,
+        damping_model: DampingModel,
+        rolling_stiffness_n_m: f64,
+        rolling_damping_n_s_m: f64,
+        tangential_rescale: bool,
+    ) -> Interaction {
+        Interaction {
+            damping_model,
+            rolling_stiffness_n_m,
+            rolling_damping_n_s_m,
+            tangential_rescale,
+            ..self
+        }
+    }
+
     /// Check every value and the one combination the sheet can state that means nothing (a
     /// `friction_cap` under JKR), naming the field as `{field}.<name>` with its allowed range.
     pub fn validate(&self, field: &str) -> Result<(), DemError> {
@@ -181,6 +222,21 @@ impl Interaction {
             &format!("{field}.surface_energy_j_m2"),
             self.surface_energy_j_m2,
         )?;
+        law::check_non_negative(
+            &format!("{field}.rolling_damping_n_s_m"),
+            self.rolling_damping_n_s_m,
+        )?;
+        if self.rolling_model == RollingModel::Sds {
+            law::check_positive(
+                &format!("{field}.rolling_stiffness_n_m"),
+                self.rolling_stiffness_n_m,
+            )?;
+        } else {
+            law::check_non_negative(
+                &format!("{field}.rolling_stiffness_n_m"),
+                self.rolling_stiffness_n_m,
+            )?;
+        }
         if self.surface_energy_j_m2 > 0.0 && self.friction_cap.is_some() {
             return Err(DemError::invalid(
                 format!("{field}.friction_cap"),
@@ -204,6 +260,7 @@ impl Interaction {
             Normal::Jkr {
                 surface_energy_j_m2: self.surface_energy_j_m2,
                 load: self.adhesive_load,
+                form: self.jkr_form,
             }
         } else {
             Normal::Hertz
@@ -230,12 +287,18 @@ impl Interaction {
                 damping_ratio: self.rolling_damping_ratio,
                 load,
             },
+            RollingModel::Sds => Rolling::Sds {
+                stiffness_n_m: self.rolling_stiffness_n_m,
+                damping_n_s_m: self.rolling_damping_n_s_m,
+                coefficient: self.rolling_friction,
+            },
         };
         let law = ContactLaw {
             normal,
             damping: Damping {
                 restitution: self.restitution,
                 limit_force: self.limit_force,
+                model: self.damping_model,
             },
             tangential: Tangential::Mindlin {
                 friction: self.static_friction,
@@ -341,7 +404,8 @@ mod tests {
             law.normal,
             Normal::Jkr {
                 surface_energy_j_m2: 2.0,
-                load: AdhesiveLoad::Thornton
+                load: AdhesiveLoad::Thornton,
+                form: JkrForm::EdemV1,
             }
         );
         assert!(matches!(

@@ -65,7 +65,10 @@ pub mod world;
 pub type Vec3 = nalgebra::Vector3<f64>;
 
 pub use error::DemError;
-pub use law::{ContactLaw, Damping, FrictionLoad, Normal, Rolling, RollingLoad, Tangential};
+pub use law::{
+    ContactLaw, Damping, DampingModel, FrictionLoad, JkrForm, Normal, Rolling, RollingLoad,
+    Tangential,
+};
 pub use material::{
     AdhesiveLoad, CdtForm, FrictionCap, Interaction, InteractionTable, Material, RollingModel,
 };

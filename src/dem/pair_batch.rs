@@ -7,8 +7,9 @@
 //! operations of the scalar path (`forces::compute`'s pair kernel → [`contact::evaluate`]) in the
 //! same order, with branches turned into lane selects, so its results and the history it leaves
 //! are bit-identical to the scalar path's; `tests` below check this against
-//! [`contact::evaluate`]. Laws this file does not cover (JKR, EPSD, rescaled spring, bonds) go
-//! through the scalar path ([`batchable`]).
+//! [`contact::evaluate`]. The dashpot's constant is the law's (EDEM β(e) or Tsuji, both the same
+//! arithmetic). Laws this file does not cover (JKR, EPSD, sds, rescaled spring, bonds) go through
+//! the scalar path ([`batchable`]).
 //!
 //! [`contact::evaluate`]: super::contact::evaluate
 
@@ -235,8 +236,13 @@ mod tests {
         };
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let mut checked = [0usize; 2];
-        for case in 0..8 {
+        for case in 0..16 {
             let it = Interaction {
+                damping_model: if case & 8 != 0 {
+                    crate::dem::DampingModel::Tsuji
+                } else {
+                    crate::dem::DampingModel::Restitution
+                },
                 restitution: 0.4,
                 static_friction: 0.5,
                 rolling_friction: 0.1,

@@ -16,7 +16,9 @@ use serde::{Deserialize, Serialize};
 use super::LabError;
 use super::kernel::range::SURFACE_ENERGY_J_M2;
 use super::kernel::scaling::ParticleScaling;
-use crate::dem::{AdhesiveLoad, CdtForm, Interaction, Material, RollingModel};
+use crate::dem::{
+    AdhesiveLoad, CdtForm, DampingModel, Interaction, JkrForm, Material, RollingModel,
+};
 
 /// The paper's four plough layers (depth range in mm, as `korla_2024.toml` keys them).
 pub const KORLA_LAYERS: [&str; 4] = ["0-50", "50-100", "100-150", "150-200"];
@@ -67,6 +69,29 @@ pub struct SoilLayer {
     pub radius_m: f64,
     /// Radii are uniform in `radius_m · [1 − spread, 1 + spread]`.
     pub radius_spread: f64,
+    /// LAMMPS-equivalent options (docs/physics.md §1.2, §2.4, §3.2; docs/repose.md "LAMMPS
+    /// reference check"), left out of the JSON at their defaults: the JKR form (EDEM V1 or
+    /// LAMMPS's hysteretic), the dashpot (EDEM β(e) or Tsuji) and the sds rolling spring and
+    /// dashpot (N/m, N·s/m, at model size: not scaled by h), and the tangential spring's
+    /// rescale on projection (LAMMPS `mindlin` keeps |ξ|).
+    #[serde(default, skip_serializing_if = "JkrForm::is_edem_v1")]
+    pub jkr_form: JkrForm,
+    #[serde(default, skip_serializing_if = "DampingModel::is_restitution")]
+    pub damping_model: DampingModel,
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub rolling_stiffness_n_m: f64,
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub rolling_damping_n_s_m: f64,
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub tangential_rescale: bool,
+}
+
+pub(crate) fn is_false(v: &bool) -> bool {
+    !*v
+}
+
+pub(crate) fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// Default soil density: mineral solids of a sandy loam, 2.60–2.70 g/cm³ (assumption).
@@ -106,6 +131,11 @@ impl SoilLayer {
             adhesive_load: AdhesiveLoad::Repulsive,
             radius_m: DEFAULT_RADIUS_M,
             radius_spread: DEFAULT_RADIUS_SPREAD,
+            jkr_form: JkrForm::EdemV1,
+            damping_model: DampingModel::Restitution,
+            rolling_stiffness_n_m: 0.0,
+            rolling_damping_n_s_m: 0.0,
+            tangential_rescale: false,
         })
     }
 
@@ -150,6 +180,20 @@ impl SoilLayer {
             false,
         )?;
         check("radius_m", self.radius_m, 0.0, 1.0, true)?;
+        check(
+            "rolling_stiffness_n_m",
+            self.rolling_stiffness_n_m,
+            0.0,
+            1e12,
+            self.rolling_model == RollingModel::Sds,
+        )?;
+        check(
+            "rolling_damping_n_s_m",
+            self.rolling_damping_n_s_m,
+            0.0,
+            1e9,
+            false,
+        )?;
         if !(self.radius_spread.is_finite() && (0.0..0.9).contains(&self.radius_spread)) {
             return Err(LabError::invalid(
                 format!("{field}.radius_spread"),
@@ -180,6 +224,11 @@ impl SoilLayer {
             rolling_damping_ratio: self.rolling_damping_ratio,
             surface_energy_j_m2: scaling.surface_energy(self.surface_energy_j_m2),
             adhesive_load: self.adhesive_load,
+            jkr_form: self.jkr_form,
+            damping_model: self.damping_model,
+            rolling_stiffness_n_m: self.rolling_stiffness_n_m,
+            rolling_damping_n_s_m: self.rolling_damping_n_s_m,
+            tangential_rescale: self.tangential_rescale,
             ..Default::default()
         }
     }
@@ -246,6 +295,16 @@ pub struct SoilSpec {
     /// default) leaves γ untouched bit for bit.
     pub surface_energy_moisture_slope_j_m2: Option<f64>,
     pub moisture_reference: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jkr_form: Option<JkrForm>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub damping_model: Option<DampingModel>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rolling_stiffness_n_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rolling_damping_n_s_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tangential_rescale: Option<bool>,
 }
 
 impl SoilSpec {
@@ -286,6 +345,17 @@ impl SoilSpec {
         set(&mut s.rolling_damping_ratio, self.rolling_damping_ratio);
         set(&mut s.radius_m, self.radius_m);
         set(&mut s.radius_spread, self.radius_spread);
+        set(&mut s.rolling_stiffness_n_m, self.rolling_stiffness_n_m);
+        set(&mut s.rolling_damping_n_s_m, self.rolling_damping_n_s_m);
+        if let Some(f) = self.jkr_form {
+            s.jkr_form = f;
+        }
+        if let Some(d) = self.damping_model {
+            s.damping_model = d;
+        }
+        if let Some(t) = self.tangential_rescale {
+            s.tangential_rescale = t;
+        }
         if let Some(m) = self.rolling_model {
             s.rolling_model = m;
         }

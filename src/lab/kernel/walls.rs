@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::dem::{Interaction, Material, RollingModel, Vec3, Wall, WallShape};
+use crate::dem::{DampingModel, Interaction, Material, RollingModel, Vec3, Wall, WallShape};
 use crate::lab::LabError;
 
 use super::range::SURFACE_ENERGY_J_M2;
@@ -24,6 +24,16 @@ pub struct WallContact {
     pub rolling_model: RollingModel,
     /// JKR surface energy with the grains at the reference size (J/m²).
     pub surface_energy_j_m2: f64,
+    /// LAMMPS-equivalent options, as in [`crate::lab::soil::SoilLayer`]: the dashpot and the sds
+    /// rolling spring and dashpot (model size), the tangential spring's rescale.
+    #[serde(default, skip_serializing_if = "DampingModel::is_restitution")]
+    pub damping_model: DampingModel,
+    #[serde(default, skip_serializing_if = "crate::lab::soil::is_zero")]
+    pub rolling_stiffness_n_m: f64,
+    #[serde(default, skip_serializing_if = "crate::lab::soil::is_zero")]
+    pub rolling_damping_n_s_m: f64,
+    #[serde(default, skip_serializing_if = "crate::lab::soil::is_false")]
+    pub tangential_rescale: bool,
 }
 
 impl WallContact {
@@ -38,6 +48,10 @@ impl WallContact {
             rolling_friction: 0.05,
             rolling_model: RollingModel::Epsd,
             surface_energy_j_m2: 0.0,
+            damping_model: DampingModel::Restitution,
+            rolling_stiffness_n_m: 0.0,
+            rolling_damping_n_s_m: 0.0,
+            tangential_rescale: false,
         }
     }
 
@@ -81,6 +95,12 @@ impl WallContact {
             surface_energy_j_m2: self.surface_energy_j_m2,
         }
         .interaction(scaling)
+        .with_lammps_options(
+            self.damping_model,
+            self.rolling_stiffness_n_m,
+            self.rolling_damping_n_s_m,
+            self.tangential_rescale,
+        )
     }
 }
 

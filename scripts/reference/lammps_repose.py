@@ -288,25 +288,30 @@ thermo_style custom step atoms c_top c_maxid c_ke v_keper
 thermo_modify lost ignore norm no
 thermo {n_interval}
 """]
-    released, k = 0, 0
-    while released < n:
-        count = min(per_batch, n - released)
-        first = "0" if released == 0 else "$(c_maxid)"
-        top = "0.0" if released == 0 else "v_top"
-        lines.append(f"""variable zlo equal $({top}+{drop + r_max:.8g})
-region col{k} cylinder z 0 0 {col_r:.8g} ${{zlo}} $(v_zlo+{col_h:.8g}) units box
-variable first equal {first}
-fix pour{k} all pour {count} 1 {seed * 7919 + k + 1} region col{k} diam range {2 * r_min:.8g} {2 * r_max:.8g} dens {rho} {rho} vol 0.45 500
+    # fix pour can place fewer grains than asked ("Less insertions than requested"): each
+    # batch asks for what is still missing, until the sample is complete.
+    lines.append(f"""run 0
+variable k loop 100000
+label pour
+if "$(atoms) >= {n}" then "jump SELF poured"
+variable cnt equal $({per_batch}-(atoms+{per_batch}>{n})*(atoms+{per_batch}-{n}))
+variable zlo equal $(v_top+{drop + r_max:.8g})
+variable zhi equal $(v_zlo+{col_h:.8g})
+variable first equal $((atoms>0)*c_maxid+0)
+variable pseed equal $({seed * 7919}+v_k)
+region col cylinder z 0 0 {col_r:.8g} ${{zlo}} ${{zhi}} units box
+fix pour all pour ${{cnt}} 1 ${{pseed}} region col diam range {2 * r_min:.8g} {2 * r_max:.8g} dens {rho} {rho} vol 0.45 500
 run 1
-group new{k} id > ${{first}}
-velocity new{k} set 0.0 0.0 0.0
-unfix pour{k}
-group new{k} delete
-region col{k} delete
+group new id > ${{first}}
+velocity new set 0.0 0.0 0.0
+unfix pour
+group new delete
+region col delete
 run {n_interval - 1}
+next k
+jump SELF pour
+label poured
 """)
-        released += count
-        k += 1
     lines.append(f"""thermo {n_check}
 variable held equal 0
 variable href equal $(v_top)

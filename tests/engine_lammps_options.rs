@@ -53,7 +53,7 @@ fn b13_sds_elastic_range_then_slider_at_the_cap() {
     let law = ContactLaw::hertz_mindlin(1.0, 0.0).with_rolling(sds(k, gamma, mu));
     law.validate("law").unwrap();
     let pl = PairLaw::new(&m, &m, &law);
-    let delta = 2e-6;
+    let delta: f64 = 2e-6;
     let rs = 0.5 * R;
     let f_n = 4.0 / 3.0 * e_star(&m) * rs.sqrt() * delta.powf(1.5);
     let cap = rs * mu * f_n;

@@ -369,3 +369,60 @@ fn score_lammps_dumps() {
         println!("SCORE {score}");
     }
 }
+
+/// The soil sheet selects the options and hands them to the engine's sheet and law: the choice a
+/// result's `settings` records is the one that runs.
+#[test]
+fn soil_sheet_selects_the_options() {
+    use demcal::dem::{Interaction, RollingModel};
+    use demcal::lab::scaling::ParticleScaling;
+    use demcal::lab::soil::SoilSpec;
+    let spec: SoilSpec = serde_json::from_value(serde_json::json!({
+        "jkr_form": "hysteretic", "damping_model": "tsuji", "rolling_model": "sds",
+        "rolling_stiffness_n_m": 1000.0, "rolling_damping_n_s_m": 0.5, "tangential_rescale": true
+    }))
+    .unwrap();
+    let layer = spec.resolve(None, None, "soil").unwrap();
+    let law = layer
+        .interaction(&ParticleScaling::new(2.0, "h").unwrap())
+        .law("soil")
+        .unwrap();
+    assert!(matches!(
+        law.normal,
+        Normal::Jkr {
+            form: JkrForm::Hysteretic,
+            ..
+        }
+    ));
+    assert_eq!(law.damping.model, DampingModel::Tsuji);
+    assert_eq!(law.rolling, sds(1000.0, 0.5, layer.rolling_friction));
+    let v = serde_json::to_value(&layer).unwrap();
+    assert_eq!(v["jkr_form"], "hysteretic");
+    assert_eq!(v["rolling_stiffness_n_m"], 1000.0);
+    let plain =
+        serde_json::to_value(SoilSpec::default().resolve(None, None, "soil").unwrap()).unwrap();
+    for key in [
+        "jkr_form",
+        "damping_model",
+        "rolling_stiffness_n_m",
+        "tangential_rescale",
+    ] {
+        assert!(plain.get(key).is_none(), "default soil serializes {key}");
+    }
+    let e = Interaction {
+        rolling_model: RollingModel::Sds,
+        ..Default::default()
+    }
+    .law("it")
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("it.rolling_stiffness_n_m"), "{e}");
+    let e = SoilSpec {
+        rolling_model: Some(RollingModel::Sds),
+        ..Default::default()
+    }
+    .resolve(None, None, "soil")
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("soil.rolling_stiffness_n_m"), "{e}");
+}

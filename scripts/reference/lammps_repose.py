@@ -250,9 +250,13 @@ def lammps_deck(spec, result, seed, e_factor):
     per_batch = max(1, math.floor(pour.get("batch_packing", 0.15) * math.pi * col_r**2 * col_h
                                   / mean_volume))
     interval = math.sqrt(2 * (col_h + drop + d) / G)
-    dt = result["time_step_s"]
-    n = result["particles"]
     mean_mass = rho * mean_volume
+    # demcal's step and count; if its run failed, 0.2 T_R of the smallest possible grain
+    # (docs/physics.md §5.2) and the count that carries the sample mass.
+    t_r = math.pi * r_min * math.sqrt(rho / g_s) / (0.1631 * nu_s + 0.8766)
+    dt = result.get("time_step_s") or spec.get("time_step_fraction", 0.2) * t_r
+    n = result.get("particles") or max(1, round(spec.get("sample_mass_g", 1000.0) * 1e-3
+                                                 / mean_mass))
     rest = spec.get("rest", {})
     ke_thr = rest.get("ke_ratio", 1e-3) * mean_mass * G * d
     tol = rest.get("height_tolerance_d", 0.5) * d
@@ -333,9 +337,11 @@ write_dump all custom final.dump id x y z radius modify sort id
 def score_dumps(dumps):
     """demcal's extraction and heap verdict on LAMMPS dumps (the ignored scoring test)."""
     env = dict(os.environ, DEMCAL_LAMMPS_DUMPS=",".join(str(p) for p in dumps))
-    r = subprocess.run(["cargo", "test", "--release", "--test", "engine_lammps_options", "--",
-                        "--ignored", "score_lammps_dumps", "--nocapture"],
-                       cwd=ROOT, env=env, capture_output=True, text=True)
+    test = ["--ignored", "score_lammps_dumps", "--nocapture"]
+    scorer = os.environ.get("DEMCAL_SCORER")
+    cmd = ([scorer] + test if scorer else
+           ["cargo", "test", "--release", "--test", "engine_lammps_options", "--"] + test)
+    r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
     scores = {}
     for line in r.stdout.splitlines() + r.stderr.splitlines():
         if line.startswith("SCORE "):
@@ -366,12 +372,16 @@ def main():
     ap.add_argument("--sample-mass-g", type=float, default=None,
                     help="override sample_mass_g (default: the config's 1000 g, 1420 grains)")
     ap.add_argument("--out", default=str(ROOT / "target/lammps_reference"))
+    ap.add_argument("--no-build", action="store_true",
+                    help="use target/release/demcal as it is; DEMCAL_SCORER may name a built "
+                         "engine_lammps_options test binary to score with")
     args = ap.parse_args()
 
     lmp = ensure_lmp()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    subprocess.run(["cargo", "build", "--release"], cwd=ROOT, check=True)
+    if not args.no_build:
+        subprocess.run(["cargo", "build", "--release"], cwd=ROOT, check=True)
     demcal = str(ROOT / "target/release/demcal")
     template = tomllib.loads(TEMPLATE.read_text())
     conv = tsuji_convention(lmp, out)
@@ -392,7 +402,6 @@ def main():
             cell["demcal"].append((seed, res))
             if "error" in res:
                 print(f"point {p} seed {seed}: demcal: {res['error']}", flush=True)
-                continue
             lw = wd / "lammps"
             lw.mkdir(parents=True, exist_ok=True)
             run_lmp(lmp, lammps_deck(spec, res, seed, factors), lw, "log.lammps")

@@ -452,7 +452,10 @@ def print_table(rows, args):
         vb = [x for _, x in b if x is not None]
         (ma, sa), (mb, sb) = mean_sd(va), mean_sd(vb)
         se = math.sqrt(sa**2 / max(len(va), 1) + sb**2 / max(len(vb), 1))
-        verdict = "agree" if abs(ma - mb) <= 2 * se else "differ"
+        if len(va) < 2 or len(vb) < 2:
+            verdict = "n/a (fewer than 2 heaps on a side)"
+        else:
+            verdict = "agree" if abs(ma - mb) <= 2 * se else "differ"
 
         def fmt(vals, m, sd):
             per = " / ".join("no heap" if x is None else f"{x:.2f}" for _, x in vals)

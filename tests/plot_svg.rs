@@ -260,3 +260,176 @@ fn write_samples_when_asked() {
     )
     .unwrap();
 }
+
+/// One `<text>` element's estimated box in document coordinates: (x0, x1, y0, y1, content).
+type TextBox = (f64, f64, f64, f64, String);
+
+fn attr(tag: &str, name: &str) -> Option<String> {
+    let key = format!(" {name}=\"");
+    let i = tag.find(&key)? + key.len();
+    let j = tag[i..].find('"')?;
+    Some(tag[i..i + j].to_string())
+}
+
+fn unescape(s: &str) -> String {
+    s.replace("&lt;", "<")
+        .replace("&gt;", ">")
+        .replace("&quot;", "\"")
+        .replace("&apos;", "'")
+        .replace("&amp;", "&")
+}
+
+/// Every `<text>` of a document with its estimated extent: width `textLength` where set, else
+/// characters × [`plot::CHAR_EM`] × font size (12 px unless set); height a font size above the
+/// baseline and 0.3 of one below; `rotate(-90 …)` turns the extent vertical; enclosing
+/// `<g transform="translate(0 y)">` panels shift it down.
+fn text_boxes(doc: &str) -> Vec<TextBox> {
+    let mut out = Vec::new();
+    let mut offsets: Vec<f64> = Vec::new();
+    let mut i = 0;
+    while let Some(k) = doc[i..].find('<') {
+        let at = i + k;
+        let end = at + doc[at..].find('>').expect("closed tag");
+        let tag = &doc[at..=end];
+        if tag.starts_with("<g") {
+            let dy = attr(tag, "transform")
+                .and_then(|t| {
+                    let t = t.strip_prefix("translate(")?.strip_suffix(')')?.to_string();
+                    t.split_whitespace().nth(1)?.parse::<f64>().ok()
+                })
+                .unwrap_or(0.0);
+            offsets.push(dy);
+        } else if tag.starts_with("</g") {
+            offsets.pop();
+        } else if tag.starts_with("<text") {
+            let close = end + doc[end..].find("</text>").expect("closed text");
+            let content = unescape(&doc[end + 1..close]);
+            let num = |n: &str, d: f64| attr(tag, n).and_then(|v| v.parse().ok()).unwrap_or(d);
+            let font = num("font-size", 12.0);
+            let w = attr(tag, "textLength")
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(content.chars().count() as f64 * plot::CHAR_EM * font);
+            let (x, y) = (num("x", 0.0), num("y", 0.0) + offsets.iter().sum::<f64>());
+            let anchor = attr(tag, "text-anchor").unwrap_or_else(|| "start".into());
+            let (a, b) = match anchor.as_str() {
+                "middle" => (-w / 2.0, w / 2.0),
+                "end" => (-w, 0.0),
+                _ => (0.0, w),
+            };
+            let rotated = attr(tag, "transform").is_some_and(|t| t.starts_with("rotate(-90"));
+            out.push(if rotated {
+                (x - font, x + 0.3 * font, y - b, y - a, content)
+            } else {
+                (x + a, x + b, y - font, y + 0.3 * font, content)
+            });
+            i = close;
+            continue;
+        }
+        i = end + 1;
+    }
+    out
+}
+
+fn view_box(doc: &str) -> (f64, f64) {
+    let vb = attr(&doc[doc.find("<svg").unwrap()..], "viewBox").expect("viewBox");
+    let v: Vec<f64> = vb.split_whitespace().map(|s| s.parse().unwrap()).collect();
+    (v[2], v[3])
+}
+
+fn assert_text_inside(doc: &str) {
+    let (w, h) = view_box(doc);
+    let boxes = text_boxes(doc);
+    assert!(!boxes.is_empty());
+    for (x0, x1, y0, y1, t) in boxes {
+        assert!(
+            x0 >= -0.5 && x1 <= w + 0.5 && y0 >= -0.5 && y1 <= h + 0.5,
+            "{t:?} at x {x0:.1}..{x1:.1}, y {y0:.1}..{y1:.1} leaves the {w} × {h} viewBox"
+        );
+    }
+}
+
+/// The Korla worked example's stored report (`docs/data/gap_korla_report.json`, written before
+/// points carried their conditions) and the same report with conditions, the open-world
+/// candidates' long labels and many candidates: no text leaves the figure, and the layers are
+/// numbered by depth, not by name.
+#[test]
+fn korla_report_plot_keeps_every_text_inside_and_orders_layers_by_depth() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/docs/data/gap_korla_report.json"
+    ))
+    .expect("the Korla report is committed");
+    let stored: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let mut with_conditions = stored.clone();
+    for p in with_conditions["plot"]["points"].as_array_mut().unwrap() {
+        let id = p["measurement"].as_str().unwrap().to_string();
+        if let Some(layer) = id.strip_prefix("repose ") {
+            let depth = demcal::gap::measurements::numeric_covariate(&serde_json::json!(layer));
+            p["experiment"] = "repose".into();
+            p["conditions"] = serde_json::json!({"layer": layer, "depth_mm": depth});
+        } else {
+            p["experiment"] = id.clone().into();
+        }
+    }
+    let long = "surface_energy saturating in depth_mm (scale 50), from the open-world search of a very long model name";
+    let cands = with_conditions["candidates"].as_array_mut().unwrap();
+    for k in 0..5 {
+        cands.push(
+            serde_json::json!({"mechanism": format!("law{k}"), "label": long,
+            "explained_by": "refit", "explained_fraction": 0.1 * k as f64}),
+        );
+    }
+    for doc in [&stored, &with_conditions] {
+        let svg = demcal::gap::svg::report_svg_from_json(doc).expect("a report plot");
+        check_xml(&svg).unwrap();
+        assert_text_inside(&svg);
+        let key: Vec<&str> = [
+            "repose 0-50",
+            "repose 50-100",
+            "repose 100-150",
+            "repose 150-200",
+        ]
+        .iter()
+        .map(|id| {
+            let at = svg
+                .find(&format!("= {id} "))
+                .unwrap_or_else(|| panic!("{id} in the key"));
+            &svg[at - 3..at]
+        })
+        .collect();
+        let numbers: Vec<usize> = key
+            .iter()
+            .map(|s| s.trim_start_matches('>').trim().parse().unwrap())
+            .collect();
+        assert_eq!(numbers, vec![1, 2, 3, 4], "layers by depth: {key:?}");
+    }
+}
+
+/// A chart whose axis labels, legend entries and bar labels are longer than the figure: all of
+/// it stays inside, and a legend entry is wrapped, not cut ("demcal, rising pour (…").
+#[test]
+fn long_labels_and_legends_stay_inside_the_figure() {
+    let long = "demcal, rising pour (tiny heap, 290 grains, seeds 1-4, γ refitted) against the measured angle";
+    let c = Chart::new("Measured vs simulated")
+        .x_label(&long.repeat(2))
+        .y_label(&long.repeat(2))
+        .size(500.0, 300.0)
+        .points(long, &[(1.0, 2.0), (2.0, 3.0)])
+        .line("baseline", &[(1.0, 1.0), (2.0, 2.0)])
+        .hline(long, 2.5);
+    let svg = c.to_svg();
+    check_xml(&svg).unwrap();
+    assert_text_inside(&svg);
+    assert!(
+        svg.contains("against the measured angle"),
+        "the legend keeps its end"
+    );
+    assert!(!svg.contains('…'));
+    let mut bars = BarChart::new("Share of the misfit").size(400.0, 260.0);
+    for k in 0..6 {
+        bars = bars.bar(&format!("{long} {k}"), 10.0 * k as f64);
+    }
+    let svg = bars.to_svg();
+    check_xml(&svg).unwrap();
+    assert_text_inside(&svg);
+}

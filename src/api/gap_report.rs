@@ -63,6 +63,34 @@ fn items(v: &Value) -> &[Value] {
     v.as_array().map_or(&[], Vec::as_slice)
 }
 
+/// Measurements in the order of their experiment (as first listed) and conditions
+/// ([`crate::gap::measurements::condition_order`]: layers by depth, pulls by speed), not by name.
+fn by_condition(ms: &[Value]) -> Vec<&Value> {
+    let mut experiments: Vec<&str> = Vec::new();
+    for m in ms {
+        let e = m["experiment"].as_str().unwrap_or("");
+        if !experiments.contains(&e) {
+            experiments.push(e);
+        }
+    }
+    let rank = |m: &Value| {
+        experiments
+            .iter()
+            .position(|e| Some(*e) == m["experiment"].as_str())
+    };
+    let empty = serde_json::Map::new();
+    let mut out: Vec<&Value> = ms.iter().collect();
+    out.sort_by(|a, b| {
+        rank(a).cmp(&rank(b)).then_with(|| {
+            crate::gap::measurements::condition_order(
+                a["conditions"].as_object().unwrap_or(&empty),
+                b["conditions"].as_object().unwrap_or(&empty),
+            )
+        })
+    });
+    out
+}
+
 fn discrepancy(out: &mut String, d: &Value) {
     out.push_str("<h2>What the baseline gets wrong</h2>");
     let _ = write!(
@@ -83,7 +111,7 @@ fn discrepancy(out: &mut String, d: &Value) {
          <th>residual %</th><th>z</th></tr>",
     );
     let mut findings = Vec::new();
-    for m in items(&d["by_measurement"]) {
+    for m in by_condition(items(&d["by_measurement"])) {
         for r in items(&m["responses"]) {
             let _ = write!(
                 out,
@@ -141,7 +169,7 @@ fn candidates(out: &mut String, cands: &[Value], cause: Option<&str>) {
          signature can explain (score test); the leading ones refitted by simulation.</p>\
          <table id=\"candidates\"><tr><th>rank</th><th>mechanism</th><th>parameter</th>\
          <th>explained share</th><th>p (score test)</th><th>linear estimate</th>\
-         <th>refitted value</th><th>interval</th><th>p (refit)</th></tr>",
+         <th>refitted value</th><th>interval</th><th>p (refit)</th><th>refit converged</th></tr>",
     );
     for (i, c) in cands.iter().enumerate() {
         let named = cause.is_some() && c["mechanism"].as_str() == cause;
@@ -153,20 +181,143 @@ fn candidates(out: &mut String, cands: &[Value], cause: Option<&str>) {
         let _ = write!(
             out,
             "<tr{}><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>\
-             <td>{}</td><td>{}</td></tr>",
+             <td>{}</td><td>{}</td><td>{}</td></tr>",
             if named { " class=\"best\"" } else { "" },
             i + 1,
-            text(&c["mechanism"]),
+            label(c),
             text(&c["parameter"]),
             percent(&c["explained_fraction"]),
             p(&c["p_value"]),
             num(&c["linear_estimate"]),
             num(&refit["value"]),
             interval,
-            p(&refit["p_value"])
+            p(&refit["p_value"]),
+            yes_no(&refit["converged"])
         );
     }
     out.push_str("</table>");
+}
+
+/// A mechanism by the name the report gives it (a covariate law by its parameter, shape and
+/// covariate), with its registered name where that differs.
+fn label(c: &Value) -> String {
+    match (c["label"].as_str(), c["mechanism"].as_str()) {
+        (Some(l), Some(m)) if l != m => format!("{} ({})", escape(l), escape(m)),
+        _ => text(&c["mechanism"]),
+    }
+}
+
+/// The generic laws tested where no registered mechanism was the whole cause, the per-condition
+/// upper bound, and which measurements would separate the shapes.
+fn open_world(out: &mut String, o: &Value) {
+    if !o.is_object() {
+        return;
+    }
+    let _ = write!(
+        out,
+        "<h2>Open-world laws</h2><p>Generic laws of each calibrated parameter in each measured \
+         covariate, fitted like registered mechanisms to {} (χ² {}, held-out RMSE {}, noise {}). \
+         A law is named only if its 95 % interval excludes 0, it explains ≥ 10 % of the misfit, its \
+         held-out RMSE falls by ≥ 0.5 × the noise, its nested test (scaled by its own remaining \
+         misfit) is significant and its refit converged.</p><p id=\"open-world\">{}</p>",
+        text(&o["reference"]),
+        num(&o["reference_sse"]),
+        num(&o["reference_heldout_rmse"]),
+        num(&o["noise_sd"]),
+        text(&o["verdict"])
+    );
+    out.push_str(
+        "<table id=\"laws\"><tr><th>law</th><th>θ</th><th>95 % interval</th><th>χ²</th>\
+         <th>explained share</th><th>p (nested, scaled)</th><th>held-out RMSE</th>\
+         <th>expected of a correct model</th><th>standing</th><th>why not named / not complete</th></tr>",
+    );
+    let best = o["best"].as_str();
+    for l in items(&o["laws"]) {
+        let interval = match items(&l["interval"]) {
+            [a, b] => format!("[{}, {}]", num(a), num(b)),
+            _ => "–".to_string(),
+        };
+        let unmet: Vec<String> = items(&l["unmet"]).iter().map(text).collect();
+        let _ = write!(
+            out,
+            "<tr{}><td>{}</td><td>{}</td><td>{interval}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>\
+             <td>{}</td><td>{}</td><td>{}</td></tr>",
+            if best.is_some() && l["label"].as_str() == best {
+                " class=\"best\""
+            } else {
+                ""
+            },
+            text(&l["label"]),
+            num(&l["value"]),
+            num(&l["sse"]),
+            percent(&l["explained_fraction"]),
+            p(&l["p_value"]),
+            num(&l["heldout_rmse"]),
+            num(&l["heldout_expected_rmse"]),
+            text(&l["standing"]),
+            unmet.join("; ")
+        );
+    }
+    out.push_str("</table>");
+    let free = items(&o["free"]);
+    if !free.is_empty() {
+        out.push_str(
+            "<table id=\"free\"><tr><th>upper bound</th><th>values</th><th>χ²</th>\
+             <th>explained share</th><th>held-out RMSE</th></tr>",
+        );
+        for f in free {
+            let values = f["values"]
+                .as_object()
+                .map(|m| {
+                    m.iter()
+                        .map(|(k, v)| format!("{} {}", escape(k), num(v)))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                })
+                .unwrap_or_default();
+            let _ = write!(
+                out,
+                "<tr><td>{} free per {}</td><td>{values}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                text(&f["parameter"]),
+                text(&f["covariate"]),
+                num(&f["sse"]),
+                percent(&f["explained_fraction"]),
+                num(&f["heldout_rmse"])
+            );
+        }
+        out.push_str("</table>");
+    }
+    discriminators(out, items(&o["discriminating_measurements"]));
+}
+
+/// Probe conditions ranked by how well they separate the alternatives.
+fn discriminators(out: &mut String, ds: &[Value]) {
+    if ds.is_empty() {
+        return;
+    }
+    out.push_str(
+        "<h3>Measurements that would separate the alternatives, best first</h3><ol class=\"probes\">",
+    );
+    for d in ds {
+        let preds = d["predictions"]
+            .as_object()
+            .map(|m| {
+                m.iter()
+                    .map(|(k, v)| format!("{} → {}", escape(k), num(v)))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            })
+            .unwrap_or_default();
+        let _ = write!(
+            out,
+            "<li>{} at {} ({}): {preds}; {} σ apart</li>",
+            text(&d["experiment"]),
+            conditions(&d["conditions"]),
+            text(&d["response"]),
+            num(&d["separation_sigma"])
+        );
+    }
+    out.push_str("</ol>");
 }
 
 fn cause_section(out: &mut String, r: &Value) {
@@ -187,12 +338,20 @@ fn cause_section(out: &mut String, r: &Value) {
             out,
             "<p id=\"cause\" class=\"{class}\">{label}: <b>{}</b> — {} = {} (interval {interval}); \
              it explains {} of the misfit.</p><p>{}</p>",
-            text(&c["mechanism"]),
+            self::label(c),
             text(&c["parameter"]),
             num(&c["value"]),
             percent(&c["explained_fraction"]),
             text(&c["explanation"])
         );
+        let why: Vec<String> = items(&c["not_complete_because"]).iter().map(text).collect();
+        if !why.is_empty() {
+            let _ = write!(
+                out,
+                "<p id=\"not-complete\">Not complete: {}.</p>",
+                why.join("; ")
+            );
+        }
         parameters_table(out, items(&c["parameters"]));
         remaining_section(out, &r["remaining"], complete);
     } else {
@@ -399,6 +558,8 @@ pub fn render(job_id: &str, r: &Value) -> String {
         r["cause"]["mechanism"].as_str(),
     );
     cause_section(&mut out, r);
+    discriminators(&mut out, items(&r["discriminating_measurements"]));
+    open_world(&mut out, &r["open_world"]);
     gain(&mut out, &r["gain"]);
     extended(&mut out, r);
     let replaced = serde_json::from_value(r["no_heap_replaced"].clone()).unwrap_or_default();

@@ -14,7 +14,9 @@ use super::attribution::{self, Candidate, CandidateFit, Discriminator};
 use super::discrepancy::{self, Discrepancy};
 use super::gain::{self, Gain, GainInputs};
 use super::measurements::MeasurementsFile;
+use super::naming::{self, Evidence, Standing};
 use super::observer::{Observer, Unobserved};
+use super::open_world::{self, OpenWorld, Reference};
 use super::params::Point;
 use super::problem::{Prediction, Problem};
 use super::profile::{self, ProfileInterval};
@@ -25,6 +27,9 @@ use super::{GapError, Model, stats};
 #[derive(Debug, Clone, Serialize)]
 pub struct Cause {
     pub mechanism: String,
+    /// What the report calls it: a covariate law by its parameter, shape and covariate
+    /// (`surface_energy linear in depth_mm`), a spec mechanism by its name.
+    pub label: String,
     pub parameter: String,
     pub value: f64,
     /// 95 % interval of `value`: the profile-likelihood interval (`analysis.intervals =
@@ -40,6 +45,9 @@ pub struct Cause {
     /// Share of the recalibrated baseline's χ² the extension removes.
     pub explained_fraction: f64,
     pub explanation: String,
+    /// For a partial cause: the rules of "complete" it fails (docs/gap.md, "Naming").
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub not_complete_because: Vec<String>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -56,6 +64,13 @@ pub struct Report {
     pub confounded_with: Vec<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub discriminating_measurement: Option<Discriminator>,
+    /// Probe conditions ranked by how well they would separate the confounded candidates.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub discriminating_measurements: Vec<Discriminator>,
+    /// Generic laws of the calibrated parameters in the measured covariates, tested where no
+    /// registered mechanism is the whole cause (`gap::open_world`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub open_world: Option<OpenWorld>,
     pub extended_model: Option<Value>,
     /// The extension's own lack of fit on the same residuals and weights as `discrepancy`
     /// (its degrees of freedom less the fitted parameters), with its trends and curve regions:
@@ -89,6 +104,12 @@ pub struct PlotData {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PlotPoint {
     pub measurement: String,
+    /// The measurement's experiment and conditions: the plot orders responses by them
+    /// ([`super::measurements::condition_order`]), not by name.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub experiment: String,
+    #[serde(default, skip_serializing_if = "serde_json::Map::is_empty")]
+    pub conditions: serde_json::Map<String, Value>,
     pub entry: String,
     pub measured: f64,
     pub baseline: Option<f64>,
@@ -170,6 +191,8 @@ pub fn analyze(
         cause: None,
         confounded_with: Vec::new(),
         discriminating_measurement: None,
+        discriminating_measurements: Vec::new(),
+        open_world: None,
         extended_model: None,
         remaining: None,
         gain: None,
@@ -221,6 +244,27 @@ pub fn analyze(
         report.verdict = "misfit beyond noise, but no registered mechanism explains it (all score tests non-significant): \
                           no cause named"
             .into();
+        if model.analysis.open_world {
+            say(0.5, "open-world laws");
+            let vars = FitVars {
+                slots: nuisance.clone(),
+                mechanism: None,
+            };
+            if let Some(ow) = open_world::explore(
+                &p,
+                &base,
+                Reference {
+                    name: "the recalibrated baseline".into(),
+                    fit: &recal,
+                    vars,
+                    heldout: None,
+                },
+                model.analysis.heldout == "exact",
+            )? {
+                report.verdict = format!("{}. Open world: {}", report.verdict, ow.verdict);
+                report.open_world = Some(ow);
+            }
+        }
         report.candidates = candidates;
         report.refits.push(recal);
         report.plot = plot_data(&p, &base_pred, None);
@@ -249,7 +293,14 @@ pub fn analyze(
                 (v + 1.96 * s).min(mech.upper),
             ],
             sse: fit.sse,
-            p_value: stats::nested_p((recal.sse - fit.sse).max(0.0), p.noise_df),
+            p_value: naming::scaled_nested_p(
+                recal.sse - fit.sse,
+                fit.sse,
+                fit.n_residuals,
+                fit.values.len(),
+                p.noise_df,
+            ),
+            converged: fit.converged,
         });
         fits.push((ci, fit));
     }
@@ -258,10 +309,17 @@ pub fn analyze(
         c.explained_fraction = ((recal.sse - f.sse) / recal.sse.max(1e-300)).clamp(0.0, 1.0);
         c.explained_by = "refit".into();
     }
+    // A refit that did not converge is not a minimum: it is the best only if none converged
+    // (and then it is reported as not converged, never named).
     let best_idx = fits
         .iter()
         .enumerate()
-        .min_by(|a, b| a.1.1.sse.total_cmp(&b.1.1.sse))
+        .min_by(|a, b| {
+            b.1.1
+                .converged
+                .cmp(&a.1.1.converged)
+                .then(a.1.1.sse.total_cmp(&b.1.1.sse))
+        })
         .map(|(i, _)| i)
         .unwrap_or(0);
     let (best_ci, best_fit) = (fits[best_idx].0, fits[best_idx].1.clone());
@@ -329,16 +387,43 @@ pub fn analyze(
     );
     let bonferroni = alpha / leading.len() as f64;
     let best = &candidates[best_ci];
-    let bf = best
+    let mut bf = best
         .refit
         .clone()
         .ok_or_else(|| GapError::invalid("internal", "best candidate without refit"))?;
-    let gain_significant = g.p_value < bonferroni;
-    let predicts_better = g.heldout_rmse_after < g.heldout_rmse_before;
+    let mech = p
+        .registry
+        .get(&best_name)
+        .ok_or_else(|| GapError::invalid("internal", "unknown mechanism"))?;
+    let label = mech.label();
+    let remaining = discrepancy::assess_fitted(&p, &best_fit.pred, best_fit.values.len());
+    let share = best.explained_fraction;
+    let evidence = |interval: [f64; 2]| Evidence {
+        interval,
+        explained_fraction: share,
+        p_value: g.p_value,
+        level: bonferroni,
+        heldout_rmse_before: g.heldout_rmse_before,
+        heldout_rmse_after: g.heldout_rmse_after,
+        noise_sd: g.noise_sd,
+        heldout_consistency_p: naming::heldout_consistency_p(&g),
+        remaining_p: remaining.p_value,
+        converged: best_fit.converged && recal.converged,
+    };
+    let mut judgement = naming::judge(&evidence(bf.interval), alpha);
+    // What the open-world laws extend: the recalibrated baseline where nothing is named, the
+    // partial cause where one is.
+    let mut open_from_partial = false;
+    let named_as = if label == best_name {
+        best_name.clone()
+    } else {
+        format!("{label} (registered as {best_name})")
+    };
     if !confounded.is_empty() {
         say(0.9, "discriminating measurement");
-        report.discriminating_measurement =
-            attribution::discriminating_measurement(&p, &alternatives)?;
+        report.discriminating_measurements =
+            attribution::discriminating_measurements(&p, &alternatives, 5)?;
+        report.discriminating_measurement = report.discriminating_measurements.first().cloned();
         let d = report
             .discriminating_measurement
             .as_ref()
@@ -354,24 +439,22 @@ pub fn analyze(
             "misfit beyond noise; {best_name} and {} explain these data equally well (confounded): no cause named{d}",
             confounded.join(", ")
         );
-    } else if gain_significant && predicts_better {
-        let mech = p
-            .registry
-            .get(&best_name)
-            .ok_or_else(|| GapError::invalid("internal", "unknown mechanism"))?;
-        let remaining = discrepancy::assess_fitted(&p, &best_fit.pred, best_fit.values.len());
-        let complete = !remaining.significant;
-        let share = best.explained_fraction;
-        say(0.95, "profile intervals");
-        let parameters = if model.analysis.intervals == "profile" {
-            profile::intervals(&p, &best_fit, &vars_best)?
+    } else {
+        let parameters = if judgement.standing.named() {
+            say(0.95, "profile intervals");
+            let parameters = if model.analysis.intervals == "profile" {
+                profile::intervals(&p, &best_fit, &vars_best)?
+            } else {
+                wald_intervals(&p, &best_fit, &vars_best)
+            };
+            if let Some(last) = parameters.last() {
+                bf.interval = last.interval;
+            }
+            judgement = naming::judge(&evidence(bf.interval), alpha);
+            parameters
         } else {
-            wald_intervals(&p, &best_fit, &vars_best)
+            Vec::new()
         };
-        let mut bf = bf;
-        if let Some(last) = parameters.last() {
-            bf.interval = last.interval;
-        }
         let explanation = format!(
             "{}: {} = {:.4} {} (95 % interval {:.4} to {:.4}) explains {:.0} % of the misfit; held-out rmse {:.2} → {:.2} \
              (noise {:.2}; {:.2} expected of a correct model on these folds), nested test p = {:.1e}",
@@ -388,45 +471,103 @@ pub fn analyze(
             g.heldout_expected_rmse,
             g.p_value
         );
-        report.verdict = if complete {
-            format!(
-                "cause named: {best_name}. {explanation}. The extended model's remaining misfit is consistent with noise \
-                 (χ² = {:.1} over {} residuals, p = {:.3})",
-                remaining.chi2, remaining.n_residuals, remaining.p_value
-            )
+        match judgement.standing {
+            Standing::Complete | Standing::Partial => {
+                let complete = judgement.standing == Standing::Complete;
+                report.verdict = if complete {
+                    format!(
+                        "cause named: {named_as}. {explanation}. The extended model's remaining misfit is consistent with noise \
+                         (χ² = {:.1} over {} residuals, p = {:.3}) and its held-out errors are a correct model's",
+                        remaining.chi2, remaining.n_residuals, remaining.p_value
+                    )
+                } else {
+                    open_from_partial = true;
+                    format!(
+                        "partial explanation: {named_as} explains {:.0} % of the misfit, but {} \
+                         (χ² = {:.1} over {} residuals after the extension, p = {:.1e}); {best_name} is not the whole cause. \
+                         Where the remaining misfit lies: {}. {explanation}",
+                        100.0 * share,
+                        judgement.unmet.join(", and "),
+                        remaining.chi2,
+                        remaining.n_residuals,
+                        remaining.p_value,
+                        remaining_where(&remaining)
+                    )
+                };
+                report.cause = Some(Cause {
+                    mechanism: best_name.clone(),
+                    label: label.clone(),
+                    parameter: mech.parameter.clone(),
+                    value: bf.value,
+                    interval: bf.interval,
+                    parameters,
+                    complete,
+                    explained_fraction: share,
+                    explanation,
+                    not_complete_because: judgement.unmet.clone(),
+                });
+                report.remaining = Some(remaining.clone());
+                report.extended_model = Some(extended_model(model, &p, &best_fit.point));
+            }
+            Standing::Candidate => {
+                report.verdict = format!(
+                    "misfit beyond noise; the best candidate, {named_as} = {} (95 % interval {} to {}), is a trend, not a cause: {}: no cause named",
+                    naming::sig(bf.value),
+                    naming::sig(bf.interval[0]),
+                    naming::sig(bf.interval[1]),
+                    judgement.unmet.join("; ")
+                );
+            }
+            Standing::NotConverged => {
+                let (which, f) = if best_fit.converged {
+                    ("the recalibrated baseline", &recal)
+                } else {
+                    ("the refit", &best_fit)
+                };
+                report.verdict = format!(
+                    "misfit beyond noise; {which} of {named_as} did not converge (χ² = {:.1} over {} residuals, \
+                     a Gauss–Newton step still promises a decrease of {:.1}): it is not named and its share is not read; no cause named",
+                    f.sse, f.n_residuals, f.predicted_decrease
+                );
+            }
+        }
+    }
+    if confounded.is_empty() && model.analysis.open_world {
+        say(0.97, "open-world laws");
+        let ow = if open_from_partial {
+            open_world::explore(
+                &p,
+                &base,
+                Reference {
+                    name: format!(
+                        "the recalibrated baseline with {named_as} = {} fixed",
+                        naming::sig(bf.value)
+                    ),
+                    fit: &best_fit,
+                    vars: vars_recal.clone(),
+                    heldout: Some(&ho_after.pred),
+                },
+                exact,
+            )?
+        } else if report.cause.is_none() {
+            open_world::explore(
+                &p,
+                &base,
+                Reference {
+                    name: "the recalibrated baseline".into(),
+                    fit: &recal,
+                    vars: vars_recal.clone(),
+                    heldout: Some(&ho_before),
+                },
+                exact,
+            )?
         } else {
-            format!(
-                "partial explanation: {best_name} explains {:.0} % of the misfit, and a significant misfit remains \
-                 (χ² = {:.1} over {} residuals after the extension, p = {:.1e}); {best_name} is not the whole cause. \
-                 Where the remaining misfit lies: {}. {explanation}",
-                100.0 * share,
-                remaining.chi2,
-                remaining.n_residuals,
-                remaining.p_value,
-                remaining_where(&remaining)
-            )
+            None
         };
-        report.cause = Some(Cause {
-            mechanism: best_name.clone(),
-            parameter: mech.parameter.clone(),
-            value: bf.value,
-            interval: bf.interval,
-            parameters,
-            complete,
-            explained_fraction: share,
-            explanation,
-        });
-        report.remaining = Some(remaining);
-        report.extended_model = Some(extended_model(model, &p, &best_fit.point));
-    } else {
-        report.verdict = format!(
-            "misfit beyond noise; the best candidate {best_name} does not give a significant, held-out gain \
-             (nested p = {:.2e} vs α/{} = {bonferroni:.1e}; held-out rmse {:.2} → {:.2}): no cause named",
-            g.p_value,
-            leading.len(),
-            g.heldout_rmse_before,
-            g.heldout_rmse_after
-        );
+        if let Some(ow) = ow {
+            report.verdict = format!("{}. Open world: {}", report.verdict, ow.verdict);
+            report.open_world = Some(ow);
+        }
     }
     report.confounded_with = confounded;
     report.gain = Some(g);
@@ -487,7 +628,23 @@ fn recalibrate(
         slots: nuisance.to_vec(),
         mechanism: None,
     };
-    refit(p, base, &vars, all, p.model.analysis.refit_iterations)
+    let fit = refit(p, base, &vars, all, p.model.analysis.refit_iterations)?;
+    resume_unconverged(p, fit, &vars, all)
+}
+
+/// A fit that did not converge ([`FitResult::converged`]) searched once more from where it
+/// stopped, with a fresh damping; the better of the two is kept, flagged as it stands.
+fn resume_unconverged(
+    p: &Problem,
+    fit: FitResult,
+    vars: &FitVars,
+    all: &[usize],
+) -> Result<FitResult, GapError> {
+    if fit.converged {
+        return Ok(fit);
+    }
+    let again = refit(p, &fit.point, vars, all, p.model.analysis.refit_iterations)?;
+    Ok(if again.sse <= fit.sse { again } else { fit })
 }
 
 /// The refit of one candidate together with the calibrated parameters (`nuisance` slots), the
@@ -541,7 +698,7 @@ fn refit_mechanism(
             iters,
         )?;
     }
-    Ok(fit)
+    resume_unconverged(p, fit, &vars, all)
 }
 
 /// One mechanism's estimate on a data set, as the analysis makes it (score-step start, the
@@ -711,8 +868,11 @@ fn plot_data(p: &Problem, base: &Prediction, ext: Option<&Prediction>) -> PlotDa
     let mut d = PlotData::default();
     for (i, e) in p.entries.iter().enumerate() {
         if let super::problem::EntryKind::Response(_) = e.kind {
+            let m = &p.data.measurements[e.measurement];
             d.points.push(PlotPoint {
-                measurement: p.data.measurements[e.measurement].id.clone(),
+                measurement: m.id.clone(),
+                experiment: m.experiment.clone(),
+                conditions: m.conditions.clone(),
                 entry: e.label(),
                 measured: e.y,
                 baseline: Some(base.mean[i]).filter(|v| v.is_finite()),

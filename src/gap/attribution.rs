@@ -27,6 +27,8 @@ use super::{GapError, stats};
 #[derive(Debug, Clone, Serialize)]
 pub struct Candidate {
     pub mechanism: String,
+    /// What the report calls it ([`super::mechanism::Mechanism::label`]).
+    pub label: String,
     pub parameter: String,
     pub explained_fraction: f64,
     /// `score` (signature and screening steps, nuisance projected) or `refit` (share of the
@@ -46,8 +48,11 @@ pub struct CandidateFit {
     pub value: f64,
     pub interval: [f64; 2],
     pub sse: f64,
-    /// p-value of the nested test against the recalibrated baseline.
+    /// p-value of the nested test against the recalibrated baseline, scaled by the refit's
+    /// own remaining misfit ([`super::naming::scaled_nested_p`]).
     pub p_value: f64,
+    /// Whether the refit converged ([`super::refit::FitResult::converged`]).
+    pub converged: bool,
 }
 
 /// Projected signatures of every candidate, in entry order (all entries).
@@ -190,6 +195,7 @@ pub fn rank(p: &Problem, sig: &Signatures) -> Vec<Candidate> {
             };
             Candidate {
                 mechanism: m.name.clone(),
+                label: m.label(),
                 parameter: m.parameter.clone(),
                 explained_fraction: frac.min(1.0),
                 explained_by: "score".into(),
@@ -276,9 +282,25 @@ pub fn discriminating_measurement(
     p: &Problem,
     alternatives: &[(String, Point)],
 ) -> Result<Option<Discriminator>, GapError> {
+    Ok(discriminating_measurements(p, alternatives, 1)?
+        .into_iter()
+        .next())
+}
+
+/// The `top` probes ranked by how well they separate every pair of `alternatives` (up to four,
+/// the first the best-supported): each probe is simulated under every alternative on the
+/// analysis seeds, and its score is the smallest pairwise separation `|Δ| / sd(Δ)` of its best
+/// response, measurement noise of one condition's mean plus the seed means' variances, so a
+/// probe ranks high only if it tells every alternative from every other.
+pub fn discriminating_measurements(
+    p: &Problem,
+    alternatives: &[(String, Point)],
+    top: usize,
+) -> Result<Vec<Discriminator>, GapError> {
     if alternatives.len() < 2 {
-        return Ok(None);
+        return Ok(Vec::new());
     }
+    let alternatives = &alternatives[..alternatives.len().min(4)];
     let probes = probe_conditions(p);
     let seeds = p.seeds();
     let s = seeds.len() as f64;
@@ -294,7 +316,7 @@ pub fn discriminating_measurement(
                 curve: None,
             };
             let mut preds: Vec<BTreeMap<String, (f64, f64)>> = Vec::new();
-            for (_, point) in alternatives.iter().take(2) {
+            for (_, point) in alternatives {
                 let (params, mechs) = p.layout.resolve(p.model, &p.registry, point, &m);
                 let outs: Vec<_> = seeds
                     .iter()
@@ -314,7 +336,7 @@ pub fn discriminating_measurement(
             }
             let mut best: Option<Discriminator> = None;
             for (r, data) in &m.responses {
-                let (Some(a), Some(b)) = (preds[0].get(r), preds[1].get(r)) else {
+                let Some(each) = preds.iter().map(|b| b.get(r)).collect::<Option<Vec<_>>>() else {
                     continue;
                 };
                 let scales: Vec<f64> = p
@@ -324,19 +346,24 @@ pub fn discriminating_measurement(
                     .map(|e| e.scale)
                     .collect();
                 let scale = scales.iter().sum::<f64>() / scales.len().max(1) as f64;
-                let var = a.1 / s + b.1 / s + scale * scale / data.n() as f64;
-                let sep = (a.0 - b.0).abs() / var.sqrt().max(1e-300);
+                let meas = scale * scale / data.n() as f64;
+                let mut sep = f64::INFINITY;
+                for a in 0..each.len() {
+                    for b in a + 1..each.len() {
+                        let var = each[a].1 / s + each[b].1 / s + meas;
+                        sep = sep.min((each[a].0 - each[b].0).abs() / var.sqrt().max(1e-300));
+                    }
+                }
                 if best.as_ref().is_none_or(|d| sep > d.separation_sigma) {
                     best = Some(Discriminator {
                         experiment: m.experiment.clone(),
                         conditions: m.conditions.clone(),
                         response: r.clone(),
-                        predictions: [
-                            (alternatives[0].0.clone(), a.0),
-                            (alternatives[1].0.clone(), b.0),
-                        ]
-                        .into_iter()
-                        .collect(),
+                        predictions: alternatives
+                            .iter()
+                            .zip(&each)
+                            .map(|((n, _), v)| (n.clone(), v.0))
+                            .collect(),
                         separation_sigma: sep,
                     });
                 }
@@ -344,10 +371,10 @@ pub fn discriminating_measurement(
             Ok(best)
         })
         .collect::<Result<_, GapError>>()?;
-    Ok(scored
-        .into_iter()
-        .flatten()
-        .max_by(|a, b| a.separation_sigma.total_cmp(&b.separation_sigma)))
+    let mut out: Vec<Discriminator> = scored.into_iter().flatten().collect();
+    out.sort_by(|a, b| b.separation_sigma.total_cmp(&a.separation_sigma));
+    out.truncate(top);
+    Ok(out)
 }
 
 /// `DMatrix` rows of a fit's Jacobian restricted to the entries of `keep` measurements.

@@ -47,7 +47,8 @@ pub struct Gain {
     pub aic_after: f64,
     pub bic_before: f64,
     pub bic_after: f64,
-    /// Nested test: extended vs recalibrated baseline (χ²₁, or F(1, ν) with estimated noise).
+    /// Nested test: extended vs recalibrated baseline (χ²₁, or F(1, ν) with estimated noise),
+    /// scaled by the extension's own remaining misfit ([`super::naming::scaled_nested_p`]).
     pub p_value: f64,
     pub heldout_method: String,
     /// Seeds of every held-out prediction ([`Problem::heldout_seeds`]).
@@ -116,7 +117,7 @@ pub fn heldout(
         let keep: Vec<usize> = (0..fit.rows.len())
             .filter(|&r| p.entries[fit.rows[r]].measurement != k)
             .collect();
-        let ident: Vec<bool> = (0..vars.len())
+        let mut ident: Vec<bool> = (0..vars.len())
             .map(|c| {
                 informed(&fit.jacobian, &keep, c)
                     || excursions[c]
@@ -124,6 +125,7 @@ pub fn heldout(
                         .is_some_and(|e| excursion_informs(p, fit, e, &keep))
             })
             .collect();
+        separately_identified(&fit.jacobian.value, &keep, &mut ident);
         let mut x = x_star.clone();
         for c in 0..vars.len() {
             if !ident[c] {
@@ -308,6 +310,51 @@ fn fold_variance(
     (own + pred) * p.sd[i] * p.sd[i]
 }
 
+/// Smallest eigenvalue of the kept rows' unit-diagonal `JᵀJ` at which the informed variables
+/// are still told apart.
+const IDENTIFIED_EIGENVALUE: f64 = 1e-6;
+
+/// Clears `ident` of the last informed variables until the kept rows tell the rest apart (the
+/// unit-diagonal scaled `JᵀJ` over them has no eigenvalue below [`IDENTIFIED_EIGENVALUE`]).
+/// The extension's own parameter is last, so it goes first.
+///
+/// Why: each variable can be informed by the kept rows and still not separately. A step law of
+/// the surface energy between the top layer and the rest, in the fold that leaves the top layer
+/// out, acts on the kept layers exactly like the surface energy itself; the fold's solve then
+/// leaves the step at the full-data optimum, fitted with the left-out layer, and its held-out
+/// prediction would see the held-out data.
+fn separately_identified(g: &nalgebra::DMatrix<f64>, keep: &[usize], ident: &mut [bool]) {
+    // A variable informed only through its excursion (a flat local slope on a saturated
+    // response) has no column to compare; it is left as the excursion test found it.
+    let sloped = |c: usize| keep.iter().any(|&r| g[(r, c)] != 0.0);
+    loop {
+        let cols: Vec<usize> = (0..ident.len())
+            .filter(|&c| ident[c] && sloped(c))
+            .collect();
+        if cols.len() < 2 {
+            return;
+        }
+        let j = nalgebra::DMatrix::from_fn(keep.len(), cols.len(), |r, c| g[(keep[r], cols[c])]);
+        let a = j.transpose() * &j;
+        let d: Vec<f64> = (0..cols.len())
+            .map(|k| a[(k, k)].max(1e-300).sqrt())
+            .collect();
+        let scaled =
+            nalgebra::DMatrix::from_fn(cols.len(), cols.len(), |r, c| a[(r, c)] / (d[r] * d[c]));
+        let smallest = scaled
+            .symmetric_eigenvalues()
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
+        if smallest >= IDENTIFIED_EIGENVALUE {
+            return;
+        }
+        if let Some(&last) = cols.last() {
+            ident[last] = false;
+        }
+    }
+}
+
 /// Level at which kept rows' slopes must stand out of their seed noise to inform a variable.
 const INFORMED_LEVEL: f64 = 0.05;
 
@@ -416,7 +463,13 @@ pub fn measure(p: &Problem, g: GainInputs) -> Gain {
         aic_after: g.extended.sse + 2.0 * k1,
         bic_before: g.recalibrated.sse + k0 * n.ln(),
         bic_after: g.extended.sse + k1 * n.ln(),
-        p_value: stats::nested_p(delta, p.noise_df),
+        p_value: super::naming::scaled_nested_p(
+            delta,
+            g.extended.sse,
+            g.extended.n_residuals,
+            g.extended.names.len(),
+            p.noise_df,
+        ),
         heldout_method: if g.exact {
             "exact".into()
         } else {

@@ -234,6 +234,35 @@ pub fn numeric_covariate(v: &Value) -> Option<f64> {
     }
 }
 
+/// The order of two measured conditions for reports and plots: key by key in name order, a
+/// numeric value ([`numeric_covariate`]: numbers, `"a-b"` layer names as midpoints) by its
+/// number, anything else by its text, a missing key first. Layers then read by depth
+/// (0–50, 50–100, 100–150, 150–200 mm) and pulls by speed, where sorting names put
+/// "100-150" before "50-100".
+pub fn condition_order(a: &Map<String, Value>, b: &Map<String, Value>) -> std::cmp::Ordering {
+    use std::cmp::Ordering;
+    let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    for k in keys {
+        let o = match (a.get(k), b.get(k)) {
+            (None, None) => Ordering::Equal,
+            (None, Some(_)) => Ordering::Less,
+            (Some(_), None) => Ordering::Greater,
+            (Some(x), Some(y)) => match (numeric_covariate(x), numeric_covariate(y)) {
+                (Some(u), Some(v)) => u.total_cmp(&v),
+                (Some(_), None) => Ordering::Less,
+                (None, Some(_)) => Ordering::Greater,
+                (None, None) => x.to_string().cmp(&y.to_string()),
+            },
+        };
+        if o != Ordering::Equal {
+            return o;
+        }
+    }
+    Ordering::Equal
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

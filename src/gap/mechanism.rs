@@ -27,8 +27,79 @@ pub enum Mapping {
     ParameterShift {
         parameter: String,
         covariate: String,
+        /// The law's basis averaged over the measured conditions (the shift is
+        /// `θ·(b(c) − reference)`, so the parameter's own value is the conditions' mean).
         reference: Option<f64>,
+        #[serde(default, skip_serializing_if = "Law::is_linear")]
+        law: Law,
     },
+}
+
+/// The shape of a covariate law `b(c)`: a parameter shifted by `θ·(b(c) − b̄)`
+/// (docs/gap.md, "Open-world extensions").
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq)]
+#[serde(tag = "shape", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Law {
+    /// `b = c`.
+    #[default]
+    Linear,
+    /// `b = ln c` (c > 0).
+    LogLinear,
+    /// `b = 1` above `at`, 0 at or below it: a different value beyond a condition.
+    Step { at: f64 },
+    /// `b = 1 − exp(−(c − from)/scale)` for c ≥ from (0 below): a rise that levels off.
+    Saturating { from: f64, scale: f64 },
+}
+
+impl Law {
+    pub fn is_linear(&self) -> bool {
+        *self == Law::Linear
+    }
+
+    /// The basis `b(c)`; `None` where the law is undefined (the log of c ≤ 0).
+    pub fn basis(&self, c: f64) -> Option<f64> {
+        match *self {
+            Law::Linear => Some(c),
+            Law::LogLinear => (c > 0.0).then(|| c.ln()),
+            Law::Step { at } => Some(if c > at { 1.0 } else { 0.0 }),
+            Law::Saturating { from, scale } => {
+                Some(1.0 - (-(c - from).max(0.0) / scale.max(1e-300)).exp())
+            }
+        }
+    }
+
+    /// The shape in words, e.g. `step at depth_mm > 50`.
+    pub fn describe(&self, covariate: &str) -> String {
+        match *self {
+            Law::Linear => format!("linear in {covariate}"),
+            Law::LogLinear => format!("log-linear in {covariate}"),
+            Law::Step { at } => format!("step at {covariate} > {}", fmt_num(at)),
+            Law::Saturating { scale, .. } => {
+                format!("saturating in {covariate} (scale {})", fmt_num(scale))
+            }
+        }
+    }
+
+    /// Short name of the shape: `linear`, `log_linear`, `step`, `saturating`.
+    pub fn shape(&self) -> &'static str {
+        match self {
+            Law::Linear => "linear",
+            Law::LogLinear => "log_linear",
+            Law::Step { .. } => "step",
+            Law::Saturating { .. } => "saturating",
+        }
+    }
+}
+
+/// A condition value in the fewest digits that name it (50, 12.5, 0.075).
+pub fn fmt_num(v: f64) -> String {
+    let s = format!("{v:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s.is_empty() || s == "-" {
+        "0".into()
+    } else {
+        s.to_string()
+    }
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -59,6 +130,9 @@ pub struct MechanismOverride {
     pub shift_parameter: Option<String>,
     #[serde(default)]
     pub covariate: Option<String>,
+    /// Shape of the covariate law (default linear), e.g. `{ shape = "step", at = 50.0 }`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub law: Option<Law>,
     #[serde(default)]
     pub reference: Option<f64>,
     #[serde(default)]
@@ -161,6 +235,7 @@ pub fn builtin() -> Vec<Mechanism> {
                 parameter: "surface_energy".into(),
                 covariate: "moisture".into(),
                 reference: None,
+                law: Law::Linear,
             },
             step: 5.0,
             lower: f64::NEG_INFINITY,
@@ -238,6 +313,7 @@ impl Registry {
                             parameter: o.shift_parameter.clone().unwrap_or_default(),
                             covariate: o.covariate.clone().unwrap_or_else(|| "moisture".into()),
                             reference: o.reference,
+                            law: o.law.unwrap_or_default(),
                         };
                     }
                 }
@@ -245,6 +321,7 @@ impl Registry {
                     parameter,
                     covariate,
                     reference,
+                    law,
                 } => {
                     if let Some(p) = &o.shift_parameter {
                         *parameter = p.clone();
@@ -255,6 +332,29 @@ impl Registry {
                     if o.reference.is_some() {
                         *reference = o.reference;
                     }
+                    if let Some(l) = o.law {
+                        *law = l;
+                    }
+                }
+            }
+            // A covariate law is named by the covariate it uses: `moisture_cohesion` on a depth
+            // covariate is a law in depth, and the report must not read it as moisture.
+            if let Mapping::ParameterShift { covariate, .. } = &m.mapping
+                && m.name == "moisture_cohesion"
+                && covariate != "moisture"
+            {
+                let cov = covariate.clone();
+                if o.physics.is_none() {
+                    m.physics = format!(
+                        "the soil's JKR surface energy changes linearly with {cov} (a law in {cov}: \
+                         moisture is not what these data measure)"
+                    );
+                }
+                if o.parameter.is_none() {
+                    m.parameter = format!("surface_energy_per_{cov}");
+                }
+                if o.unit.is_none() {
+                    m.unit = format!("J/m² per unit of {cov}");
                 }
             }
             if o.enabled == Some(false) {
@@ -299,6 +399,7 @@ impl Registry {
                     parameter,
                     covariate,
                     reference,
+                    law,
                 } => {
                     if !model.parameters.contains_key(parameter.as_str()) {
                         // Without the parameter it shifts, the mechanism cannot act on this model.
@@ -312,6 +413,7 @@ impl Registry {
                                 d.conditions
                                     .get(covariate.as_str())
                                     .and_then(numeric_covariate)
+                                    .and_then(|c| law.basis(c))
                             })
                             .collect();
                         *reference = Some(if vals.is_empty() {
@@ -363,12 +465,40 @@ impl Mechanism {
             Mapping::ParameterShift {
                 covariate,
                 reference,
+                law,
                 ..
             } => m
                 .conditions
                 .get(covariate)
                 .and_then(numeric_covariate)
-                .is_some_and(|c| c != reference.unwrap_or(0.0)),
+                .and_then(|c| law.basis(c))
+                .is_some_and(|b| b != reference.unwrap_or(0.0)),
+        }
+    }
+
+    /// The shift of the parameter a covariate law moves, per unit θ, for condition value `c`:
+    /// `b(c) − reference` (0 where the law is undefined).
+    pub fn shift_per_unit(&self, c: f64) -> f64 {
+        match &self.mapping {
+            Mapping::ParameterShift { reference, law, .. } => {
+                law.basis(c).map_or(0.0, |b| b - reference.unwrap_or(0.0))
+            }
+            Mapping::Spec { .. } => 0.0,
+        }
+    }
+
+    /// The name the report uses: a covariate law says which parameter moves with which
+    /// covariate and how (`surface_energy linear in depth_mm`), whatever it is registered as; a
+    /// spec mechanism is its name.
+    pub fn label(&self) -> String {
+        match &self.mapping {
+            Mapping::ParameterShift {
+                parameter,
+                covariate,
+                law,
+                ..
+            } => format!("{parameter} {}", law.describe(covariate)),
+            Mapping::Spec { .. } => self.name.clone(),
         }
     }
 }

@@ -15,6 +15,8 @@
 //! | [`refit`] | Levenberg–Marquardt over simulations |
 //! | [`profile`] | profile-likelihood intervals of a fit's parameters |
 //! | [`gain`] | before/after and held-out errors, AIC/BIC, nested test |
+//! | [`naming`] | the rules a refitted extension must pass to be named a cause (partial or complete) |
+//! | [`open_world`] | generic laws of calibrated parameters in measured covariates, tested like mechanisms |
 //! | [`analysis`] | the pipeline and the report |
 //! | [`synth`] | synthetic measurements from any model |
 //! | [`svg`] | the report plot |
@@ -33,7 +35,9 @@ pub mod korla;
 pub mod measurements;
 pub mod mechanism;
 pub mod model;
+pub mod naming;
 pub mod observer;
+pub mod open_world;
 pub mod params;
 pub mod problem;
 pub mod profile;

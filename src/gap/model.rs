@@ -223,6 +223,10 @@ pub struct AnalysisOptions {
     /// A lab discards such a pour and repeats it, so measured and simulated means are censored
     /// alike; the report counts the replacements per measurement (`no_heap`).
     pub no_heap_retries: usize,
+    /// Where no registered mechanism is the whole cause, test generic laws of every calibrated
+    /// parameter in every measured covariate (`gap::open_world`; docs/gap.md, "Open-world
+    /// extensions").
+    pub open_world: bool,
 }
 
 impl Default for AnalysisOptions {
@@ -242,6 +246,7 @@ impl Default for AnalysisOptions {
             candidates: Vec::new(),
             experiments: Vec::new(),
             no_heap_retries: 10,
+            open_world: true,
         }
     }
 }

@@ -176,7 +176,7 @@ impl Layout {
                 Mapping::ParameterShift {
                     parameter,
                     covariate,
-                    reference,
+                    ..
                 } => {
                     let c = m
                         .conditions
@@ -184,7 +184,7 @@ impl Layout {
                         .and_then(numeric_covariate)
                         .unwrap_or(0.0);
                     if let Some(v) = params.get_mut(parameter) {
-                        *v += theta * (c - reference.unwrap_or(0.0));
+                        *v += theta * mech.shift_per_unit(c);
                         // The shifted value stays a valid value of the parameter (a surface
                         // energy never turns negative at the shallow end of a steep law).
                         if let Some(def) = model.parameters.get(parameter) {

@@ -225,6 +225,33 @@ impl<'a> Problem<'a> {
         }
     }
 
+    /// The same problem (entries, fixed weights, seeds, simulation cache and counter) for
+    /// another model and registry: the open-world laws and the per-condition free parameters
+    /// (`gap::open_world`) are tested on exactly the residuals and weights of the registered
+    /// candidates, so their sums of squares are comparable, and a point they share with a fit
+    /// already made is not simulated again (the cache is keyed by resolved values).
+    pub fn with_model<'b>(&self, model: &'b Model, registry: Registry) -> Problem<'b>
+    where
+        'a: 'b,
+    {
+        Problem {
+            model,
+            data: self.data,
+            registry,
+            layout: Layout::new(model, &self.data.measurements),
+            entries: self.entries.clone(),
+            noise_df: self.noise_df,
+            sd: self.sd.clone(),
+            seed_noise_shared_p: self.seed_noise_shared_p,
+            seeds: self.seeds.clone(),
+            sim: self.sim,
+            cache: self.cache.clone(),
+            simulations: self.simulations.clone(),
+            no_heap: self.no_heap.clone(),
+            observer: self.observer,
+        }
+    }
+
     /// Seeds of the held-out phase, `seed0, seed0 + 1, …` (the fitting seeds and more):
     /// `analysis.heldout_seeds` when given; otherwise 4 × the fitting seeds when the baseline's
     /// seed noise is independent between conditions, and the fitting seeds themselves when it is

@@ -94,6 +94,14 @@ pub struct FitResult {
     pub sse: f64,
     pub n_residuals: usize,
     pub iterations: usize,
+    /// Whether the search ended at a minimum it can resolve ([`converged`]): a fit that stalled
+    /// (the damped steps and coordinate probes all failed while the Gauss–Newton model still
+    /// promises a material decrease) or ran out of iterations still descending is not one, and
+    /// is never reported as a cause (docs/gap.md, "Naming").
+    pub converged: bool,
+    /// The SSE decrease the undamped Gauss–Newton step promises at the end, `bᵀ(GᵀG)⁺b` with
+    /// `b = Gᵀz`: ~0 at a minimum.
+    pub predicted_decrease: f64,
     #[serde(skip)]
     pub point: Point,
     #[serde(skip)]
@@ -399,18 +407,47 @@ fn fit_result(
     let g = &jac.value;
     let cov = pinv_sym_scaled(&(g.transpose() * g), 1e-12) * (cur / dof).max(1.0);
     let sd = (0..k).map(|i| cov[(i, i)].max(0.0).sqrt()).collect();
+    let predicted_decrease = gauss_newton_decrease(p, &pred, &jac, &rows);
     FitResult {
+        converged: predicted_decrease <= material_decrease(cur, k),
         names: vars.names(p),
         values: vars.get(&point),
         sd,
         sse: cur,
         n_residuals: rows.len(),
         iterations,
+        predicted_decrease,
         point,
         pred,
         jacobian: jac,
         rows,
     }
+}
+
+/// `bᵀ(GᵀG)⁺b`, `b = Gᵀz` over `rows`: the SSE decrease of the undamped Gauss–Newton step from
+/// `pred` (0 when nothing is free).
+fn gauss_newton_decrease(p: &Problem, pred: &Prediction, jac: &Jacobian, rows: &[usize]) -> f64 {
+    let g = &jac.value;
+    if g.ncols() == 0 || g.nrows() != rows.len() {
+        return 0.0;
+    }
+    let z = p.z(pred);
+    let zr = DVector::from_iterator(rows.len(), rows.iter().map(|&i| z[i]));
+    let b = g.transpose() * zr;
+    let step = pinv_sym_scaled(&(g.transpose() * g), 1e-12) * &b;
+    b.dot(&step).max(0.0)
+}
+
+/// The promised SSE decrease above which a fit of `k` variables has not converged: the χ²ₖ 99 %
+/// quantile (a forward-difference Jacobian with seed noise promises a decrease of about χ²ₖ
+/// at a true minimum, so only more than that is a direction left unexplored), or 1 % of the SSE
+/// where the fit is far worse than noise (a large χ² carries a large Gauss–Newton error of
+/// its own).
+///
+/// Found on an unseen anisotropy twin: LM stalled with the bond stiffness at 4.785e8 against
+/// 5.19e8 and χ² 8235 over 48, and the report called the true mechanism a partial cause.
+pub fn material_decrease(sse: f64, k: usize) -> f64 {
+    super::stats::chi2_quantile(0.99, k.max(1) as f64).max(0.01 * sse)
 }
 
 #[cfg(test)]

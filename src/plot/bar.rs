@@ -4,7 +4,7 @@
 
 use std::fmt::Write;
 
-use super::svg::{PALETTE, n, text};
+use super::svg::{PALETTE, fitted_text, n, text, wrap};
 use super::ticks::{format_value, nice_ticks};
 use super::{Frame, Plot};
 
@@ -151,7 +151,27 @@ impl Plot for BarChart {
                     &format_value(b.value),
                 );
             }
-            text(&mut out, cx, frame.bottom() + 16.0, "middle", "", &b.label);
+            // A category label wider than its slot wraps onto a second line (and is compressed
+            // to the slot beyond that), so neighbouring labels neither overlap nor leave the
+            // figure.
+            let mut lines = wrap(&b.label, 0.96 * slot, 12.0);
+            let size = if lines.len() > 2 { 10.0 } else { 12.0 };
+            if lines.len() > 3 {
+                let rest = lines.split_off(2).join(" ");
+                lines.push(rest);
+            }
+            for (k, line) in lines.iter().enumerate() {
+                fitted_text(
+                    &mut out,
+                    cx,
+                    frame.bottom() + 16.0 + k as f64 * (size + 1.0),
+                    cx - 0.48 * slot,
+                    cx + 0.48 * slot,
+                    size,
+                    "",
+                    line,
+                );
+            }
         }
         let _ = writeln!(
             out,

@@ -6,7 +6,7 @@
 
 use std::fmt::Write;
 
-use super::svg::{PALETTE, escape, n, text};
+use super::svg::{PALETTE, escape, fitted_text, n, text, text_width, wrap};
 use super::ticks::{Ticks, format_tick, nice_ticks};
 use super::{Frame, Plot};
 
@@ -199,7 +199,7 @@ impl Plot for Chart {
         let ((x0, x1), (y0, y1)) = self.data_bounds();
         let xt = nice_ticks(x0, x1, 7);
         let yt = nice_ticks(y0, y1, 6);
-        let legend_w = if self.has_legend() { 170.0 } else { 0.0 };
+        let legend_w = self.legend_width();
         let frame = Frame::new(self.width, self.height, legend_w);
         let mut out = String::new();
         frame.draw_axes(
@@ -329,8 +329,9 @@ impl Plot for Chart {
         out.push_str("</g>\n");
         out.push_str(&marks);
         let lx = frame.right() + 14.0;
-        for (i, (name, colour, style)) in legend.iter().enumerate() {
-            let ly = frame.top + 8.0 + i as f64 * 18.0;
+        let text_room = legend_w - LEGEND_KEY_PX;
+        let mut ly = frame.top + 8.0;
+        for (name, colour, style) in &legend {
             match style {
                 Style::Points => {
                     let _ = writeln!(
@@ -356,26 +357,46 @@ impl Plot for Chart {
                     );
                 }
             }
-            text(
-                &mut out,
-                lx + 26.0,
-                ly + 4.0,
-                "start",
-                "",
-                &truncate(name, 22),
-            );
+            for line in wrap(name, text_room, 12.0) {
+                let w = text_width(&line, 12.0);
+                let extra = if w > text_room {
+                    format!(
+                        " textLength=\"{}\" lengthAdjust=\"spacingAndGlyphs\"",
+                        n(text_room)
+                    )
+                } else {
+                    String::new()
+                };
+                text(&mut out, lx + 26.0, ly + 4.0, "start", &extra, &line);
+                ly += 15.0;
+            }
+            ly += 3.0;
         }
         out
     }
 }
 
-fn truncate(s: &str, max: usize) -> String {
-    if s.chars().count() <= max {
-        s.to_string()
-    } else {
-        let mut t: String = s.chars().take(max - 1).collect();
-        t.push('…');
-        t
+/// Room left of a legend entry's text: 14 px gap, 26 px of key, 6 px to the figure's edge.
+const LEGEND_KEY_PX: f64 = 46.0;
+
+impl Chart {
+    /// Legend width: the longest entry's estimated width plus its key, at least 110 px and at
+    /// most 40 % of the figure (longer entries wrap onto more lines instead of being cut:
+    /// "demcal, rising pour (…" lost what it said).
+    fn legend_width(&self) -> f64 {
+        if !self.has_legend() {
+            return 0.0;
+        }
+        let longest = self
+            .series
+            .iter()
+            .map(|s| s.name.as_str())
+            .chain(self.rules.iter().map(|r| match r {
+                Rule::Horizontal(name, _) | Rule::Vertical(name, _) => name.as_str(),
+            }))
+            .map(|s| text_width(s, 12.0))
+            .fold(0.0, f64::max);
+        (longest + LEGEND_KEY_PX).clamp(110.0, 0.4 * self.width)
     }
 }
 
@@ -470,19 +491,42 @@ impl Frame {
         }
         let (x, attrs) = self.title_placement(title);
         text(out, x, self.offset_top + 20.0, "middle", &attrs, title);
-        text(
+        fitted_text(
             out,
             self.left + self.plot_w() / 2.0,
             self.bottom() + 38.0,
-            "middle",
+            TITLE_MARGIN_PX,
+            self.width - TITLE_MARGIN_PX,
+            12.0,
             "",
             xl,
         );
         let cx = self.left - 52.0;
         let cy = self.top + self.plot_h() / 2.0;
+        // Rotated: its extent is vertical, within the panel's height.
+        let span = (self.height - 2.0 * TITLE_MARGIN_PX).max(10.0);
+        let w = text_width(yl, 12.0);
+        let (cy, fit) = if w <= span {
+            (
+                cy.clamp(
+                    self.offset_top + TITLE_MARGIN_PX + w / 2.0,
+                    self.offset_top + self.height - TITLE_MARGIN_PX - w / 2.0,
+                ),
+                String::new(),
+            )
+        } else {
+            (
+                self.offset_top + self.height / 2.0,
+                format!(
+                    " font-size=\"{}\" textLength=\"{}\" lengthAdjust=\"spacingAndGlyphs\"",
+                    n((12.0 * span / w).max(9.0)),
+                    n(span)
+                ),
+            )
+        };
         let _ = writeln!(
             out,
-            "<text x=\"{x}\" y=\"{y}\" text-anchor=\"middle\" transform=\"rotate(-90 {x} {y})\">{}</text>",
+            "<text x=\"{x}\" y=\"{y}\" text-anchor=\"middle\" transform=\"rotate(-90 {x} {y})\"{fit}>{}</text>",
             escape(yl),
             x = n(cx),
             y = n(cy)

@@ -35,18 +35,21 @@
 //! | [`Chart`] | XY: `line`, `dashed_line`, `points`, `points_with_errors`, `hline`, `vline`, legend |
 //! | [`BarChart`] | categories: `bar`, `bar_with_error`, `reference_line` |
 //! | [`Contour`] | heat map + labelled iso-lines over a grid (`new`) or a function (`from_fn`), `points`, `marker` |
+//! | [`Notes`] | a title and wrapped lines of text (a figure's key) |
 //! | [`stack`] | several panels in one SVG, top to bottom |
 
 mod bar;
 mod chart;
 mod contour;
+mod notes;
 mod svg;
 mod ticks;
 
 pub use bar::BarChart;
 pub use chart::Chart;
 pub use contour::Contour;
-pub use svg::{PALETTE, escape};
+pub use notes::Notes;
+pub use svg::{CHAR_EM, PALETTE, escape, text_width, wrap};
 pub use ticks::{Ticks, format_tick, format_value, nice_ticks};
 
 /// Anything that renders to SVG.

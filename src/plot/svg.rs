@@ -64,6 +64,81 @@ pub(crate) fn text(out: &mut String, x: f64, y: f64, anchor: &str, extra: &str, 
     );
 }
 
+/// Estimated advance of an average character in em, generously: Helvetica/Arial run at
+/// 0.50–0.56 em on mixed text and bold at up to 0.6, so text estimated to fit does fit.
+pub const CHAR_EM: f64 = 0.6;
+
+/// Estimated width of `s` at `font_px`.
+pub fn text_width(s: &str, font_px: f64) -> f64 {
+    s.chars().count() as f64 * CHAR_EM * font_px
+}
+
+/// `s` broken at spaces into lines no wider than `max_px` at `font_px`; a single word wider than
+/// that keeps its own line (the caller compresses it with [`fitted_text`]).
+pub fn wrap(s: &str, max_px: f64, font_px: f64) -> Vec<String> {
+    let cap = ((max_px / (CHAR_EM * font_px)).floor() as usize).max(1);
+    let mut lines: Vec<String> = Vec::new();
+    let mut cur = String::new();
+    for word in s.split(' ').filter(|w| !w.is_empty()) {
+        let len = cur.chars().count();
+        if len > 0 && len + 1 + word.chars().count() > cap {
+            lines.push(std::mem::take(&mut cur));
+        }
+        if !cur.is_empty() {
+            cur.push(' ');
+        }
+        cur.push_str(word);
+    }
+    if !cur.is_empty() || lines.is_empty() {
+        lines.push(cur);
+    }
+    lines
+}
+
+/// A horizontal `<text>` line of `font_px` centred at `x` and kept inside `[lo, hi]`: moved in
+/// where centring would cross an edge, and set to the span with `textLength` (and a smaller
+/// font, down to 9 px) where it is wider than the whole span. An axis key of 110 characters
+/// centred over a 490 px plot area used to lose its ends at both edges of the figure.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn fitted_text(
+    out: &mut String,
+    x: f64,
+    y: f64,
+    lo: f64,
+    hi: f64,
+    font_px: f64,
+    extra: &str,
+    content: &str,
+) {
+    let span = (hi - lo).max(10.0);
+    let w = text_width(content, font_px);
+    if w <= span {
+        let x = x.clamp(lo + w / 2.0, hi - w / 2.0);
+        text(
+            out,
+            x,
+            y,
+            "middle",
+            &format!(" font-size=\"{}\"{extra}", n(font_px)),
+            content,
+        );
+    } else {
+        let size = (font_px * span / w).max(9.0);
+        text(
+            out,
+            (lo + hi) / 2.0,
+            y,
+            "middle",
+            &format!(
+                " font-size=\"{}\" textLength=\"{}\" lengthAdjust=\"spacingAndGlyphs\"{extra}",
+                n(size),
+                n(span)
+            ),
+            content,
+        );
+    }
+}
+
 /// Categorical palette (Tableau 10): distinguishable, also in greyscale print.
 pub const PALETTE: [&str; 10] = [
     "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",

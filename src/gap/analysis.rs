@@ -408,7 +408,10 @@ pub fn analyze(
         noise_sd: g.noise_sd,
         heldout_consistency_p: naming::heldout_consistency_p(&g),
         remaining_p: remaining.p_value,
-        converged: best_fit.converged && recal.converged,
+        // The mechanism's own refit: a recalibrated baseline that cannot fit a misspecified
+        // model stalls at a kink of its curves (the toy strip's, χ² 2700 over 48 with a
+        // Gauss–Newton promise of 67), which says nothing about the extension.
+        converged: best_fit.converged,
     };
     let mut judgement = naming::judge(&evidence(bf.interval), alpha);
     // What the open-world laws extend: the recalibrated baseline where nothing is named, the
@@ -519,13 +522,9 @@ pub fn analyze(
                 );
             }
             Standing::NotConverged => {
-                let (which, f) = if best_fit.converged {
-                    ("the recalibrated baseline", &recal)
-                } else {
-                    ("the refit", &best_fit)
-                };
+                let f = &best_fit;
                 report.verdict = format!(
-                    "misfit beyond noise; {which} of {named_as} did not converge (χ² = {:.1} over {} residuals, \
+                    "misfit beyond noise; the refit of {named_as} did not converge (χ² = {:.1} over {} residuals, \
                      a Gauss–Newton step still promises a decrease of {:.1}): it is not named and its share is not read; no cause named",
                     f.sse, f.n_residuals, f.predicted_decrease
                 );

@@ -6,7 +6,7 @@
 
 mod gap_common;
 
-use demcal::gap::naming::{MIN_HELDOUT_GAIN, MIN_SHARE, Standing};
+use demcal::gap::naming::{MIN_HELDOUT_GAIN, MIN_SHARE};
 use demcal::gap::synth::{Plan, parse_noise, synthesize};
 use demcal::gap::{
     GapError, MeasurementsFile, Model, Report, SimCase, SimOutput, Simulator, Unobserved, analyze,
@@ -375,12 +375,7 @@ fn a_refit_that_did_not_converge_is_flagged_and_not_named() {
             .map(|f| (f.sse, f.predicted_decrease))
             .collect::<Vec<_>>()
     );
-    if r.cause.is_none() {
-        assert!(
-            r.verdict.contains("did not converge") || r.verdict.contains("trend"),
-            "{}",
-            r.verdict
-        );
-    }
-    let _ = Standing::NotConverged;
+    // Measured: χ² 1823.8 over 48 with a Gauss–Newton promise of 1218.2.
+    assert!(r.cause.is_none(), "{}", r.verdict);
+    assert!(r.verdict.contains("did not converge"), "{}", r.verdict);
 }

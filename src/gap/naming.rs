@@ -75,7 +75,9 @@ pub struct Judgement {
     pub unmet: Vec<String>,
 }
 
-/// Apply the rules at level `alpha` (docs/gap.md, "Naming").
+/// Apply the rules at level `alpha` (docs/gap.md, "Naming"). Each rule is written as "not
+/// (holds)", so a NaN (an undefined share or p-value) fails it.
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn judge(e: &Evidence, alpha: f64) -> Judgement {
     if !e.converged {
         return Judgement {

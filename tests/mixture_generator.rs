@@ -194,3 +194,103 @@ fn bad_input_names_the_field() {
     assert!(e.contains("layers[0].soil_mass_g"), "{e}");
     assert!(validate_spec(&tiny()).is_ok());
 }
+
+fn config(name: &str) -> Value {
+    let path = format!("{}/configs/{name}", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let t: toml::Value = toml::from_str(&text).expect("toml");
+    serde_json::to_value(t).expect("json")
+}
+
+/// Lattice bonds of one piece at 2.5 mm spheres (square lattice, nearest neighbours only):
+/// 2 × 4 → 1·4 + 2·3 = 10, 4 × 12 → 3·12 + 4·11 = 80, 8 × 18 → 7·18 + 8·17 = 262.
+fn bonds_per_piece(class: PieceClass) -> usize {
+    match class {
+        PieceClass::Small => 10,
+        PieceClass::Medium => 80,
+        PieceClass::Large => 262,
+    }
+}
+
+/// The rising pour of soil and whole bonded pieces (`configs/mixture_pour_tiny.toml`, γ 0.2 J/m²
+/// in every layer) forms a cone by the heap verdict, records its protocol in the result and in
+/// the settings, puts every piece and grain on the plate, and forms exactly the pieces' lattice
+/// bonds (none across a sheared or folded piece).
+#[test]
+fn the_rising_pour_of_soil_and_pieces_forms_a_cone() {
+    let spec = config("mixture_pour_tiny.toml");
+    let r =
+        run_experiment(&spec, &RunContext::serial()).expect("a single seed without a cone fails");
+    eprintln!(
+        "poured tiny mixture: {:.2}° (geometric {:.2}°, R² {:.2}, sd {:.2}°), {} particles, {} batches, {:.1} s wall",
+        r["angle_deg"].as_f64().unwrap_or(f64::NAN),
+        r["geometric_angle_deg"].as_f64().unwrap_or(f64::NAN),
+        r["mean_r2"].as_f64().unwrap_or(f64::NAN),
+        r["angle_sd_deg"].as_f64().unwrap_or(f64::NAN),
+        r["particles"],
+        r["batches"],
+        r["wall_time_s"].as_f64().unwrap_or(f64::NAN)
+    );
+    assert_eq!(r["heap"]["formed"], json!(true), "{}", r["heap"]);
+    assert_eq!(r["heap"]["defects"], json!([]));
+    assert_eq!(r["method"], json!("pour"));
+    assert_eq!(r["settings"]["method"], json!("pour"));
+    assert_eq!(r["settings"]["pour"]["stream_diameter_mm"], json!(30.0));
+    let layers = r["layers"].as_array().expect("layers");
+    assert_eq!(layers.len(), 4);
+    let cfg = MixtureConfig::from_spec(&spec).expect("config");
+    let mut film = 0;
+    for (l, c) in layers.iter().zip(&cfg.layers) {
+        assert_eq!(l["pieces"], json!({"small": 2, "medium": 1, "large": 0}));
+        assert_eq!(l["soil_particles"], json!(c.soil_particles));
+        assert!(l["batches"].as_u64().unwrap_or(0) >= 2, "{l}");
+        film += 2 * spheres_per_piece(PieceClass::Small) + spheres_per_piece(PieceClass::Medium);
+    }
+    assert_eq!(r["film_particles"], json!(film));
+    let soil: usize = cfg.layers.iter().map(|l| l.soil_particles).sum();
+    assert_eq!(r["particles"], json!(soil + film));
+    let bonds = 4 * (2 * bonds_per_piece(PieceClass::Small) + bonds_per_piece(PieceClass::Medium));
+    assert_eq!(r["bonds_formed"], json!(bonds));
+    assert_eq!(r["at_rest"], json!(true));
+    let angle = r["angle_deg"].as_f64().expect("angle");
+    assert!(
+        (15.0..=60.0).contains(&angle),
+        "poured tiny mixture angle {angle:.2}° outside 15–60°"
+    );
+}
+
+/// `configs/mixture.toml` (rising pour, 1000 g, 40 pieces) forms a cone on at least 3 of 4 seeds
+/// at surface energies in the region the Korla calibration is expected in (0.1 / 0.2 / 0.25 /
+/// 0.3 J/m² from the top layer down) and reports every seed's verdict (docs/repose.md, mixture
+/// section). Heavy: about 5 min of CPU per seed.
+/// `cargo test --release --test mixture_generator -- --ignored full_mixture --nocapture`
+#[test]
+#[ignore]
+fn full_mixture_pour_forms_cones_at_the_expected_korla_surface_energies() {
+    let mut spec = config("mixture.toml");
+    spec["replicates"] = json!(4);
+    for (l, g) in spec["layers"]
+        .as_array_mut()
+        .expect("layers")
+        .iter_mut()
+        .zip([0.1, 0.2, 0.25, 0.3])
+    {
+        l["soil"] = json!({"surface_energy_j_m2": g});
+    }
+    let r =
+        run_experiment(&spec, &RunContext::serial()).expect("at least half the seeds form a cone");
+    let verdicts = r["verdicts"].as_array().expect("verdicts");
+    eprintln!(
+        "{}",
+        serde_json::to_string_pretty(verdicts).unwrap_or_default()
+    );
+    assert_eq!(verdicts.len(), 4);
+    let formed = verdicts
+        .iter()
+        .filter(|v| v["formed"] == json!(true))
+        .count();
+    assert!(
+        formed >= 3,
+        "{formed} of 4 seeds formed a cone: {verdicts:?}"
+    );
+}

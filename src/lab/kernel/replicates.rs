@@ -124,6 +124,18 @@ pub fn run_seeds<T: Send>(
 /// A seed whose heap did not form, with its causes.
 pub type NoHeapSeed = (u64, String);
 
+/// One seed's outcome with a heap that did not form kept as a failed measurement
+/// ([`LabError::NoHeap`] → `Err((seed, causes))`); every other error stays an error.
+pub fn no_heap_as_failed<T>(
+    outcome: Result<T, LabError>,
+) -> Result<Result<T, NoHeapSeed>, LabError> {
+    match outcome {
+        Ok(run) => Ok(Ok(run)),
+        Err(LabError::NoHeap { seed, causes }) => Ok(Err((seed, causes))),
+        Err(other) => Err(other),
+    }
+}
+
 /// Seeds whose heap did not form are failed measurements: they are listed, never averaged. The
 /// replicate set stands only while at least half of its seeds formed a cone.
 pub fn split_failed<T>(

@@ -192,7 +192,7 @@ fn random_rotation(rng: &mut ChaCha8Rng) -> [[f64; 3]; 3] {
 /// Random placements of a block's pieces: each piece (largest first) gets a uniformly random
 /// orientation and position with all spheres inside the cylinder `radius_m × height_m` and every
 /// sphere farther than the bond contact range from the spheres of earlier pieces.
-fn place_pieces(
+pub(super) fn place_pieces(
     cfg: &MixtureConfig,
     counts: &PieceCounts,
     radius_m: f64,

@@ -3,14 +3,18 @@
 
 use serde_json::{Value, json};
 
+use crate::lab::LabError;
 use crate::lab::angle::AngleFit;
 use crate::lab::heap::HeapVerdict;
-use crate::lab::kernel::replicates::{SeedRun, run_entry, seed_warnings, summarize};
+use crate::lab::kernel::replicates::{
+    NoHeapSeed, SeedRun, run_entry, seed_warnings, split_failed, summarize,
+};
 use crate::lab::repose::measure::{HeapSettings, SHARED_FIELDS, with_heap};
 
+use super::Deposit;
 use super::blocks::BlockSource;
 use super::build::Block;
-use super::spec::MixtureConfig;
+use super::spec::{MixtureConfig, MixtureMethod};
 
 /// One seed's outcome.
 #[derive(Debug, Clone)]
@@ -19,7 +23,8 @@ pub struct MixtureRun {
     pub fit: AngleFit,
     /// The cone verdict (always `formed`: a run without a heap is an error).
     pub heap: HeapVerdict,
-    pub blocks: Vec<(Block, BlockSource)>,
+    /// How the mixture reached the plate (blocks of the lifted cylinder, or the pour's batches).
+    pub deposit: Deposit,
     pub particles: usize,
     pub soil_particles: usize,
     pub film_particles: usize,
@@ -31,36 +36,40 @@ pub struct MixtureRun {
     pub time_step_s: f64,
     pub steps: u64,
     pub wall_time_s: f64,
-    pub block_wall_time_s: f64,
     pub warnings: Vec<String>,
+}
+
+/// The per-layer entries of a block (lifted cylinder).
+fn block_json(b: &Block, src: &BlockSource) -> Value {
+    let c = b.piece_counts();
+    json!({
+        "layer": b.layer,
+        "pieces": { "small": c.small, "medium": c.medium, "large": c.large },
+        "film_particles": b.film_particles(),
+        "soil_particles": b.grains.len() - b.film_particles(),
+        "bonds_formed": b.bonds_formed,
+        "bonds_intact": b.bonds_intact,
+        "block_height_mm": b.height_m * 1e3,
+        "block_at_rest": b.at_rest,
+        "block_seed": b.seed,
+        "cache_key": src.key,
+        "cache_file": src.file,
+        "reused": src.reused,
+    })
 }
 
 /// JSON of one run (what `demcal run` prints for `replicates = 1`).
 pub fn run_json(cfg: &MixtureConfig, run: &MixtureRun) -> Value {
-    let layers: Vec<Value> = run
-        .blocks
-        .iter()
-        .map(|(b, src)| {
-            let c = b.piece_counts();
-            json!({
-                "layer": b.layer,
-                "pieces": { "small": c.small, "medium": c.medium, "large": c.large },
-                "film_particles": b.film_particles(),
-                "soil_particles": b.grains.len() - b.film_particles(),
-                "bonds_formed": b.bonds_formed,
-                "bonds_intact": b.bonds_intact,
-                "block_height_mm": b.height_m * 1e3,
-                "block_at_rest": b.at_rest,
-                "block_seed": b.seed,
-                "cache_key": src.key,
-                "cache_file": src.file,
-                "reused": src.reused,
-            })
-        })
-        .collect();
-    let out = json!({
+    let (method, layers) = match &run.deposit {
+        Deposit::Cylinder { blocks, .. } => (
+            MixtureMethod::Cylinder,
+            blocks.iter().map(|(b, src)| block_json(b, src)).collect(),
+        ),
+        Deposit::Pour { layers, .. } => (MixtureMethod::Pour, json!(layers)),
+    };
+    let mut out = json!({
         "experiment": "mixture_repose",
-        "method": "cylinder",
+        "method": method,
         "particles": run.particles,
         "soil_particles": run.soil_particles,
         "film_particles": run.film_particles,
@@ -73,10 +82,21 @@ pub fn run_json(cfg: &MixtureConfig, run: &MixtureRun) -> Value {
         "time_step_s": run.time_step_s,
         "steps": run.steps,
         "wall_time_s": run.wall_time_s,
-        "block_wall_time_s": run.block_wall_time_s,
         "seed": run.seed,
         "warnings": run.warnings,
     });
+    if let Some(o) = out.as_object_mut() {
+        match &run.deposit {
+            Deposit::Cylinder {
+                block_wall_time_s, ..
+            } => {
+                o.insert("block_wall_time_s".into(), json!(block_wall_time_s));
+            }
+            Deposit::Pour { batches, .. } => {
+                o.insert("batches".into(), json!(batches));
+            }
+        }
+    }
     with_heap(out, &run.fit, &run.heap, cfg)
 }
 
@@ -98,8 +118,22 @@ impl SeedRun for MixtureRun {
     }
 }
 
-/// JSON of a replicate set: the first run's object with the angle summarized over the seeds.
-pub(super) fn replicates_json(cfg: &MixtureConfig, runs: &[MixtureRun], wall_time_s: f64) -> Value {
+/// The result of a replicate set: seeds without a heap are listed with their causes, never
+/// averaged, and the set stands only while at least half of its seeds formed one
+/// ([`split_failed`]).
+pub(super) fn many_json(
+    cfg: &MixtureConfig,
+    outcomes: Vec<Result<MixtureRun, NoHeapSeed>>,
+    wall_time_s: f64,
+) -> Result<Value, LabError> {
+    let verdicts: Vec<Value> = outcomes
+        .iter()
+        .map(|o| match o {
+            Ok(r) => json!({"seed": r.seed, "formed": true, "angle_deg": r.fit.angle_deg}),
+            Err((seed, causes)) => json!({"seed": seed, "formed": false, "causes": causes}),
+        })
+        .collect();
+    let (runs, failed) = split_failed(outcomes)?;
     let angles: Vec<f64> = runs.iter().map(|r| r.fit.angle_deg).collect();
     let summary = summarize(&angles);
     let mut first = run_json(cfg, &runs[0]);
@@ -107,17 +141,33 @@ pub(super) fn replicates_json(cfg: &MixtureConfig, runs: &[MixtureRun], wall_tim
         .iter()
         .map(|r| run_entry(run_json(cfg, r), &SHARED_FIELDS))
         .collect();
+    let mut warnings = seed_warnings(&runs);
+    warnings.extend(
+        failed
+            .iter()
+            .map(|(seed, c)| format!("seed {seed}: no heap formed ({c}); left out of the summary")),
+    );
     if let Some(o) = first.as_object_mut() {
         o.insert("replicates".into(), json!(cfg.plan.replicates));
         o.insert("angle_deg".into(), json!(summary.mean));
         o.insert("angle_sd_deg".into(), json!(summary.sd));
         o.insert("angles_deg".into(), json!(angles));
         o.insert("summary".into(), json!({ "angle_deg": summary }));
+        o.insert("verdicts".into(), json!(verdicts));
+        o.insert(
+            "heaps_not_formed".into(),
+            json!(
+                failed
+                    .iter()
+                    .map(|(seed, c)| json!({"seed": seed, "causes": c}))
+                    .collect::<Vec<_>>()
+            ),
+        );
         o.insert("at_rest".into(), json!(runs.iter().all(|r| r.at_rest)));
         o.insert("seed".into(), json!(cfg.plan.seed));
         o.insert("runs".into(), json!(per_run));
-        o.insert("warnings".into(), json!(seed_warnings(runs)));
+        o.insert("warnings".into(), json!(warnings));
         o.insert("wall_time_s".into(), json!(wall_time_s));
     }
-    first
+    Ok(first)
 }

@@ -20,6 +20,11 @@
 //!    piece cannot pass a funnel outlet without folding, so the funnel is not used here) and the
 //!    heap's angle is extracted by [`crate::lab::angle::extract`] over all grains, soil and film.
 //!
+//! `method = "pour"` replaces steps 1–4 up to the release by the rising pour of [`pour`]: soil
+//! grains and whole bonded pieces in interleaved batches onto the growing heap (the stack of
+//! blocks stands as a column at the calibrated surface energies; docs/repose.md, mixture
+//! section). Rest, angle and heap verdict are the same for both methods.
+//!
 //! Interactions (Table 1 of the paper): soil–film restitution 0.31, static friction 0.68, rolling
 //! ("kinetic") 0.28; film–film 0.86, 0.65, 0.43. The soil–film JKR surface energy is not reported:
 //! it is the spec field `interactions.soil_film.surface_energy_j_m2` (default 0, docs/physics.md §7.3
@@ -41,11 +46,13 @@
 //! | [`spec`] | the typed spec and the checked [`MixtureConfig`] |
 //! | [`build`] | the world, piece placement, block generation, the stack |
 //! | [`blocks`] | settled blocks through the lab's disk cache |
+//! | [`pour`] | the rising pour of soil and pieces (`method = "pour"`) |
 //! | [`measure`] | result objects |
 
 pub mod blocks;
 pub mod build;
 pub mod measure;
+pub mod pour;
 pub mod spec;
 
 use std::time::Instant;
@@ -54,7 +61,7 @@ use serde_json::Value;
 
 use crate::lab::angle::extract;
 use crate::lab::heap::HeapVerdict;
-use crate::lab::kernel::replicates::replicated;
+use crate::lab::kernel::replicates::{NoHeapSeed, no_heap_as_failed, replicated};
 use crate::lab::kernel::rest::Watch;
 use crate::lab::kernel::runner::run_until;
 use crate::lab::{LabError, RunContext};
@@ -63,18 +70,52 @@ pub use crate::lab::repose::plot_svg;
 pub use blocks::{BlockSource, block, cache_dir};
 pub use build::{Block, Grain, generate_block};
 pub use measure::{MixtureRun, run_json};
+pub use pour::PouredLayer;
 pub use spec::{
     BlockSpec, FilmSpec, InteractionsSpec, LayerConfig, LayerSpec, LiftSpec, MixtureConfig,
-    MixtureSpec, PairSpec, PieceCounts,
+    MixtureMethod, MixtureSpec, PairSpec, PieceCounts,
 };
 
-/// Run one seed: blocks, stack, settle, lift, rest, angle.
-pub fn run_seed(
+/// How the mixture reached the plate: the lifted stack of blocks, or the poured batches.
+#[derive(Debug, Clone)]
+pub enum Deposit {
+    Cylinder {
+        blocks: Vec<(Block, BlockSource)>,
+        block_wall_time_s: f64,
+    },
+    Pour {
+        layers: Vec<PouredLayer>,
+        batches: usize,
+    },
+}
+
+/// The mixture on the plate, released, before it comes to rest.
+struct Released {
+    world: crate::dem::World,
+    deposit: Deposit,
+    soil_particles: usize,
+    film_particles: usize,
+    bonds_formed: usize,
+    warnings: Vec<String>,
+}
+
+/// Mean soil grain mass over all layers (kg), weighted by grain count.
+fn mean_soil_mass_kg(cfg: &MixtureConfig) -> f64 {
+    let n: usize = cfg.layers.iter().map(|l| l.soil_particles).sum();
+    cfg.layers
+        .iter()
+        .map(|l| l.soil.mean_particle_mass_kg(&cfg.scaling) * l.soil_particles as f64)
+        .sum::<f64>()
+        / n.max(1) as f64
+}
+
+/// The lifted cylinder: blocks, stack, settle, lift.
+fn lift_cylinder(
     cfg: &MixtureConfig,
     seed: u64,
     threads: usize,
     ctx: &RunContext,
-) -> Result<MixtureRun, LabError> {
+) -> Result<Released, LabError> {
     let start = Instant::now();
     let nl = cfg.layers.len();
     let mut blocks = Vec::with_capacity(nl);
@@ -102,16 +143,7 @@ pub fn run_seed(
         bonds_formed,
     } = build::stack(cfg, &settled, seed, threads)?;
     let d = cfg.mean_soil_diameter_m();
-    let mean_mass = {
-        let n: usize = cfg.layers.iter().map(|l| l.soil_particles).sum();
-        cfg.layers
-            .iter()
-            .map(|l| l.soil.mean_particle_mass_kg(&cfg.scaling) * l.soil_particles as f64)
-            .sum::<f64>()
-            / n.max(1) as f64
-    };
-    let mut watch = cfg.rest.watch(mean_mass, d, f64::INFINITY);
-    let ke_threshold_j = watch.ke_threshold_j;
+    let mut watch = cfg.rest.watch(mean_soil_mass_kg(cfg), d, f64::INFINITY);
     run_until(
         &mut world,
         cfg.block.settle_max_s,
@@ -134,8 +166,63 @@ pub fn run_seed(
         |_| false,
     )?;
     world.remove_wall(cyl);
+    Ok(Released {
+        world,
+        deposit: Deposit::Cylinder {
+            blocks,
+            block_wall_time_s,
+        },
+        soil_particles,
+        film_particles,
+        bonds_formed,
+        warnings,
+    })
+}
+
+/// The rising pour of soil grains and whole pieces ([`pour`]).
+fn pour_batches(
+    cfg: &MixtureConfig,
+    seed: u64,
+    threads: usize,
+    ctx: &RunContext,
+) -> Result<Released, LabError> {
+    let p = pour::pour(cfg, seed, threads, ctx)?;
+    Ok(Released {
+        world: p.world,
+        deposit: Deposit::Pour {
+            layers: p.layers,
+            batches: p.batches,
+        },
+        soil_particles: p.soil_particles,
+        film_particles: p.film_particles,
+        bonds_formed: p.bonds_formed,
+        warnings: Vec::new(),
+    })
+}
+
+/// Run one seed: deposit the mixture by the configured method, rest, angle, heap verdict.
+pub fn run_seed(
+    cfg: &MixtureConfig,
+    seed: u64,
+    threads: usize,
+    ctx: &RunContext,
+) -> Result<MixtureRun, LabError> {
+    let start = Instant::now();
+    let Released {
+        mut world,
+        deposit,
+        soil_particles,
+        film_particles,
+        bonds_formed,
+        mut warnings,
+    } = match cfg.method {
+        MixtureMethod::Cylinder => lift_cylinder(cfg, seed, threads, ctx)?,
+        MixtureMethod::Pour => pour_batches(cfg, seed, threads, ctx)?,
+    };
+    let d = cfg.mean_soil_diameter_m();
     let release_t = world.time_s();
-    let mut watch = cfg.rest.watch(mean_mass, d, f64::INFINITY);
+    let mut watch = cfg.rest.watch(mean_soil_mass_kg(cfg), d, f64::INFINITY);
+    let ke_threshold_j = watch.ke_threshold_j;
     let at_rest = run_until(
         &mut world,
         cfg.rest.max_time_s,
@@ -155,7 +242,10 @@ pub fn run_seed(
     let positions: Vec<[f64; 3]> = world.positions().iter().map(|p| [p.x, p.y, p.z]).collect();
     let radii = world.radii();
     let fit = extract(&positions, &radii, 0.0, None, &cfg.angle)?;
-    let wall_radius_m = Some(0.5 * cfg.block.diameter_mm * 1e-3);
+    let wall_radius_m = match cfg.method {
+        MixtureMethod::Cylinder => Some(0.5 * cfg.block.diameter_mm * 1e-3),
+        MixtureMethod::Pour => None,
+    };
     let heap = HeapVerdict::judge(&fit, wall_radius_m, &cfg.heap).into_result(seed)?;
     ctx.progress(1.0);
     Ok(MixtureRun {
@@ -173,20 +263,34 @@ pub fn run_seed(
         time_step_s: world.time_step_s().unwrap_or(f64::NAN),
         steps: world.step_count(),
         wall_time_s: start.elapsed().as_secs_f64(),
-        block_wall_time_s,
-        blocks,
+        deposit,
         warnings,
     })
 }
 
-/// Run a checked config: one seed, or `replicates` seeds in parallel with mean, sd and 95 % CI.
+/// Run a checked config: one seed (a seed without a heap is [`LabError::NoHeap`]), or
+/// `replicates` seeds in parallel with mean, sd and 95 % CI over the seeds that formed a cone and
+/// the others listed with their causes (the repose test's rule, [`crate::lab::kernel::replicates::split_failed`]).
 pub fn run_config(cfg: &MixtureConfig, ctx: &RunContext) -> Result<Value, LabError> {
     replicated(
         cfg,
         &cfg.plan,
         ctx,
-        run_seed,
-        |cfg, run| Ok(run_json(cfg, &run)),
-        |cfg, runs, wall_time_s| Ok(measure::replicates_json(cfg, &runs, wall_time_s)),
+        run_seed_or_no_heap,
+        |cfg, outcome| match outcome {
+            Ok(run) => Ok(run_json(cfg, &run)),
+            Err((seed, causes)) => Err(LabError::NoHeap { seed, causes }),
+        },
+        measure::many_json,
     )
+}
+
+/// A seed whose heap did not form is a failed measurement, kept for the summary to list.
+fn run_seed_or_no_heap(
+    cfg: &MixtureConfig,
+    seed: u64,
+    threads: usize,
+    ctx: &RunContext,
+) -> Result<Result<MixtureRun, NoHeapSeed>, LabError> {
+    no_heap_as_failed(run_seed(cfg, seed, threads, ctx))
 }

@@ -21,7 +21,7 @@ use crate::lab::kernel::runner::engine_err;
 use crate::lab::kernel::scaling::ParticleScaling;
 use crate::lab::kernel::spec::{SCALING_FACTOR_ALIAS, parse_over, reads_spec, refuse_set};
 use crate::lab::kernel::walls::{GrainContact, WallsSpec};
-use crate::lab::repose::spec::{check_heap_measurement, covariates};
+use crate::lab::repose::spec::{PourSpec, check_heap_measurement, check_pour, covariates};
 use crate::lab::soil::{KORLA_LAYERS, SoilLayer, SoilSpec};
 use crate::provenance;
 
@@ -197,6 +197,21 @@ impl Default for LiftSpec {
     }
 }
 
+/// How the mixture reaches the plate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MixtureMethod {
+    /// The paper's block construction (§7.3): settled layer blocks stacked in a cylinder that is
+    /// lifted. Bonded pieces hold the cohesive stack together, so at the calibrated surface
+    /// energies it stands as a column (docs/repose.md, mixture section).
+    #[default]
+    Cylinder,
+    /// The rising pour of [`PourSpec`] with soil grains and whole bonded pieces in batches
+    /// ([`super::pour`]): the mixture is deposited grain by grain and piece by piece, as the
+    /// paper's funnel test pours its sample, so no bonded body ever stands.
+    Pour,
+}
+
 /// The mixture spec as written: every field with its default (`deny_unknown_fields`, so a typo
 /// is an error naming it). Laid over [`MixtureSpec::default`] by the one merge rule of
 /// [`crate::lab::kernel::spec`].
@@ -222,8 +237,12 @@ pub struct MixtureSpec {
     pub layer_specs: Vec<LayerSpec>,
     pub film: FilmSpec,
     pub interactions: InteractionsSpec,
+    /// Deposition protocol (default `cylinder`, the original protocol, bit for bit).
+    pub method: MixtureMethod,
     pub block: BlockSpec,
     pub cylinder: LiftSpec,
+    /// The rising pour (`method = "pour"`): the repose test's stream, batches and drop height.
+    pub pour: PourSpec,
     pub walls: WallsSpec,
     pub rest: RestSpec,
     pub angle: AngleSettings,
@@ -248,8 +267,10 @@ impl Default for MixtureSpec {
             layer_specs: default_layers(),
             film: FilmSpec::default(),
             interactions: InteractionsSpec::default(),
+            method: MixtureMethod::Cylinder,
             block: BlockSpec::default(),
             cylinder: LiftSpec::default(),
+            pour: PourSpec::default(),
             walls: WallsSpec::default(),
             rest: RestSpec {
                 max_time_s: 4.0,
@@ -478,6 +499,8 @@ impl MixtureConfig {
                 "must lie in (0, 10] m/s",
             ));
         }
+        check_pour(&self.pour, d_soil)?;
+        range::FILL_PACKING.check("pour.batch_packing", self.pour.batch_packing)?;
         self.rest.validate()
     }
 
@@ -542,7 +565,8 @@ impl MixtureConfig {
     /// What this test costs ([`crate::lab::budget`]): the stacked model's soil grains and film spheres
     /// (every layer, every replicate — replicates run side by side) and the simulated time of
     /// one run: each block's settling, the stack's settling, the lift of the cylinder past the
-    /// stack (its height estimated at the loose fill packing, an upper bound) and the rest phase.
+    /// stack (its height estimated at the loose fill packing, an upper bound) and the rest phase;
+    /// for the pour, every batch's fall time and the rest phase.
     pub fn budget(&self) -> Budget {
         let spheres = |class: PieceClass| -> u64 {
             let (w, l) = class.size_m();
@@ -582,10 +606,14 @@ impl MixtureConfig {
         let stack_h =
             soil_volume / (self.block.fill_packing * std::f64::consts::PI * r_block * r_block);
         let settle = self.block.settle_max_s * (self.layers.len() as f64 + 1.0);
+        let deposit_s = match self.method {
+            MixtureMethod::Cylinder => settle + stack_h / self.cylinder.lift_speed_m_s,
+            MixtureMethod::Pour => super::pour::duration_s(self),
+        };
         Budget {
             particles: total.saturating_mul(self.plan.replicates.max(1) as u64),
             particles_field: format!("layers[{worst}].soil_mass_g"),
-            simulated_s: settle + stack_h / self.cylinder.lift_speed_m_s + self.rest.max_time_s,
+            simulated_s: deposit_s + self.rest.max_time_s,
             simulated_field: "rest.max_time_s".into(),
             steps: None,
         }

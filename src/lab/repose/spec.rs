@@ -267,6 +267,27 @@ pub(crate) fn check_heap_measurement(
     heap.validate("heap")
 }
 
+/// The stream and batch geometry of a rising pour (repose, mixture) for grains of largest
+/// diameter `d_max_m` (the batch packing is checked with the other fill packings).
+pub(crate) fn check_pour(p: &PourSpec, d_max_m: f64) -> Result<(), LabError> {
+    Range::closed(0.0, 100.0, "").check("pour.drop_height_d", p.drop_height_d)?;
+    Range::closed(1.0, 100.0, "").check("pour.batch_height_d", p.batch_height_d)?;
+    if !(p.stream_diameter_mm.is_finite()
+        && p.stream_diameter_mm * 1e-3 >= 2.0 * d_max_m
+        && p.stream_diameter_mm <= 1e4)
+    {
+        return Err(LabError::invalid(
+            "pour.stream_diameter_mm",
+            format!(
+                "{} outside [{:.2}, 10000] mm (at least 2 particle diameters)",
+                p.stream_diameter_mm,
+                2e3 * d_max_m
+            ),
+        ));
+    }
+    Ok(())
+}
+
 impl ReposeConfig {
     /// Read and check a repose spec (nothing is built). Errors name the dotted field.
     pub fn from_spec(spec: &Value) -> Result<Self, LabError> {
@@ -351,21 +372,7 @@ impl ReposeConfig {
             ));
         }
         let p = &self.pour;
-        Range::closed(0.0, 100.0, "").check("pour.drop_height_d", p.drop_height_d)?;
-        Range::closed(1.0, 100.0, "").check("pour.batch_height_d", p.batch_height_d)?;
-        if !(p.stream_diameter_mm.is_finite()
-            && p.stream_diameter_mm * 1e-3 >= 2.0 * d_max
-            && p.stream_diameter_mm <= 1e4)
-        {
-            return Err(LabError::invalid(
-                "pour.stream_diameter_mm",
-                format!(
-                    "{} outside [{:.2}, 10000] mm (at least 2 particle diameters)",
-                    p.stream_diameter_mm,
-                    2e3 * d_max
-                ),
-            ));
-        }
+        check_pour(p, d_max)?;
         for (field, v) in [
             ("funnel.fill_packing", f.fill_packing),
             ("cylinder.fill_packing", c.fill_packing),

@@ -336,3 +336,74 @@ fn resolution_study_default_config_within_3_percent_of_paper_resolution() {
         }
     }
 }
+
+fn tensile_tiny() -> Value {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/tensile_tiny.toml");
+    let text = std::fs::read_to_string(path).expect("configs/tensile_tiny.toml");
+    let t: toml::Value = toml::from_str(&text).expect("toml");
+    serde_json::to_value(t).expect("json")
+}
+
+/// The load cell after full fracture (docs/film.md §4 "After fracture"): on
+/// `configs/tensile_tiny.toml` the raw sped-up pull swings to −6.1 N after its 1.88 N peak; with
+/// the settling hold every sample after the jaws disconnect stays within 2 % of the peak and above
+/// −0.5 % of it. Up to the fracture sample the run is the raw one, so peak force, its
+/// displacement and the tensile distance are identical.
+#[test]
+fn after_full_fracture_the_load_cell_reads_about_zero() {
+    let settled = run(&tensile_tiny());
+    let mut raw_spec = tensile_tiny();
+    raw_spec["post_fracture"] = json!("raw");
+    let raw = run(&raw_spec);
+    for key in [
+        "peak_force_n",
+        "displacement_at_peak_mm",
+        "tensile_distance_mm",
+        "initial_stiffness_n_mm",
+        "kinetic_to_strain_energy_ratio",
+    ] {
+        assert_eq!(settled[key], raw[key], "{key} moved");
+    }
+    let peak = f(&settled, "peak_force_n");
+    let d = f(&settled, "tensile_distance_mm");
+    let after = |r: &Value| -> Vec<f64> {
+        let u: Vec<f64> = serde_json::from_value(r["curve"]["displacement_mm"].clone()).unwrap();
+        let fs: Vec<f64> = serde_json::from_value(r["curve"]["force_n"].clone()).unwrap();
+        u.iter()
+            .zip(fs)
+            .filter(|(x, _)| **x > d)
+            .map(|(_, f)| f)
+            .collect()
+    };
+    let (s, r) = (after(&settled), after(&raw));
+    let lo = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = |v: &[f64]| v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    eprintln!(
+        "peak {peak:.4} N; after fracture raw {:.4}..{:.4} N, settled {:.4}..{:.4} N over {} samples; hold {}",
+        lo(&r),
+        hi(&r),
+        lo(&s),
+        hi(&s),
+        s.len(),
+        settled["post_fracture"]["settle"]
+    );
+    assert!(
+        lo(&r) < -peak,
+        "the raw pull no longer rings ({} N)",
+        lo(&r)
+    );
+    assert!(s.len() >= 20, "{} samples after fracture", s.len());
+    assert!(
+        s.iter().all(|x| x.abs() <= 0.02 * peak),
+        "settled force {}..{} N beyond 2 % of the {peak} N peak",
+        lo(&s),
+        hi(&s)
+    );
+    assert!(
+        lo(&s) >= -0.005 * peak,
+        "settled force dips to {} N",
+        lo(&s)
+    );
+    assert_eq!(settled["post_fracture"]["mode"], json!("settle"));
+    assert!(f(&settled["post_fracture"]["settle"], "tau_s") > 0.0);
+}

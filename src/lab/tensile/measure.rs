@@ -9,6 +9,7 @@ use crate::lab::kernel::replicates::{SeedRun, run_entry, seed_warnings, summariz
 use crate::plot::{Chart, Plot};
 use crate::provenance;
 
+use super::settle::SettleReport;
 use super::spec::TensileConfig;
 
 /// One curve sample.
@@ -181,6 +182,8 @@ pub struct TensileRun {
     pub time_step_s: f64,
     pub steps: u64,
     pub wall_time_s: f64,
+    /// The settling hold after fracture (`post_fracture = "settle"` and a fracture), else `None`.
+    pub settle: Option<SettleReport>,
     pub warnings: Vec<String>,
 }
 
@@ -209,6 +212,10 @@ pub fn run_json(cfg: &TensileConfig, r: &TensileRun) -> Value {
         "post_fracture_force_ratio": a.post_fracture_force_ratio,
         "kinetic_to_strain_energy_ratio": a.kinetic_to_strain_energy_ratio,
         "quasi_static": a.kinetic_to_strain_energy_ratio <= cfg.quasi_static_limit,
+        "post_fracture": {
+            "mode": cfg.post_fracture,
+            "settle": r.settle,
+        },
         "warnings": r.warnings,
         "curve": {
             "displacement_mm": r.curve.iter().map(|s| s.displacement_mm).collect::<Vec<_>>(),

@@ -28,6 +28,7 @@
 
 pub mod build;
 pub mod measure;
+pub mod settle;
 pub mod spec;
 
 use std::time::Instant;
@@ -45,7 +46,7 @@ pub use measure::{
     slope,
 };
 pub use spec::{
-    PullDirection, StripSpec, TensileConfig, TensileSpec, paper_film_interaction,
+    PostFracture, PullDirection, StripSpec, TensileConfig, TensileSpec, paper_film_interaction,
     paper_film_material, parse_spec,
 };
 
@@ -92,6 +93,7 @@ pub fn run_seed(
         ..
     } = &mut strip;
     let (lower, upper, bondp, formed) = (&*lower, &*upper, &*bondp, *formed);
+    let settling = cfg.post_fracture == PostFracture::Settle && cfg.post_break_mm > 0.0;
     run_phase(
         world,
         Span::Exactly {
@@ -127,11 +129,32 @@ pub fn run_seed(
             }
             ctx.progress(u_mm / expected_mm);
             match break_mm {
+                Some(_) if settling => Control::Stop,
                 Some(b) if u_mm >= b + cfg.post_break_mm => Control::Stop,
                 _ => Control::Continue,
             }
         },
     )?;
+    let settled = match break_mm {
+        Some(b) if settling => Some(settle::settle_and_resume(
+            world,
+            &settle::Jaws {
+                lower,
+                upper,
+                bond: bondp,
+                bonds_formed: formed,
+            },
+            analyze(&curve).initial_stiffness_n_mm,
+            cfg.settle_time_constants,
+            v,
+            every,
+            b,
+            cfg.post_break_mm,
+            &mut curve,
+            ctx,
+        )?),
+        _ => None,
+    };
     let analysis = analyze(&curve);
     let mut warnings = Vec::new();
     if analysis.tensile_distance_mm.is_none() {
@@ -160,6 +183,7 @@ pub fn run_seed(
         time_step_s: dt,
         steps: strip.world.step_count(),
         wall_time_s: start.elapsed().as_secs_f64(),
+        settle: settled,
         warnings,
     })
 }

@@ -96,6 +96,15 @@ pub fn paper_film_interaction() -> Interaction {
     }
 }
 
+/// What happens after the jaws disconnect (see [`TensileSpec::post_fracture`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PostFracture {
+    #[default]
+    Settle,
+    Raw,
+}
+
 /// The tensile spec as written: every field with its default (`deny_unknown_fields`, so a typo
 /// is an error naming it). Laid over [`TensileSpec::default`] by the one merge rule of
 /// [`crate::lab::kernel::spec`].
@@ -122,6 +131,13 @@ pub struct TensileSpec {
     pub max_displacement_mm: f64,
     /// Travel recorded after fracture (mm).
     pub post_break_mm: f64,
+    /// What the load cell reads after full fracture ([`super::settle`]): `"settle"` (default) holds
+    /// the jaws at the fracture sample and lets the damped fragments come to rest before the
+    /// pull resumes, as the real test's fragments do within micrometres of travel; `"raw"` keeps
+    /// pulling the undamped fragments at the sped-up speed (their snap-back rings in the force).
+    pub post_fracture: PostFracture,
+    /// Length of the settling hold in damping time constants τ = 1/(π √(K/m)) ([`super::settle`]).
+    pub settle_time_constants: f64,
     /// Largest kinetic/strain energy ratio accepted as quasi-static.
     pub quasi_static_limit: f64,
     pub time_step_fraction: f64,
@@ -154,6 +170,8 @@ impl Default for TensileSpec {
             sample_mm: 0.02,
             max_displacement_mm: 100.0,
             post_break_mm: 2.0,
+            post_fracture: PostFracture::Settle,
+            settle_time_constants: 10.0,
             quasi_static_limit: 0.01,
             time_step_fraction: 0.2,
             gravity_m_s2: 0.0,
@@ -228,6 +246,11 @@ impl TensileConfig {
                 "post_break_mm",
                 s.post_break_mm,
                 Range::closed(0.0, 1e3, "mm"),
+            ),
+            (
+                "settle_time_constants",
+                s.settle_time_constants,
+                Range::closed(0.0, 1e3, ""),
             ),
             (
                 "quasi_static_limit",

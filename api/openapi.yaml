@@ -13,7 +13,16 @@ info:
     Access: once an API token exists (or `auth.required = true`), every `/api` call needs
     `Authorization: Bearer <token>` of a sufficient role: `read` for GET, `submit` for POST and
     DELETE of jobs, campaigns, parameter sets and measurements, `admin` for `/api/v1/tokens`.
-    `/health` and `/metrics` are open.
+    `/health` is open; `/metrics` too until tokens are on (then it needs `read`, unless
+    `auth.metrics_need_token = false`). The first token is created with `demcal token create`
+    (or with `auth.bootstrap_secret` as bearer token); no anonymous HTTP caller can create it.
+
+    Cross-site: request bodies must be `application/json` (submissions: or `application/toml`),
+    else 415; a state-changing request whose `Origin` or `Sec-Fetch-Site` names another origin is
+    403 unless it carries a bearer token; a loopback server answers only to `Host: localhost` or
+    its bound address (403 otherwise). Back-pressure: a submission is 429 past
+    `admission.max_queued_jobs` queued jobs, 503 when no validation slot frees in time; both
+    with `Retry-After`.
 
     Errors: every 4xx/5xx body is an `Error` — the server's own answers included: a bad query or
     path parameter (400, `fields[0].field` names it: `limit`, `id`), an unknown route (404), a
@@ -59,29 +68,27 @@ paths:
             application/json:
               schema: { $ref: "#/components/schemas/Health" }
         "503":
-          description: The store is unreachable.
+          description: The store is unreachable or did not answer within 0.7 s (the answer comes within 1 s).
           content:
             application/json:
-              schema:
-                type: object
-                properties:
-                  status: { type: string, const: unavailable }
+              schema: { $ref: "#/components/schemas/Health" }
   /metrics:
     get:
       tags: [operations]
       operationId: metrics
-      summary: Prometheus text exposition (format 0.0.4).
+      summary: Prometheus text exposition (format 0.0.4); needs a read token once tokens are on (auth.metrics_need_token).
       description: |
         `demcal_jobs{kind,state}`, `demcal_queue_depth`, `demcal_jobs_running`, `demcal_workers`,
         `demcal_campaigns_running`, `demcal_submissions_total{outcome}` and the histogram
         `demcal_run_duration_seconds{kind,outcome}`.
-      security: []
       responses:
         "200":
           description: Metrics.
           content:
             text/plain:
               schema: { type: string }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
   /api/v1/jobs:
     post:
       tags: [jobs]
@@ -114,7 +121,10 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "409": { $ref: "#/components/responses/Conflict" }
         "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/QueueFull" }
+        "503": { $ref: "#/components/responses/Busy" }
     get:
       tags: [jobs]
       operationId: listJobs
@@ -263,7 +273,10 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "409": { $ref: "#/components/responses/Conflict" }
         "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/QueueFull" }
+        "503": { $ref: "#/components/responses/Busy" }
     get:
       tags: [campaigns]
       operationId: listCampaigns
@@ -359,6 +372,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
     get:
       tags: [records]
@@ -448,6 +462,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
     get:
       tags: [records]
@@ -506,6 +521,7 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
     get:
       tags: [tokens]
@@ -620,7 +636,13 @@ components:
         application/json:
           schema: { $ref: "#/components/schemas/Error" }
     Forbidden:
-      description: The token's role is too low for this call.
+      description: >-
+        The token's role is too low for this call (`forbidden`); or a state-changing request from
+        a page of another origin without a bearer token (`cross_site`: its `Origin` is not the
+        `Host` it was sent to, or `Sec-Fetch-Site` is `cross-site` or `same-site`); or, on a
+        loopback bind, a `Host` that is not `localhost`, the bound address or one of
+        `server.allowed_hosts` (`host_not_allowed`); or the first token requested without
+        `auth.bootstrap_secret` (`bootstrap_required`).
       content:
         application/json:
           schema: { $ref: "#/components/schemas/Error" }
@@ -636,6 +658,29 @@ components:
           schema: { $ref: "#/components/schemas/Error" }
     TooLarge:
       description: The body is larger than limits.max_body_bytes.
+      content:
+        application/json:
+          schema: { $ref: "#/components/schemas/Error" }
+    UnsupportedMediaType:
+      description: >-
+        The body's Content-Type is not application/json (or, for submissions, application/toml).
+        Bodies a browser sends across sites without a preflight (text/plain, forms) are refused.
+      content:
+        application/json:
+          schema: { $ref: "#/components/schemas/Error" }
+    QueueFull:
+      description: admission.max_queued_jobs jobs are queued; retry after `Retry-After` seconds.
+      headers:
+        Retry-After: { schema: { type: integer } }
+      content:
+        application/json:
+          schema: { $ref: "#/components/schemas/Error" }
+    Busy:
+      description: >-
+        Every validation slot is taken and the wait for one is over (admission.validation_slots,
+        validation_waiters, validation_wait_ms); retry after `Retry-After` seconds.
+      headers:
+        Retry-After: { schema: { type: integer } }
       content:
         application/json:
           schema: { $ref: "#/components/schemas/Error" }
@@ -705,12 +750,22 @@ components:
       description: A label of 1 to 200 characters, not only whitespace.
     Health:
       type: object
-      required: [status, engine_version, uptime_s, workers]
+      required: [status, database, engine_version, uptime_s, workers]
       properties:
-        status: { type: string, const: ok }
+        status: { type: string, enum: [ok, unavailable] }
+        database: { $ref: "#/components/schemas/DatabaseState" }
         engine_version: { type: string }
         uptime_s: { type: number }
-        workers: { type: integer }
+        workers: { type: integer, description: Simulation slots of this process (0 under --no-local-workers). }
+    DatabaseState:
+      type: object
+      required: [state, backend]
+      properties:
+        state:
+          type: string
+          enum: [ok, unreachable, timeout]
+          description: ok; unreachable (it answered with an error); timeout (no answer within 0.7 s).
+        backend: { type: string, enum: [sqlite, postgres] }
     JobStatus:
       type: string
       enum: [queued, running, succeeded, failed, cancelled]

@@ -275,6 +275,74 @@ fn assert_plots(page: &str, plots: &Value, at_least: usize) {
     }
 }
 
+/// Layout checks of issue 29's dashboard flaws on the page shown: run-table links beyond the
+/// right edge of the window, tables whose last row is empty, date cells taller than one line,
+/// and the "runs succeeded" text.
+const LAYOUT_CHECKS: &str = r#"
+const W = document.documentElement.clientWidth;
+const links = [...document.querySelectorAll('.report td.links')];
+const offscreen = links.filter(td => td.getBoundingClientRect().right > W + 0.5).length;
+const empty = [...document.querySelectorAll('main table')].filter(t => {
+  const rows = t.querySelectorAll('tr');
+  return rows.length && rows[rows.length - 1].textContent.trim() === '';
+}).length;
+const wrapped = [...document.querySelectorAll('td.date')].filter(td => {
+  const lh = parseFloat(getComputedStyle(td).lineHeight) || 20;
+  return td.getBoundingClientRect().height > 1.8 * lh + 8;
+}).length;
+const runs = document.querySelector('.fields .runs');
+return {offscreen_links: offscreen, links: links.length, empty_last_rows: empty, wrapped_dates: wrapped,
+        dates: document.querySelectorAll('td.date').length, runs: runs ? runs.textContent : null};
+"#;
+
+/// Serve, on another loopback port (another origin, the same site), a page whose script tries to
+/// write to the server at `target` the ways a page can: `no-cors` POSTs with `text/plain` and
+/// form bodies (no preflight), a JSON POST (preflighted, refused), a DELETE, and a form posted
+/// into a frame. The page records what its calls saw in `window.__results`.
+async fn evil_origin(target: &str, job: &str) -> String {
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let page = format!(
+        r#"<!doctype html><html><body><h1>another origin</h1>
+<iframe name="sink" style="width:10px;height:10px"></iframe>
+<form id="f" method="post" action="{target}/jobs/{job}/cancel" target="sink"><input name="csrf" value="00"></form>
+<script>
+const T = "{target}";
+const tries = [
+  ["token, text/plain", T + "/api/v1/tokens", {{method: "POST", mode: "no-cors", headers: {{"Content-Type": "text/plain"}}, body: '{{"name":"evil","role":"admin"}}'}}],
+  ["job, text/plain", T + "/api/v1/jobs", {{method: "POST", mode: "no-cors", headers: {{"Content-Type": "text/plain"}}, body: '{{"kind":"sleep","spec":{{"steps":1}}}}'}}],
+  ["job, form", T + "/api/v1/jobs", {{method: "POST", mode: "no-cors", body: new URLSearchParams({{kind: "sleep"}})}}],
+  ["job, JSON", T + "/api/v1/jobs", {{method: "POST", headers: {{"Content-Type": "application/json"}}, body: '{{"kind":"sleep","spec":{{"steps":1}}}}'}}],
+  ["cancel, DELETE", T + "/api/v1/jobs/{job}", {{method: "DELETE", mode: "no-cors"}}],
+];
+window.__results = [];
+Promise.all(tries.map(([what, url, init]) => fetch(url, init)
+    .then(r => window.__results.push(what + ": " + r.type + " " + r.status))
+    .catch(e => window.__results.push(what + ": " + e))))
+  .then(() => {{ document.getElementById("f").submit(); setTimeout(() => {{ window.__done = true; }}, 1500); }});
+</script></body></html>"#
+    );
+    tokio::spawn(async move {
+        loop {
+            let Ok((mut sock, _)) = listener.accept().await else {
+                return;
+            };
+            let page = page.clone();
+            tokio::spawn(async move {
+                use tokio::io::{AsyncReadExt, AsyncWriteExt};
+                let mut buf = [0u8; 4096];
+                let _ = sock.read(&mut buf).await;
+                let resp = format!(
+                    "HTTP/1.1 200 OK\r\ncontent-type: text/html; charset=utf-8\r\ncontent-length: {}\r\nconnection: close\r\n\r\n{page}",
+                    page.len()
+                );
+                let _ = sock.write_all(resp.as_bytes()).await;
+            });
+        }
+    });
+    format!("http://127.0.0.1:{}/", addr.port())
+}
+
 /// The small campaign the scenario submits: the demo campaign's workflow (steepest path →
 /// Box–Behnken → fit → optimum → verification) on a lighter heap, so it runs in about a minute.
 fn plan_toml() -> String {
@@ -491,6 +559,95 @@ async fn dashboard_in_chromium() {
         errors.is_empty(),
         "console errors after cancelling: {errors:?}"
     );
+
+    // 5. A page on a second loopback origin tries every write it can send without a preflight
+    //    (and one with): all must fail, and the dashboard keeps working.
+    let victim = sleepers[0].clone();
+    let (tokens_before, jobs_before) = (
+        s.get("/api/v1/tokens").await.1["items"]
+            .as_array()
+            .map_or(0, Vec::len),
+        s.job_rows().await,
+    );
+    let evil = evil_origin(&s.base, &victim).await;
+    b.goto(&evil).await;
+    let tried = b
+        .wait_for(
+            "the foreign page's attempts",
+            Duration::from_secs(20),
+            "return window.__done ? window.__results : null;",
+            json!([]),
+        )
+        .await;
+    taken.push(b.screenshot("08-foreign-origin").await);
+    assert_eq!(
+        s.get("/api/v1/tokens").await.1["items"]
+            .as_array()
+            .map_or(0, Vec::len),
+        tokens_before,
+        "a foreign page created a token: {tried}"
+    );
+    assert_eq!(
+        s.job_rows().await,
+        jobs_before,
+        "a foreign page created a job: {tried}"
+    );
+    assert_eq!(
+        s.get(&format!("/api/v1/jobs/{victim}")).await.1["cancel_requested"],
+        false,
+        "a foreign page cancelled a job: {tried}"
+    );
+    b.goto(&s.url("/")).await;
+    b.wait_for(
+        "the live feed after the foreign page",
+        Duration::from_secs(10),
+        "return document.getElementById('live').textContent === 'live';",
+        json!([]),
+    )
+    .await;
+
+    // 6. The dashboard flaws of issue 29, at 1300 and at 760 px.
+    for width in [1300, 760] {
+        b.cmd(
+            reqwest::Method::POST,
+            "/window/rect",
+            Some(json!({"width": width, "height": 1000})),
+        )
+        .await;
+        b.goto(&s.url(&format!("/campaigns/{id}"))).await;
+        let layout = b.js(LAYOUT_CHECKS, json!([])).await;
+        assert_eq!(
+            layout["offscreen_links"], 0,
+            "{width} px: run links off-screen: {layout}"
+        );
+        assert_eq!(
+            layout["empty_last_rows"], 0,
+            "{width} px: a table ends with an empty row: {layout}"
+        );
+        assert_eq!(
+            layout["wrapped_dates"], 0,
+            "{width} px: dates wrap: {layout}"
+        );
+        let runs = layout["runs"].as_str().unwrap_or("");
+        assert_eq!(
+            runs.split('/').nth(1),
+            Some(c["runs_planned"].to_string().as_str()),
+            "runs succeeded counts against the plan: {runs}"
+        );
+        taken.push(b.screenshot(&format!("09-campaign-page-{width}px")).await);
+        b.goto(&s.url("/")).await;
+        let layout = b.js(LAYOUT_CHECKS, json!([])).await;
+        assert_eq!(
+            layout["wrapped_dates"], 0,
+            "{width} px: dates wrap on /: {layout}"
+        );
+    }
+    b.cmd(
+        reqwest::Method::POST,
+        "/window/rect",
+        Some(json!({"width": 1300, "height": 1000})),
+    )
+    .await;
 
     for jid in &sleepers[..2] {
         s.delete(&format!("/api/v1/jobs/{jid}")).await;

@@ -317,16 +317,21 @@ async fn a_change_written_by_another_process_is_seen() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn events_need_a_read_token_when_tokens_are_on_and_shutdown_ends_streams() {
     let s = TestServer::start().await;
-    let (_, admin) = s
-        .post("/api/v1/tokens", &json!({"name": "a", "role": "admin"}))
-        .await;
-    let token = admin["token"].as_str().unwrap().to_string();
+    let token = s.create_token("a", demcal::store::Role::Admin).await;
+    // The session the login form starts (the cookie is its id, not the token).
+    let store = demcal::store::Store::open(&demcal::store::StoreOptions::new(
+        s.db_path.display().to_string(),
+    ))
+    .await
+    .unwrap();
+    let (session, _) = store.create_session(&token, 60_000).await.unwrap().unwrap();
+    store.close().await;
     let r = s.client.get(s.url("/api/v1/events")).send().await.unwrap();
     assert_eq!(r.status().as_u16(), 401);
     let by_cookie = s
         .client
         .get(s.url("/api/v1/events"))
-        .header("cookie", format!("demcal_token={token}"))
+        .header("cookie", format!("demcal_session={session}"))
         .send()
         .await
         .unwrap();

@@ -313,11 +313,7 @@ async fn cancel_form_needs_a_valid_csrf_token_with_tokens_off() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn login_cookie_with_tokens_on() {
     let s = TestServer::start().await;
-    let (code, admin) = s
-        .post("/api/v1/tokens", &json!({"name": "admin", "role": "admin"}))
-        .await;
-    assert_eq!(code, 201, "{admin}");
-    let admin = admin["token"].as_str().unwrap().to_string();
+    let admin = s.create_token("admin", demcal::store::Role::Admin).await;
     let bearer = |role: &str| {
         let admin = admin.clone();
         let s = &s;
@@ -356,7 +352,7 @@ async fn login_cookie_with_tokens_on() {
     )
     .await;
     assert_eq!(bad.status, 401);
-    assert!(set_cookie(&bad, "demcal_token").is_none());
+    assert!(set_cookie(&bad, "demcal_session").is_none());
     let no_csrf = post_form(&s, "/login", Some(&nonce), &[("token", read.as_str())]).await;
     assert_eq!(no_csrf.status, 403);
     let ok = post_form(
@@ -372,12 +368,23 @@ async fn login_cookie_with_tokens_on() {
     .await;
     assert_eq!(ok.status, 303);
     assert_eq!(ok.headers[LOCATION], "/jobs?kind=sleep");
-    let (login, header) = set_cookie(&ok, "demcal_token").expect("token cookie");
+    let (login, header) = set_cookie(&ok, "demcal_session").expect("session cookie");
     assert!(
         header.contains("HttpOnly") && header.contains("SameSite=Strict"),
         "{header}"
     );
-    let read_cookie = format!("{login}; {nonce}");
+    assert!(header.contains("Max-Age=43200"), "12 h session: {header}");
+    assert!(
+        !login.contains(&read) && login.starts_with("demcal_session=dms_"),
+        "the cookie is a session id, not the token: {login}"
+    );
+    // Login draws a new CSRF nonce: the form token seen before it is worth nothing after.
+    let (new_nonce, _) = set_cookie(&ok, "demcal_csrf").expect("CSRF rotated at login");
+    assert_ne!(new_nonce, nonce);
+    let read_cookie = format!("{login}; {new_nonce}");
+    let stale = post_form(&s, "/logout", Some(&read_cookie), &[("csrf", &token)]).await;
+    assert_eq!(stale.status, 403, "a pre-login CSRF token after login");
+    let read_csrf = csrf_field(&get(&s, "/jobs", Some(&read_cookie)).await.body);
     // A read token: pages yes, cancel buttons no.
     let job = {
         let r = s
@@ -402,19 +409,29 @@ async fn login_cookie_with_tokens_on() {
         &s,
         &format!("/jobs/{job}/cancel"),
         Some(&read_cookie),
-        &[("csrf", &token)],
+        &[("csrf", &read_csrf)],
     )
     .await;
     assert_eq!(refused.status, 403);
-    // The cookie reads the API (the event feed, plots), but never writes through it.
-    let api = client()
-        .get(s.url("/api/v1/jobs"))
-        .header(COOKIE, &read_cookie)
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(api.status().as_u16(), 200);
-    let submit_cookie = format!("demcal_token={submitter}; {nonce}");
+    // The cookie reads the API (the event feed, plots), but never writes through it; the raw
+    // token in a cookie is no credential at all.
+    let api_get = |cookie: String| {
+        let url = s.url("/api/v1/jobs");
+        async move {
+            client()
+                .get(url)
+                .header(COOKIE, cookie)
+                .send()
+                .await
+                .unwrap()
+                .status()
+                .as_u16()
+        }
+    };
+    assert_eq!(api_get(read_cookie.clone()).await, 200);
+    assert_eq!(api_get(format!("demcal_session={read}")).await, 401);
+    assert_eq!(api_get(format!("demcal_token={read}")).await, 401);
+    let submit_cookie = login_as(&s, &submitter).await;
     let api_write = client()
         .post(s.url("/api/v1/jobs"))
         .header(COOKIE, &submit_cookie)
@@ -430,14 +447,23 @@ async fn login_cookie_with_tokens_on() {
         .await
         .unwrap();
     assert_eq!(api_cancel.status().as_u16(), 401);
-    // A submit token cancels through the page's form.
+    // A submit token cancels through the page's form — with its own login's CSRF token only.
     let page = get(&s, &format!("/jobs/{job}"), Some(&submit_cookie)).await;
     assert!(page.body.contains(&format!("/jobs/{job}/cancel")));
+    let submit_csrf = csrf_field(&page.body);
+    let other_login = post_form(
+        &s,
+        &format!("/jobs/{job}/cancel"),
+        Some(&submit_cookie),
+        &[("csrf", &read_csrf)],
+    )
+    .await;
+    assert_eq!(other_login.status, 403, "a CSRF token of another login");
     let r = post_form(
         &s,
         &format!("/jobs/{job}/cancel"),
         Some(&submit_cookie),
-        &[("csrf", &token)],
+        &[("csrf", &submit_csrf)],
     )
     .await;
     assert_eq!(r.status, 303, "{}", r.body);
@@ -465,13 +491,37 @@ async fn login_cookie_with_tokens_on() {
         "{status}"
     );
     assert_eq!(status["cancel_requested"], true);
-    // Logging out clears the cookie.
-    let out = post_form(&s, "/logout", Some(&read_cookie), &[("csrf", &token)]).await;
+    // Logging out ends the session in the store (the old cookie stops working) and clears it.
+    let out = post_form(&s, "/logout", Some(&read_cookie), &[("csrf", &read_csrf)]).await;
     assert_eq!(out.status, 303);
-    let (cleared, header) = set_cookie(&out, "demcal_token").unwrap();
-    assert_eq!(cleared, "demcal_token=");
+    let (cleared, header) = set_cookie(&out, "demcal_session").unwrap();
+    assert_eq!(cleared, "demcal_session=");
     assert!(header.contains("Max-Age=0"));
+    assert!(
+        set_cookie(&out, "demcal_csrf").is_some(),
+        "CSRF rotated at logout"
+    );
+    assert_eq!(api_get(read_cookie.clone()).await, 401, "the session ended");
+    assert_eq!(get(&s, "/jobs", Some(&read_cookie)).await.status, 303);
     s.stop().await;
+}
+
+/// Log in with `token` through the form; the `Cookie` header of the logged-in browser.
+async fn login_as(s: &TestServer, token: &str) -> String {
+    let form = get(s, "/login", None).await;
+    let (nonce, _) = set_cookie(&form, "demcal_csrf").unwrap();
+    let csrf = csrf_field(&form.body);
+    let ok = post_form(
+        s,
+        "/login",
+        Some(&nonce),
+        &[("csrf", &csrf), ("token", token)],
+    )
+    .await;
+    assert_eq!(ok.status, 303, "{}", ok.body);
+    let (session, _) = set_cookie(&ok, "demcal_session").unwrap();
+    let (nonce, _) = set_cookie(&ok, "demcal_csrf").unwrap();
+    format!("{session}; {nonce}")
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]

@@ -227,3 +227,45 @@ fn run_rows_link_to_their_job_plot_and_result() {
     assert!(dash.contains("href=\"/jobs/job-done\""));
     assert!(dash.contains("href=\"/api/v1/jobs/job-done/plot.svg\""));
 }
+
+/// Issue 29, dashboard flaws: a failed path point shows its reason in the run table and is named
+/// under the path plot instead of silently dropping out of it; the links and status come right
+/// after the run's label (a wide table scrolls, they stay on the page), inside a scroll box.
+#[test]
+fn a_failed_path_point_shows_its_reason_and_is_named_under_the_plot() {
+    let c = campaign(json!({}));
+    let mut failed = run(DoeStage::Steepest, 2, "job-failed", JobStatus::Failed);
+    failed.job_error = Some("no heap formed <at all>".into());
+    let runs = vec![
+        run(DoeStage::Steepest, 0, "job-a", JobStatus::Succeeded),
+        run(DoeStage::Steepest, 1, "job-b", JobStatus::Succeeded),
+        failed,
+        run(DoeStage::Steepest, 3, "job-d", JobStatus::Succeeded),
+    ];
+    let body = render_body(&c, &runs, &[], Links::Dashboard);
+    let row = body
+        .split("<tr")
+        .find(|r| r.contains("job-failed"))
+        .expect("the failed run's row");
+    assert!(
+        row.contains("no heap formed &lt;at all&gt;"),
+        "the reason, escaped: {row}"
+    );
+    let cells: Vec<&str> = row.split("<td").skip(1).collect();
+    assert!(
+        cells[2].contains("href=\"/jobs/job-failed\""),
+        "links third: {row}"
+    );
+    assert!(cells[3].contains("failed"), "status fourth: {row}");
+    assert!(body.contains("<div class=\"scroll\"><table class=\"runs\">"));
+    let after_plot = &body[body.find("along the path").expect("the path plot")..];
+    assert!(
+        after_plot.contains("path point 3 failed: no heap formed &lt;at all&gt;"),
+        "named under the plot"
+    );
+    assert_eq!(
+        body.matches("path point ").count(),
+        1,
+        "only the failed one"
+    );
+}

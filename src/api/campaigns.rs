@@ -38,17 +38,20 @@ async fn create(
     key: Option<String>,
     plan_body: &Value,
 ) -> Result<Response, ApiError> {
-    // Off the runtime's threads (every design point's spec is checked), and a panic in the
-    // check is this request's 500.
+    // Off the runtime's threads and in a validation slot (every design point's spec is checked,
+    // and may be built), and a panic in the check is this request's 500.
     let (registry, limits, body) = (
         state.queue.registry.clone(),
         state.config.limits.clone(),
         plan_body.clone(),
     );
+    state.admission.check_queue_depth(state.store()).await?;
+    let slot = state.admission.validation_slot().await?;
     let plan = tokio::task::spawn_blocking(move || check_plan(&body, &registry, &limits))
         .await
         .map_err(|e| ApiError::Internal(format!("checking a plan failed: {e}")))?
         .map_err(ApiError::Invalid)?;
+    drop(slot);
     let request_hash =
         crate::provenance::input_hash(&serde_json::to_value(&plan).unwrap_or(Value::Null));
     let (c, runs) =

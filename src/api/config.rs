@@ -21,6 +21,8 @@ pub struct ServerConfig {
     pub limits: Limits,
     #[serde(default)]
     pub auth: AuthSection,
+    #[serde(default)]
+    pub admission: AdmissionSection,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -38,13 +40,18 @@ pub struct ServerSection {
     /// (`gap::sim_cache`); empty = no cache.
     #[serde(default)]
     pub sim_cache_dir: String,
+    /// Host names a loopback server answers to besides `localhost` and its bound address (a
+    /// reverse proxy on this machine that forwards its own `Host`). Any other `Host` is refused
+    /// (403): a DNS-rebinding page reaches a loopback server under its own host name.
+    #[serde(default)]
+    pub allowed_hosts: Vec<String>,
 }
 
 fn default_campaign_poll_ms() -> u64 {
     1_000
 }
 
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AuthSection {
     /// Require a token on every `/api` call even before any token exists.
@@ -52,6 +59,74 @@ pub struct AuthSection {
     /// Allow binding a non-loopback address while no token exists (anyone on the network could
     /// submit jobs). Off by default: the server refuses to start.
     pub allow_unauthenticated_remote: bool,
+    /// A secret of at least 32 characters that lets an HTTP caller create the *first* token
+    /// (`POST /api/v1/tokens` with `Authorization: Bearer <secret>` while no token was ever
+    /// created). Empty (the default): the first token comes from `demcal token create` only.
+    pub bootstrap_secret: String,
+    /// `/metrics` needs a `read` token once tokens are on (false: it stays open).
+    pub metrics_need_token: bool,
+    /// Lifetime of a dashboard login (the session cookie), in hours.
+    pub session_hours: u64,
+}
+
+impl Default for AuthSection {
+    fn default() -> Self {
+        AuthSection {
+            required: false,
+            allow_unauthenticated_remote: false,
+            bootstrap_secret: String::new(),
+            metrics_need_token: true,
+            session_hours: 12,
+        }
+    }
+}
+
+/// Admission control (`[admission]`): how much submission work the server takes on at once, so
+/// that a burst of heavy submissions is answered 429/503 instead of exhausting memory and
+/// starving `/health` (docs/server.md, "Back-pressure").
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AdmissionSection {
+    /// Validations (which may build a whole experiment) running at once; 0 = one per core.
+    pub validation_slots: usize,
+    /// Submissions waiting for a validation slot at once; 0 = 4 per slot. Beyond: 503.
+    pub validation_waiters: usize,
+    /// Longest wait of one submission for a validation slot (ms); past it: 503.
+    pub validation_wait_ms: u64,
+    /// Most queued jobs in the store; a submission past it is answered 429. 0 = no cap.
+    pub max_queued_jobs: i64,
+    /// The `Retry-After` (s) of a 429 or 503.
+    pub retry_after_s: u64,
+}
+
+impl Default for AdmissionSection {
+    fn default() -> Self {
+        AdmissionSection {
+            validation_slots: 0,
+            validation_waiters: 0,
+            validation_wait_ms: 5_000,
+            max_queued_jobs: 10_000,
+            retry_after_s: 5,
+        }
+    }
+}
+
+impl AdmissionSection {
+    pub fn slots(&self) -> usize {
+        if self.validation_slots == 0 {
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        } else {
+            self.validation_slots
+        }
+    }
+
+    pub fn waiters(&self) -> usize {
+        if self.validation_waiters == 0 {
+            4 * self.slots()
+        } else {
+            self.validation_waiters
+        }
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -134,6 +209,38 @@ impl ServerConfig {
         }
         if self.limits.max_page_size < 1 {
             return bad("limits.max_page_size", "must be at least 1".into());
+        }
+        let secret = &self.auth.bootstrap_secret;
+        if !secret.is_empty() && (secret.chars().count() < 32 || secret.trim() != secret) {
+            return bad(
+                "auth.bootstrap_secret",
+                "must be empty or at least 32 characters without surrounding spaces".into(),
+            );
+        }
+        if !(1..=24 * 90).contains(&self.auth.session_hours) {
+            return bad(
+                "auth.session_hours",
+                format!("{} is outside [1, 2160]", self.auth.session_hours),
+            );
+        }
+        let a = &self.admission;
+        if !(1..=600_000).contains(&a.validation_wait_ms) {
+            return bad(
+                "admission.validation_wait_ms",
+                format!("{} is outside [1, 600000]", a.validation_wait_ms),
+            );
+        }
+        if a.max_queued_jobs < 0 {
+            return bad(
+                "admission.max_queued_jobs",
+                "must be ≥ 0 (0 = no cap)".into(),
+            );
+        }
+        if !(1..=3_600).contains(&a.retry_after_s) {
+            return bad(
+                "admission.retry_after_s",
+                format!("{} is outside [1, 3600]", a.retry_after_s),
+            );
         }
         if self.server.database_url.trim().is_empty() {
             return bad("server.database_url", "must not be empty".into());

@@ -42,6 +42,34 @@ pub enum ApiError {
         have: &'static str,
         need: &'static str,
     },
+    /// The body's `Content-Type` is not one this route reads (415). Only types a browser cannot
+    /// send cross-site without a CORS preflight are accepted.
+    #[error("Content-Type {got:?} is not accepted here; send {allowed}")]
+    UnsupportedMediaType { got: String, allowed: &'static str },
+    /// `POST /tokens` while no token exists, without the bootstrap secret (403).
+    #[error(
+        "the first token is created on the server's machine: `demcal token create --role admin` \
+         (or send auth.bootstrap_secret as the bearer token)"
+    )]
+    BootstrapRequired,
+    /// A state-changing request from a page of another site, without a bearer token (403).
+    #[error("refused: {0}")]
+    CrossSite(String),
+    /// The `Host` header names a host this loopback server does not answer to (403).
+    #[error(
+        "refused: Host {0:?} is not this server's name (localhost, its bound address or server.allowed_hosts)"
+    )]
+    HostNotAllowed(String),
+    /// Too many jobs are queued (429, with `Retry-After`).
+    #[error("{queued} jobs are queued (admission.max_queued_jobs = {cap}); retry later")]
+    QueueFull {
+        queued: i64,
+        cap: i64,
+        retry_after_s: u64,
+    },
+    /// The server is at its configured capacity for this work (503, with `Retry-After`).
+    #[error("{message}; retry later")]
+    Busy { message: String, retry_after_s: u64 },
     /// Anything else: logged, answered with 500 and no detail.
     #[error("internal error")]
     Internal(String),
@@ -73,6 +101,12 @@ impl ApiError {
             ApiError::PayloadTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
             ApiError::Forbidden { .. } => StatusCode::FORBIDDEN,
+            ApiError::UnsupportedMediaType { .. } => StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            ApiError::CrossSite(_) | ApiError::HostNotAllowed(_) | ApiError::BootstrapRequired => {
+                StatusCode::FORBIDDEN
+            }
+            ApiError::QueueFull { .. } => StatusCode::TOO_MANY_REQUESTS,
+            ApiError::Busy { .. } => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -88,6 +122,12 @@ impl ApiError {
             ApiError::PayloadTooLarge { .. } => "payload_too_large",
             ApiError::Unauthorized => "unauthorized",
             ApiError::Forbidden { .. } => "forbidden",
+            ApiError::UnsupportedMediaType { .. } => "unsupported_media_type",
+            ApiError::CrossSite(_) => "cross_site",
+            ApiError::BootstrapRequired => "bootstrap_required",
+            ApiError::HostNotAllowed(_) => "host_not_allowed",
+            ApiError::QueueFull { .. } => "queue_full",
+            ApiError::Busy { .. } => "busy",
             ApiError::Internal(_) => "internal",
         }
     }
@@ -128,6 +168,14 @@ impl IntoResponse for ApiError {
             resp.headers_mut().insert(
                 "www-authenticate",
                 axum::http::HeaderValue::from_static("Bearer"),
+            );
+        }
+        if let ApiError::QueueFull { retry_after_s, .. } | ApiError::Busy { retry_after_s, .. } =
+            &self
+        {
+            resp.headers_mut().insert(
+                axum::http::header::RETRY_AFTER,
+                axum::http::HeaderValue::from(*retry_after_s),
             );
         }
         if let ApiError::MethodNotAllowed { allow, .. } = &self

@@ -14,45 +14,86 @@ use serde_json::Value;
 use super::error::ApiError;
 use crate::jobs::FieldError;
 
-/// The body as JSON. `limit` is the configured body limit, named in the 413 message.
-pub fn json_body(body: Result<Bytes, BytesRejection>, limit: usize) -> Result<Value, ApiError> {
-    let bytes = body.map_err(|r| {
+/// The body's media type (`application/json`), lower-case and without parameters; empty when
+/// the request names none.
+fn media_type(headers: &HeaderMap) -> String {
+    headers
+        .get(axum::http::header::CONTENT_TYPE)
+        .map(|v| String::from_utf8_lossy(v.as_bytes()).to_string())
+        .unwrap_or_default()
+        .split(';')
+        .next()
+        .unwrap_or("")
+        .trim()
+        .to_ascii_lowercase()
+}
+
+/// Refuse (415) a body whose declared type is not one of `allowed`. Browsers send
+/// `text/plain`, form and multipart bodies across sites without asking; a JSON or TOML type makes
+/// them ask first (a CORS preflight, which this server never grants), so accepting only those
+/// keeps other sites' pages from writing here.
+fn require_media_type(
+    headers: &HeaderMap,
+    allowed: &'static [&'static str],
+) -> Result<(), ApiError> {
+    let got = media_type(headers);
+    if allowed.contains(&got.as_str()) {
+        return Ok(());
+    }
+    Err(ApiError::UnsupportedMediaType {
+        got: if got.is_empty() { "(none)".into() } else { got },
+        allowed: if allowed.len() == 1 {
+            "Content-Type: application/json"
+        } else {
+            "Content-Type: application/json or application/toml"
+        },
+    })
+}
+
+fn body_bytes(body: Result<Bytes, BytesRejection>, limit: usize) -> Result<Bytes, ApiError> {
+    body.map_err(|r| {
         if r.status() == StatusCode::PAYLOAD_TOO_LARGE {
             ApiError::PayloadTooLarge { limit }
         } else {
             ApiError::MalformedJson(r.body_text())
         }
-    })?;
+    })
+}
+
+/// The body as JSON, declared `application/json` (415 otherwise). `limit` is the configured
+/// body limit, named in the 413 message.
+pub fn json_body(
+    headers: &HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+    limit: usize,
+) -> Result<Value, ApiError> {
+    require_media_type(headers, &["application/json"])?;
+    parse_json(&body_bytes(body, limit)?)
+}
+
+fn parse_json(bytes: &[u8]) -> Result<Value, ApiError> {
     if bytes.iter().all(u8::is_ascii_whitespace) {
         return Err(ApiError::MalformedJson(
             "the body is empty; send a JSON object".into(),
         ));
     }
-    serde_json::from_slice(&bytes).map_err(|e| ApiError::MalformedJson(e.to_string()))
+    serde_json::from_slice(bytes).map_err(|e| ApiError::MalformedJson(e.to_string()))
 }
 
-/// The body of a submission as JSON: a JSON object, or — with `Content-Type: application/toml`
-/// (or `text/toml`) — a TOML document (so `curl --data-binary @configs/campaign_demo.toml` posts a
-/// campaign file as it is). TOML errors are answered like malformed JSON (400).
+/// The body of a submission as JSON: a JSON object (`application/json`), or — with
+/// `Content-Type: application/toml` — a TOML document (so `curl --data-binary
+/// @configs/campaign_demo.toml` posts a campaign file as it is); any other type is a 415. TOML
+/// errors are answered like malformed JSON (400).
 pub fn submission_body(
     headers: &HeaderMap,
     body: Result<Bytes, BytesRejection>,
     limit: usize,
 ) -> Result<Value, ApiError> {
-    let is_toml = headers
-        .get(axum::http::header::CONTENT_TYPE)
-        .and_then(|v| v.to_str().ok())
-        .is_some_and(|ct| ct.to_ascii_lowercase().contains("toml"));
-    if !is_toml {
-        return json_body(body, limit);
+    require_media_type(headers, &["application/json", "application/toml"])?;
+    let bytes = body_bytes(body, limit)?;
+    if media_type(headers) == "application/json" {
+        return parse_json(&bytes);
     }
-    let bytes = body.map_err(|r| {
-        if r.status() == StatusCode::PAYLOAD_TOO_LARGE {
-            ApiError::PayloadTooLarge { limit }
-        } else {
-            ApiError::MalformedJson(r.body_text())
-        }
-    })?;
     let text = std::str::from_utf8(&bytes)
         .map_err(|e| ApiError::MalformedJson(format!("TOML body is not UTF-8: {e}")))?;
     let table: toml::Table = toml::from_str(text)

@@ -54,6 +54,7 @@ pub async fn submit(
     if body.get("kind").and_then(Value::as_str) == Some(crate::jobs::campaign::KIND) {
         return super::campaigns::create_from_job_body(&state, key, &body).await;
     }
+    state.admission.check_queue_depth(state.store()).await?;
     let checked = match checked_off_runtime(&state, body).await? {
         Ok(c) => c,
         Err(fields) => {
@@ -64,6 +65,7 @@ pub async fn submit(
     let (job, created) = state.queue.submit(checked, key).await?;
     state.queue.metrics.count_submission(true);
     let status = if created {
+        state.admission.note_queued(1);
         StatusCode::CREATED
     } else {
         StatusCode::OK
@@ -76,18 +78,59 @@ pub async fn submit(
         .into_response())
 }
 
+type Checked = Result<crate::jobs::CheckedJob, Vec<crate::jobs::FieldError>>;
+
 /// [`check_job`] on a blocking thread: validation may build an experiment (a scene's spheres,
 /// bounded by the budget), which must not hold up the runtime's threads that answer requests.
-/// A panic in it is this request's 500, nothing more.
-async fn checked_off_runtime(
-    state: &AppState,
-    body: Value,
-) -> Result<Result<crate::jobs::CheckedJob, Vec<crate::jobs::FieldError>>, ApiError> {
+/// A job whose kind states a heavy budget ([`super::admission::HEAVY_PARTICLES`]) — or whose
+/// budget cannot be read before the full check — is checked only in a validation slot
+/// ([`super::admission`]); a light one right away. A panic in it is this request's 500, nothing
+/// more.
+async fn checked_off_runtime(state: &AppState, body: Value) -> Result<Checked, ApiError> {
     let registry = state.queue.registry.clone();
     let limits = state.config.limits.clone();
-    tokio::task::spawn_blocking(move || check_job(&body, &registry, &limits))
-        .await
-        .map_err(|e| ApiError::Internal(format!("checking a job failed: {e}")))
+    let failed =
+        |e: tokio::task::JoinError| ApiError::Internal(format!("checking a job failed: {e}"));
+    let light = tokio::task::spawn_blocking(move || {
+        if is_light(&body, &registry) {
+            Ok(check_job(&body, &registry, &limits))
+        } else {
+            Err((body, registry, limits))
+        }
+    })
+    .await
+    .map_err(failed)?;
+    match light {
+        Ok(checked) => Ok(checked),
+        Err((body, registry, limits)) => {
+            let _slot = state.admission.validation_slot().await?;
+            tokio::task::spawn_blocking(move || check_job(&body, &registry, &limits))
+                .await
+                .map_err(failed)
+        }
+    }
+}
+
+/// Whether the job's kind states a budget below [`super::admission::HEAVY_PARTICLES`]: its parse
+/// (which builds nothing) and budget, on the spec as [`check_job`] will see it.
+fn is_light(body: &Value, registry: &crate::jobs::Registry) -> bool {
+    let Some(kind) = body
+        .get("kind")
+        .and_then(Value::as_str)
+        .and_then(|k| registry.get(k))
+    else {
+        return true;
+    };
+    let Some(Value::Object(spec)) = body.get("spec") else {
+        return true;
+    };
+    let mut spec = spec.clone();
+    if kind.experiment_field() && !spec.contains_key("experiment") {
+        spec.insert("experiment".into(), Value::String(kind.name().to_string()));
+    }
+    kind.parse(&Value::Object(spec))
+        .and_then(|p| p.budget())
+        .is_ok_and(|b| b.particles < super::admission::HEAVY_PARTICLES)
 }
 
 #[derive(Debug, Deserialize)]

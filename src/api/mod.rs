@@ -7,6 +7,7 @@
 //! driver running beside it. Every handler validates its input into checked types before the store
 //! is touched; every failure is an [`error::ApiError`].
 
+pub mod admission;
 pub mod auth;
 pub mod campaigns;
 pub mod config;
@@ -14,6 +15,7 @@ pub mod error;
 pub mod events;
 pub mod extract;
 pub mod gap_report;
+pub mod guard;
 pub mod jobs;
 pub mod ops;
 pub mod records;
@@ -94,7 +96,8 @@ pub fn app(state: AppState) -> Router {
     app_with_events(state, hub)
 }
 
-/// The router with all routes, auth on `/api`, the body limit and request tracing.
+/// The router with all routes, the site guard ([`guard`]) in front of every one, auth on
+/// `/api`, the body limit and request tracing.
 ///
 /// Every answer the router gives itself uses the one error shape too: an unknown path is a 404
 /// from the fallback, a known path with another method a 405 naming the allowed ones (each
@@ -147,6 +150,10 @@ pub fn app_with_events(state: AppState, hub: events::Hub) -> Router {
         .fallback(|uri: axum::http::Uri| async move {
             ApiError::NotFound(format!("route {}", uri.path()))
         })
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            guard::site_guard,
+        ))
         .layer(DefaultBodyLimit::max(state.config.limits.max_body_bytes))
         .layer(tower_http::catch_panic::CatchPanicLayer::custom(
             error::panic_response,

@@ -14,27 +14,57 @@ use super::state::AppState;
 use crate::jobs::metrics::DURATION_BUCKETS_S;
 use crate::store::JobStatus;
 
+/// How long `/health` waits for the database before it answers that it timed out: a probe with
+/// a 1 s timeout always gets an answer.
+pub const HEALTH_DB_TIMEOUT: std::time::Duration = std::time::Duration::from_millis(700);
+
+/// `/health`: 200 when the database answers a trivial query within [`HEALTH_DB_TIMEOUT`], else
+/// 503; either way within about that time, with the database's state named (`ok`, `unreachable`:
+/// it answered with an error, `timeout`: it did not answer) and `workers`, the simulation slots
+/// of *this* process (0 under `--no-local-workers`).
 pub async fn health(State(state): State<AppState>) -> Response {
-    match state.store().ping().await {
-        Ok(()) => Json(json!({
-            "status": "ok",
-            "engine_version": crate::provenance::ENGINE_VERSION,
-            "uptime_s": state.started.elapsed().as_secs_f64(),
-            "workers": state.queue.config.worker_count(),
-        }))
-        .into_response(),
-        Err(e) => {
+    let db = match tokio::time::timeout(HEALTH_DB_TIMEOUT, state.store().ping()).await {
+        Ok(Ok(())) => "ok",
+        Ok(Err(e)) => {
             tracing::error!(error = %e, "health check: store unreachable");
-            (
-                StatusCode::SERVICE_UNAVAILABLE,
-                Json(json!({"status": "unavailable"})),
-            )
-                .into_response()
+            "unreachable"
         }
+        Err(_) => {
+            tracing::error!(
+                timeout_ms = HEALTH_DB_TIMEOUT.as_millis() as u64,
+                "health check: store did not answer"
+            );
+            "timeout"
+        }
+    };
+    let ok = db == "ok";
+    let body = Json(json!({
+        "status": if ok { "ok" } else { "unavailable" },
+        "database": { "state": db, "backend": state.store().backend().as_str() },
+        "engine_version": crate::provenance::ENGINE_VERSION,
+        "uptime_s": state.started.elapsed().as_secs_f64(),
+        "workers": state.queue.local_slots(),
+    }));
+    if ok {
+        body.into_response()
+    } else {
+        (StatusCode::SERVICE_UNAVAILABLE, body).into_response()
     }
 }
 
-pub async fn metrics(State(state): State<AppState>) -> Result<Response, ApiError> {
+pub async fn metrics(
+    State(state): State<AppState>,
+    headers: axum::http::HeaderMap,
+) -> Result<Response, ApiError> {
+    if state.config.auth.metrics_need_token && state.auth_enforced().await? {
+        super::auth::require_role(
+            &state,
+            &axum::http::Method::GET,
+            &headers,
+            crate::store::Role::Read,
+        )
+        .await?;
+    }
     let counts = state.store().job_counts().await?;
     let campaigns = state.store().running_campaign_ids().await?.len();
     let m = &state.queue.metrics;
@@ -70,8 +100,8 @@ pub async fn metrics(State(state): State<AppState>) -> Result<Response, ApiError
     );
     let _ = writeln!(
         out,
-        "# HELP demcal_workers Simulation worker slots.\n# TYPE demcal_workers gauge\ndemcal_workers {}",
-        state.queue.config.worker_count()
+        "# HELP demcal_workers Simulation worker slots of this process.\n# TYPE demcal_workers gauge\ndemcal_workers {}",
+        state.queue.local_slots()
     );
     let _ = writeln!(
         out,

@@ -6,7 +6,7 @@ use axum::Json;
 use axum::body::Bytes;
 use axum::extract::State;
 use axum::extract::rejection::BytesRejection;
-use axum::http::StatusCode;
+use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 use serde::de::DeserializeOwned;
@@ -52,9 +52,10 @@ struct ParameterSetBody {
 
 pub async fn create_parameter_set(
     State(state): State<AppState>,
+    headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
-    let body = json_body(body, state.config.limits.max_body_bytes)?;
+    let body = json_body(&headers, body, state.config.limits.max_body_bytes)?;
     let b: ParameterSetBody = typed(&body)?;
     let mut errors = Vec::new();
     check_name(&b.name, "name".into(), &mut errors);
@@ -167,9 +168,10 @@ const MAX_SAMPLE_SIZE: i64 = 1_000_000_000;
 
 pub async fn create_measurements(
     State(state): State<AppState>,
+    headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
-    let body = json_body(body, state.config.limits.max_body_bytes)?;
+    let body = json_body(&headers, body, state.config.limits.max_body_bytes)?;
     let b: MeasurementsBody = typed(&body)?;
     if b.items.is_empty() {
         return Err(ApiError::invalid(
@@ -255,9 +257,10 @@ struct TokenBody {
 
 pub async fn create_token(
     State(state): State<AppState>,
+    headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
-    let body = json_body(body, state.config.limits.max_body_bytes)?;
+    let body = json_body(&headers, body, state.config.limits.max_body_bytes)?;
     let b: TokenBody = typed(&body)?;
     let mut errors = Vec::new();
     check_name(&b.name, "name".into(), &mut errors);
@@ -271,12 +274,36 @@ pub async fn create_token(
     let (Some(role), true) = (role, errors.is_empty()) else {
         return Err(ApiError::Invalid(errors));
     };
+    if !state.auth_enforced().await? {
+        check_bootstrap(&state, &headers)?;
+    }
     let (token, row) = state.store().create_token(&b.name, role).await?;
     Ok((
         StatusCode::CREATED,
         Json(json!({ "token": token, "id": row.id, "name": row.name, "role": row.role })),
     )
         .into_response())
+}
+
+/// The first token: while no token was ever created the API is open, so creating one over HTTP
+/// would let any caller — or any page that got a request through — take the server. It needs the
+/// configured `auth.bootstrap_secret` as bearer token; without one, the first token comes from
+/// `demcal token create` on the server's machine.
+fn check_bootstrap(state: &AppState, headers: &HeaderMap) -> Result<(), ApiError> {
+    let secret = state.config.auth.bootstrap_secret.as_bytes();
+    let presented = super::auth::bearer(headers).unwrap_or("").as_bytes();
+    let matches = !secret.is_empty()
+        && presented.len() == secret.len()
+        && presented
+            .iter()
+            .zip(secret)
+            .fold(0u8, |acc, (a, b)| acc | (a ^ b))
+            == 0;
+    if matches {
+        Ok(())
+    } else {
+        Err(ApiError::BootstrapRequired)
+    }
 }
 
 pub async fn list_tokens(State(state): State<AppState>) -> Result<Json<Value>, ApiError> {

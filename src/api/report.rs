@@ -88,7 +88,12 @@ fn runs_table(
     highlight: Option<i64>,
     links: Links,
 ) {
-    let _ = write!(out, "<table><tr><th>run</th><th>label</th>");
+    // The links and the status come right after the run's name: a wide table scrolls, and
+    // they must not be the part that scrolls off the page.
+    let _ = write!(
+        out,
+        "<div class=\"scroll\"><table class=\"runs\"><tr><th>run</th><th>label</th><th>links</th><th>status</th>"
+    );
     for f in &plan.factors {
         let _ = write!(
             out,
@@ -97,7 +102,7 @@ fn runs_table(
             escape(&f.name)
         );
     }
-    let _ = write!(out, "<th>seed</th><th>status</th><th>links</th>");
+    let _ = write!(out, "<th>seed</th>");
     for r in &plan.responses {
         let _ = write!(out, "<th>{}</th>", escape(&r.name));
     }
@@ -108,11 +113,20 @@ fn runs_table(
         } else {
             ""
         };
+        let why = match (r.job_status, r.job_error.as_deref()) {
+            (JobStatus::Failed | JobStatus::Cancelled, Some(e)) => {
+                format!("<br><span class=\"error\">{}</span>", escape(e))
+            }
+            _ => String::new(),
+        };
         let _ = write!(
             out,
-            "<tr{class}><td>{}</td><td>{}</td>",
+            "<tr{class}><td>{}</td><td>{}</td><td class=\"links\">{}</td><td class=\"status s-{}\">{}{why}</td>",
             r.run_order + 1,
-            escape(&r.label)
+            escape(&r.label),
+            links.run_cell(r),
+            r.job_status.as_str(),
+            r.job_status.as_str()
         );
         for (i, a) in r.actual.iter().enumerate() {
             let coded = if r.stage == DoeStage::Steepest {
@@ -122,13 +136,7 @@ fn runs_table(
             };
             let _ = write!(out, "<td>{coded}</td><td>{}</td>", format_value(*a));
         }
-        let _ = write!(
-            out,
-            "<td>{}</td><td>{}</td><td class=\"links\">{}</td>",
-            r.seed,
-            r.job_status.as_str(),
-            links.run_cell(r)
-        );
+        let _ = write!(out, "<td>{}</td>", r.seed);
         for rp in &plan.responses {
             let v = r
                 .responses
@@ -139,7 +147,42 @@ fn runs_table(
         }
         out.push_str("</tr>");
     }
-    out.push_str("</table>");
+    out.push_str("</table></div>");
+}
+
+/// The path points the plot above cannot show (no response: the run failed, was cancelled or
+/// has not finished), each with its state and reason, so that none drops out silently.
+fn missing_points(out: &mut String, plan: &CampaignPlan, path: &[&DoeRunRow]) {
+    let missing: Vec<String> = path
+        .iter()
+        .filter(|r| {
+            plan.responses.iter().any(|rp| {
+                r.responses
+                    .as_ref()
+                    .and_then(|v| v[&rp.name].as_f64())
+                    .is_none()
+            })
+        })
+        .map(|r| {
+            let why = r
+                .job_error
+                .as_deref()
+                .map(|e| format!(": {}", escape(e)))
+                .unwrap_or_default();
+            format!(
+                "<li>path point {} {}{why}</li>",
+                r.run_order + 1,
+                r.job_status.as_str()
+            )
+        })
+        .collect();
+    if !missing.is_empty() {
+        let _ = write!(
+            out,
+            "<p class=\"missing\">Not in the plot (no response):</p><ul class=\"missing\">{}</ul>",
+            missing.concat()
+        );
+    }
 }
 
 fn fit_section(out: &mut String, response: &str, fit: &Value) {
@@ -287,6 +330,7 @@ pub fn render_body(
                 .hline("target", rp.target);
             out.push_str(&inline(chart.to_svg()));
         }
+        missing_points(&mut out, &plan, &path);
     }
     let bbd = of(DoeStage::BoxBehnken);
     if !bbd.is_empty() {

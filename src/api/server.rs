@@ -62,17 +62,19 @@ pub async fn open_state(config: ServerConfig, registry: Registry) -> Result<AppS
 
 /// Serve with a given registry of job kinds (tests add their own).
 pub async fn run_with(
-    config: ServerConfig,
+    mut config: ServerConfig,
     registry: Registry,
     listener: TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServerError> {
     let addr = listener.local_addr()?;
+    // The address actually bound (port 0 resolved): the Host check compares against it.
+    config.server.bind = addr;
     let store = Store::open(&StoreOptions::new(config.server.database_url.clone())).await?;
     if !addr.ip().is_loopback()
         && !config.auth.allow_unauthenticated_remote
         && !config.auth.required
-        && store.active_token_count().await? == 0
+        && !store.tokens_ever_created().await?
     {
         store.close().await;
         return Err(ServerError::InsecureBind { addr });

@@ -13,15 +13,19 @@ use crate::store::{Store, StoreError};
 pub struct AppState {
     pub queue: Arc<Queue>,
     pub config: Arc<ServerConfig>,
-    /// Turns true once a token exists (or `auth.required`); never turns back while running.
+    /// Turns true once a token was ever created (or `auth.required`); never turns back.
     auth_on: Arc<AtomicBool>,
     pub started: Instant,
+    /// Validation slots and the queue-depth cap ([`super::admission`]).
+    pub admission: Arc<super::admission::Admission>,
 }
 
 impl AppState {
     pub fn new(queue: Arc<Queue>, config: ServerConfig) -> AppState {
         let required = config.auth.required;
+        let admission = Arc::new(super::admission::Admission::new(&config.admission));
         AppState {
+            admission,
             queue,
             config: Arc::new(config),
             auth_on: Arc::new(AtomicBool::new(required)),
@@ -33,13 +37,14 @@ impl AppState {
         &self.queue.store
     }
 
-    /// Whether `/api` calls need a token: once any token exists they do, for the rest of the run
-    /// (revoking every token does not silently open the server).
+    /// Whether `/api` calls need a token: once any token was created they do, for good — the
+    /// state is the `api_tokens` table itself, so a restart after every token was revoked keeps
+    /// the API closed (a new token comes from `demcal token create`).
     pub async fn auth_enforced(&self) -> Result<bool, StoreError> {
         if self.auth_on.load(Ordering::Relaxed) {
             return Ok(true);
         }
-        let on = self.store().active_token_count().await? > 0;
+        let on = self.store().tokens_ever_created().await?;
         if on {
             self.auth_on.store(true, Ordering::Relaxed);
         }

@@ -65,6 +65,9 @@ pub fn resolve_config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
     }
     config.server.json_logs |= args.json_logs;
     config.auth.allow_unauthenticated_remote |= args.allow_unauthenticated_remote;
+    if let Ok(secret) = std::env::var("DEMCAL_BOOTSTRAP_SECRET") {
+        config.auth.bootstrap_secret = secret;
+    }
     config.validate()?;
     Ok(config)
 }

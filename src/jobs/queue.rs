@@ -217,6 +217,11 @@ impl Queue {
         &self.instance
     }
 
+    /// Worker slots running simulations in this process (0 for an API-only server).
+    pub fn local_slots(&self) -> usize {
+        self.shape.slots
+    }
+
     /// Milliseconds this process has had no job running (0 while one runs).
     pub fn idle_ms(&self) -> i64 {
         if self.busy.load(Ordering::SeqCst) > 0 {
@@ -235,11 +240,13 @@ impl Queue {
     pub async fn recover(&self) -> Result<RecoveryReport, StoreError> {
         let sole_runner =
             self.store.backend() == crate::store::Backend::Sqlite && self.shape.exclusive;
-        let cutoff = (!sole_runner).then(crate::store::now_ms);
-        let report = self
-            .store
-            .recover_orphans(self.config.max_crashes, cutoff)
-            .await?;
+        let report = if sole_runner {
+            self.store
+                .recover_orphans(self.config.max_crashes, None)
+                .await?
+        } else {
+            self.store.recover_expired(self.config.max_crashes).await?
+        };
         if report != RecoveryReport::default() {
             warn!(
                 requeued = report.requeued,
@@ -412,11 +419,7 @@ impl Queue {
                 _ = tokio::time::sleep(period) => {}
                 _ = shutdown.changed() => break,
             }
-            match self
-                .store
-                .recover_orphans(self.config.max_crashes, Some(crate::store::now_ms()))
-                .await
-            {
+            match self.store.recover_expired(self.config.max_crashes).await {
                 Ok(r) if r != RecoveryReport::default() => {
                     warn!(
                         requeued = r.requeued,
@@ -469,14 +472,7 @@ impl Queue {
             return;
         }
         let label = match outcome {
-            Ok(Ok((parsed, result))) => {
-                let result = parsed.on_success(&self.store, &job, result).await;
-                let result = with_engine_source(result);
-                let stored = self
-                    .write_with_retry(|| self.store.complete_job(&lease, &result, seconds))
-                    .await;
-                if stored { "succeeded" } else { "lost" }
-            }
+            Ok(Ok((parsed, result))) => self.complete(&job, &lease, parsed, result, seconds).await,
             Ok(Err(LabError::Cancelled)) if stopping => {
                 self.write_with_retry(|| self.store.release_job(&lease))
                     .await;
@@ -512,6 +508,54 @@ impl Queue {
         self.metrics.record_run(&job.kind, label, seconds);
         if job.campaign_id.is_some() {
             self.campaign_wake.notify_one();
+        }
+    }
+
+    /// Store a success: the kind's side effects and the result in the one fenced transaction
+    /// ([`Store::complete_job_with`]), retried on database errors like every outcome write. If it
+    /// still cannot be stored, the attempt fails and the job goes back to the queue with the
+    /// reason (counted like a crash, failing at `max_crashes`): a finished run is never stored
+    /// as succeeded without its side effects.
+    async fn complete(
+        &self,
+        job: &JobRow,
+        lease: &Lease,
+        parsed: Arc<dyn ParsedJob>,
+        result: Value,
+        seconds: f64,
+    ) -> &'static str {
+        let effects = crate::store::completion_effects(|c| {
+            let (parsed, job, result) = (Arc::clone(&parsed), job.clone(), result.clone());
+            Box::pin(async move {
+                parsed
+                    .on_success(c, &job, result)
+                    .await
+                    .map(with_engine_source)
+            })
+        });
+        let mut last_error = String::new();
+        let stored = self
+            .write_or_last_error(
+                || self.store.complete_job_with(lease, seconds, &effects),
+                &mut last_error,
+            )
+            .await;
+        match stored {
+            Some(true) => "succeeded",
+            Some(false) => "lost",
+            None => {
+                let reason = format!(
+                    "attempt {}: the run finished but its result could not be stored ({last_error}); retrying",
+                    lease.attempt
+                );
+                warn!(job = %job.id, "{reason}");
+                self.write_with_retry(|| {
+                    self.store
+                        .retry_job(lease, &reason, self.config.max_crashes)
+                })
+                .await;
+                "retried"
+            }
         }
     }
 
@@ -603,11 +647,24 @@ impl Queue {
         F: Fn() -> Fut,
         Fut: std::future::Future<Output = Result<bool, StoreError>>,
     {
+        let mut last_error = String::new();
+        self.write_or_last_error(write, &mut last_error)
+            .await
+            .unwrap_or(false)
+    }
+
+    /// [`Self::write_with_retry`], telling a write that was given up (`None`, the last error in
+    /// `last_error`) from one the fence refused (`Some(false)`).
+    async fn write_or_last_error<F, Fut>(&self, write: F, last_error: &mut String) -> Option<bool>
+    where
+        F: Fn() -> Fut,
+        Fut: std::future::Future<Output = Result<bool, StoreError>>,
+    {
         let give_up = Instant::now() + Duration::from_millis(self.config.lease_ms.max(5_000));
         let mut attempt = 0u32;
         loop {
             match write().await {
-                Ok(done) => return done,
+                Ok(done) => return Some(done),
                 Err(e) if Instant::now() < give_up => {
                     error!(error = %e, attempt, "writing a job's outcome failed; retrying");
                     let wait = (200u64 << attempt.min(4)).min(2_000);
@@ -616,7 +673,8 @@ impl Queue {
                 }
                 Err(e) => {
                     error!(error = %e, "writing a job's outcome failed; giving up");
-                    return false;
+                    *last_error = e.to_string();
+                    return None;
                 }
             }
         }

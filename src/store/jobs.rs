@@ -177,6 +177,84 @@ fn job_from_row(row: &AnyRow) -> Result<JobRow, StoreError> {
     })
 }
 
+/// Which running jobs recovery takes back.
+enum Cutoff {
+    /// Every running job (start-up of the only process running jobs on its store).
+    All,
+    /// Those whose lease expired before this time.
+    At(i64),
+    /// Those whose lease has expired by the database's clock.
+    DatabaseNow,
+}
+
+/// The database's clock in epoch milliseconds, as SQL: every lease is granted and reaped on it,
+/// so on a fleet one machine's clock skew cannot reap a live job or keep a dead one (SQLite: the
+/// one machine's clock; PostgreSQL: the server's, `clock_timestamp()` so that it moves within a
+/// transaction).
+pub fn db_now_sql(backend: Backend) -> &'static str {
+    match backend {
+        Backend::Sqlite => "CAST((julianday('now') - 2440587.5) * 86400000.0 AS INTEGER)",
+        Backend::Postgres => "CAST(EXTRACT(EPOCH FROM clock_timestamp()) * 1000 AS BIGINT)",
+    }
+}
+
+/// A boxed future that may move between threads.
+pub type BoxFuture<'a, T> = std::pin::Pin<Box<dyn std::future::Future<Output = T> + Send + 'a>>;
+
+/// A job's side effects at completion: given the open [`Completion`], store what the kind keeps
+/// and return the result to store (a kind may add the ids of what it wrote). Called again from
+/// the start when a completion is retried after a database error.
+pub type Effects<'a> = dyn for<'c> Fn(&'c mut Completion) -> BoxFuture<'c, Result<Value, StoreError>>
+    + Send
+    + Sync
+    + 'a;
+
+/// `f` as [`Effects`] (a closure's higher-ranked signature is inferred only where one is
+/// expected).
+pub fn completion_effects<F>(f: F) -> F
+where
+    F: for<'c> Fn(&'c mut Completion) -> BoxFuture<'c, Result<Value, StoreError>> + Send + Sync,
+{
+    f
+}
+
+/// The open transaction of a fenced completion ([`Store::complete_job_with`]): what a kind's
+/// side effects may read and write, committed with the job's result or not at all.
+pub struct Completion {
+    tx: sqlx::Transaction<'static, sqlx::Any>,
+    backend: Backend,
+    now: i64,
+}
+
+impl Completion {
+    /// Whether parameter set `id` exists.
+    pub async fn parameter_set_exists(&mut self, id: i64) -> Result<bool, StoreError> {
+        let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM parameter_sets WHERE id = $1")
+            .bind(id)
+            .fetch_one(&mut *self.tx)
+            .await?;
+        Ok(n > 0)
+    }
+
+    /// The id of the newest version of the set called `name`.
+    pub async fn latest_parameter_set_id(&mut self, name: &str) -> Result<Option<i64>, StoreError> {
+        Ok(sqlx::query_scalar(
+            "SELECT id FROM parameter_sets WHERE name = $1 ORDER BY version DESC LIMIT 1",
+        )
+        .bind(name)
+        .fetch_optional(&mut *self.tx)
+        .await?)
+    }
+
+    /// Store a new version of a parameter set; its id.
+    pub async fn insert_parameter_set(
+        &mut self,
+        p: &super::NewParameterSet,
+    ) -> Result<i64, StoreError> {
+        super::params::insert_parameter_set_in(&mut self.tx, self.backend, p, self.now).await
+    }
+}
+
 /// The one INSERT of a new, queued job (shared by [`Store::submit_job`] and campaign expansion).
 macro_rules! insert_job_sql {
     () => {
@@ -314,8 +392,8 @@ impl Store {
     }
 
     /// Claim the oldest queued job of the highest priority for `owner`, with a lease of
-    /// `lease_ms`; with `kinds`, only a job of one of those kinds. The attempt counter is
-    /// incremented: it is the claim's fencing token.
+    /// `lease_ms` on the database's clock ([`db_now_sql`]); with `kinds`, only a job of one of
+    /// those kinds. The attempt counter is incremented: it is the claim's fencing token.
     ///
     /// One statement on both back ends. SQLite runs it on the single writer connection, so it is
     /// atomic by construction. PostgreSQL's subquery takes `FOR UPDATE SKIP LOCKED`: concurrent
@@ -338,14 +416,15 @@ impl Store {
             Backend::Postgres => " FOR UPDATE SKIP LOCKED",
         };
         let sql = format!(
-            "UPDATE jobs SET status = 'running', attempt = attempt + 1, lease_owner = $1, lease_expires_at = $2, \
+            "UPDATE jobs SET status = 'running', attempt = attempt + 1, lease_owner = $1, lease_expires_at = {db_now} + $2, \
              progress = 0, started_at = COALESCE(started_at, $3), updated_at = $4 \
              WHERE seq = (SELECT seq FROM jobs WHERE status = 'queued'{kind_clause} \
-             ORDER BY priority DESC, seq LIMIT 1{lock}) AND status = 'queued' RETURNING *"
+             ORDER BY priority DESC, seq LIMIT 1{lock}) AND status = 'queued' RETURNING *",
+            db_now = db_now_sql(self.backend)
         );
         let mut q = sqlx::query(&sql)
             .bind(owner)
-            .bind(now + lease_ms)
+            .bind(lease_ms)
             .bind(now)
             .bind(now);
         for k in kinds.unwrap_or_default() {
@@ -355,7 +434,7 @@ impl Store {
         row.as_ref().map(job_from_row).transpose()
     }
 
-    /// Renew the lease and record progress (0–1).
+    /// Renew the lease (`lease_ms` from now on the database's clock) and record progress (0–1).
     pub async fn heartbeat(
         &self,
         lease: &Lease,
@@ -363,18 +442,20 @@ impl Store {
         lease_ms: i64,
     ) -> Result<HeartbeatOutcome, StoreError> {
         let now = now_ms();
-        let flag: Option<i64> = sqlx::query_scalar(
-            "UPDATE jobs SET progress = $1, lease_expires_at = $2, updated_at = $3 \
+        let sql = format!(
+            "UPDATE jobs SET progress = $1, lease_expires_at = {} + $2, updated_at = $3 \
              WHERE id = $4 AND lease_owner = $5 AND attempt = $6 AND status = 'running' RETURNING cancel_requested",
-        )
-        .bind(progress.clamp(0.0, 1.0))
-        .bind(now + lease_ms)
-        .bind(now)
-        .bind(&lease.id)
-        .bind(&lease.owner)
-        .bind(lease.attempt)
-        .fetch_optional(&self.pool)
-        .await?;
+            db_now_sql(self.backend)
+        );
+        let flag: Option<i64> = sqlx::query_scalar(&sql)
+            .bind(progress.clamp(0.0, 1.0))
+            .bind(lease_ms)
+            .bind(now)
+            .bind(&lease.id)
+            .bind(&lease.owner)
+            .bind(lease.attempt)
+            .fetch_optional(&self.pool)
+            .await?;
         Ok(match flag {
             Some(f) => HeartbeatOutcome::Held {
                 cancel_requested: f != 0,
@@ -390,8 +471,31 @@ impl Store {
         result: &Value,
         wall_time_s: f64,
     ) -> Result<bool, StoreError> {
-        let mut tx = self.begin_write().await?;
+        let stored = completion_effects(move |_| {
+            let r = result.clone();
+            Box::pin(async move { Ok(r) })
+        });
+        self.complete_job_with(lease, wall_time_s, &stored).await
+    }
+
+    /// Mark the job succeeded, run `effects` — a kind's side effects (rows it stores with its
+    /// result) — and store the result they return, all in the one transaction fenced on `lease`.
+    /// A lost lease (`Ok(false)`) runs no effects; an error from the effects rolls everything
+    /// back, so a killed, paused or failing completion leaves nothing behind and its rerun starts
+    /// from the same store (docs/design.md, "Queue rules").
+    pub async fn complete_job_with(
+        &self,
+        lease: &Lease,
+        wall_time_s: f64,
+        effects: &Effects<'_>,
+    ) -> Result<bool, StoreError> {
+        let tx = self.begin_write().await?;
         let now = now_ms();
+        let mut c = Completion {
+            tx,
+            backend: self.backend,
+            now,
+        };
         let done = sqlx::query(
             "UPDATE jobs SET status = 'succeeded', progress = 1, error = NULL, lease_expires_at = NULL, \
              finished_at = $1, updated_at = $2 WHERE id = $3 AND lease_owner = $4 AND attempt = $5 AND status = 'running'",
@@ -401,12 +505,14 @@ impl Store {
         .bind(&lease.id)
         .bind(&lease.owner)
         .bind(lease.attempt)
-        .execute(&mut *tx)
+        .execute(&mut *c.tx)
         .await?;
         if done.rows_affected() != 1 {
-            tx.rollback().await?;
+            c.tx.rollback().await?;
             return Ok(false);
         }
+        // On an error the transaction is dropped, which rolls it back.
+        let result = effects(&mut c).await?;
         sqlx::query(
             "INSERT INTO runs (job_id, result, seed, input_hash, engine_version, wall_time_s, created_at) \
              VALUES ($1, $2, $3, $4, $5, $6, $7)",
@@ -418,10 +524,39 @@ impl Store {
         .bind(result.get("engine_version").and_then(Value::as_str))
         .bind(wall_time_s)
         .bind(now)
-        .execute(&mut *tx)
+        .execute(&mut *c.tx)
         .await?;
-        tx.commit().await?;
+        c.tx.commit().await?;
         Ok(true)
+    }
+
+    /// The attempt failed after the run (its completion could not be stored): hand the job back
+    /// to the queue with the reason, counted like a crash; at `max_crashes` it fails with it.
+    /// `false` if the lease was lost.
+    pub async fn retry_job(
+        &self,
+        lease: &Lease,
+        reason: &str,
+        max_crashes: i64,
+    ) -> Result<bool, StoreError> {
+        let now = now_ms();
+        let done = sqlx::query(
+            "UPDATE jobs SET status = CASE WHEN crash_count + 1 >= $1 THEN 'failed' ELSE 'queued' END, \
+             crash_count = crash_count + 1, error = $2, lease_owner = NULL, lease_expires_at = NULL, progress = 0, \
+             finished_at = CASE WHEN crash_count + 1 >= $3 THEN $4 ELSE NULL END, updated_at = $5 \
+             WHERE id = $6 AND lease_owner = $7 AND attempt = $8 AND status = 'running'",
+        )
+        .bind(max_crashes)
+        .bind(reason)
+        .bind(max_crashes)
+        .bind(now)
+        .bind(now)
+        .bind(&lease.id)
+        .bind(&lease.owner)
+        .bind(lease.attempt)
+        .execute(&self.pool)
+        .await?;
+        Ok(done.rows_affected() == 1)
     }
 
     /// Finish the job as `failed` or `cancelled` with a reason. `false` if the lease was lost.
@@ -519,9 +654,42 @@ impl Store {
         max_crashes: i64,
         expired_before: Option<i64>,
     ) -> Result<RecoveryReport, StoreError> {
+        self.recover_before(max_crashes, expired_before.map_or(Cutoff::All, Cutoff::At))
+            .await
+    }
+
+    /// Put back the jobs whose lease has expired by the database's clock — the lease reaper of
+    /// every process on a shared store, whatever its own clock says (leases are granted on the
+    /// same clock by [`Store::claim_next`] and [`Store::heartbeat`]).
+    pub async fn recover_expired(&self, max_crashes: i64) -> Result<RecoveryReport, StoreError> {
+        self.recover_before(max_crashes, Cutoff::DatabaseNow).await
+    }
+
+    /// The database's clock in epoch milliseconds.
+    pub async fn db_now_ms(&self) -> Result<i64, StoreError> {
+        Ok(
+            sqlx::query_scalar(&format!("SELECT {}", db_now_sql(self.backend)))
+                .fetch_one(&self.pool)
+                .await?,
+        )
+    }
+
+    async fn recover_before(
+        &self,
+        max_crashes: i64,
+        cutoff: Cutoff,
+    ) -> Result<RecoveryReport, StoreError> {
         let mut tx = self.begin_write().await?;
         let now = now_ms();
-        let cutoff = expired_before.unwrap_or(i64::MAX);
+        let cutoff = match cutoff {
+            Cutoff::All => i64::MAX,
+            Cutoff::At(t) => t,
+            Cutoff::DatabaseNow => {
+                sqlx::query_scalar(&format!("SELECT {}", db_now_sql(self.backend)))
+                    .fetch_one(&mut *tx)
+                    .await?
+            }
+        };
         // `$n` is the cutoff's placeholder in each statement.
         let orphan = |n: usize| {
             format!("status = 'running' AND (lease_expires_at IS NULL OR lease_expires_at < ${n})")
@@ -604,6 +772,15 @@ impl Store {
                 Ok((r.try_get("kind")?, s, r.try_get("n")?))
             })
             .collect()
+    }
+
+    /// Jobs waiting for a worker (the admission cap, `/metrics`).
+    pub async fn queued_count(&self) -> Result<i64, StoreError> {
+        Ok(
+            sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE status = 'queued'")
+                .fetch_one(&self.read)
+                .await?,
+        )
     }
 
     /// Total rows in `jobs` (tests check that rejected payloads wrote nothing).

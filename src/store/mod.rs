@@ -67,8 +67,8 @@ pub use campaigns::{
 };
 pub use failure::JobFailure;
 pub use jobs::{
-    CancelOutcome, HeartbeatOutcome, JobFilter, JobRow, JobStatus, Lease, NewJob, RecoveryReport,
-    RunRow,
+    BoxFuture, CancelOutcome, Completion, Effects, HeartbeatOutcome, JobFilter, JobRow, JobStatus,
+    Lease, NewJob, RecoveryReport, RunRow, completion_effects,
 };
 pub use listing::{CampaignBrief, JobBrief, RunCounts};
 pub use params::{MeasurementRow, NewMeasurement, NewParameterSet, ParameterSetRow};
@@ -323,9 +323,21 @@ async fn checkpoint_loop(read: AnyPool) {
     }
 }
 
-/// Milliseconds since the Unix epoch (the unit of every timestamp column).
+/// Milliseconds since the Unix epoch (the unit of every timestamp column), on this machine's
+/// clock. Leases never use it: they are granted and reaped on the database's clock
+/// ([`Store::recover_expired`]).
 pub fn now_ms() -> i64 {
     chrono::Utc::now().timestamp_millis()
+        + LOCAL_CLOCK_SKEW_MS.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+static LOCAL_CLOCK_SKEW_MS: std::sync::atomic::AtomicI64 = std::sync::atomic::AtomicI64::new(0);
+
+/// Fault injection for tests of a fleet with skewed clocks: [`now_ms`] runs `skew_ms` ahead
+/// (negative: behind) in this process from now on.
+#[doc(hidden)]
+pub fn skew_local_clock_for_tests(skew_ms: i64) {
+    LOCAL_CLOCK_SKEW_MS.store(skew_ms, std::sync::atomic::Ordering::Relaxed);
 }
 
 fn parse_json(column: &'static str, text: &str) -> Result<serde_json::Value, StoreError> {

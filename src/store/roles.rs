@@ -4,27 +4,27 @@
 //! renewing before expiry. The upsert is one statement on both back ends, so two processes asking
 //! at once cannot both win.
 
-use super::{Store, StoreError, now_ms};
+use super::{Store, StoreError};
 
 impl Store {
-    /// Take or renew `role` for `owner` until `lease_ms` from now. `true` if `owner` holds it.
+    /// Take or renew `role` for `owner` until `lease_ms` from now on the database's clock (as job
+    /// leases, [`super::jobs::db_now_sql`]). `true` if `owner` holds it.
     pub async fn hold_role(
         &self,
         role: &str,
         owner: &str,
         lease_ms: i64,
     ) -> Result<bool, StoreError> {
-        let now = now_ms();
-        let held: Option<String> = sqlx::query_scalar(
-            "INSERT INTO role_leases (role, owner, expires_at) VALUES ($1, $2, $3) \
+        let now = super::jobs::db_now_sql(self.backend);
+        let held: Option<String> = sqlx::query_scalar(&format!(
+            "INSERT INTO role_leases (role, owner, expires_at) VALUES ($1, $2, {now} + $3) \
              ON CONFLICT (role) DO UPDATE SET owner = excluded.owner, expires_at = excluded.expires_at \
-             WHERE role_leases.owner = excluded.owner OR role_leases.expires_at < $4 \
-             RETURNING owner",
-        )
+             WHERE role_leases.owner = excluded.owner OR role_leases.expires_at < {now} \
+             RETURNING owner"
+        ))
         .bind(role)
         .bind(owner)
-        .bind(now + lease_ms)
-        .bind(now)
+        .bind(lease_ms)
         .fetch_optional(&self.pool)
         .await?;
         Ok(held.is_some())

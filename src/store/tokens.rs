@@ -87,6 +87,16 @@ impl Store {
         Ok(role.and_then(|r| Role::parse(&r)))
     }
 
+    /// Whether any token was ever created (revoked ones included): from then on the API needs
+    /// tokens, across restarts — revoking every token locks the API, it never opens it again.
+    pub async fn tokens_ever_created(&self) -> Result<bool, StoreError> {
+        let n: i64 =
+            sqlx::query_scalar("SELECT COUNT(*) FROM (SELECT 1 FROM api_tokens LIMIT 1) t")
+                .fetch_one(&self.read)
+                .await?;
+        Ok(n > 0)
+    }
+
     pub async fn active_token_count(&self) -> Result<i64, StoreError> {
         Ok(
             sqlx::query_scalar("SELECT COUNT(*) FROM api_tokens WHERE revoked_at IS NULL")
@@ -116,6 +126,69 @@ impl Store {
                 })
             })
             .collect()
+    }
+
+    /// Start a dashboard session for `token` lasting `ttl_ms`: the new session id (256 random
+    /// bits; only its hash is stored) and the token's role, or `None` if the token is not an
+    /// active one. Expired sessions are dropped on the way.
+    pub async fn create_session(
+        &self,
+        token: &str,
+        ttl_ms: i64,
+    ) -> Result<Option<(String, Role)>, StoreError> {
+        let now = now_ms();
+        let row: Option<(i64, String)> = sqlx::query_as(
+            "SELECT id, role FROM api_tokens WHERE token_hash = $1 AND revoked_at IS NULL",
+        )
+        .bind(hash_token(token))
+        .fetch_optional(&self.read)
+        .await?;
+        let Some((token_id, role)) = row else {
+            return Ok(None);
+        };
+        let role = Role::parse(&role).ok_or(StoreError::BadEnum {
+            column: "api_tokens.role",
+            value: role,
+        })?;
+        let mut bytes = [0u8; 32];
+        rand::rngs::OsRng.fill_bytes(&mut bytes);
+        let id = format!("dms_{}", hex::encode(bytes));
+        sqlx::query("DELETE FROM sessions WHERE expires_at < $1")
+            .bind(now)
+            .execute(&self.pool)
+            .await?;
+        sqlx::query(
+            "INSERT INTO sessions (id_hash, token_id, created_at, expires_at) VALUES ($1, $2, $3, $4)",
+        )
+        .bind(hash_token(&id))
+        .bind(token_id)
+        .bind(now)
+        .bind(now + ttl_ms)
+        .execute(&self.pool)
+        .await?;
+        Ok(Some((id, role)))
+    }
+
+    /// The role of a live session: not expired, not ended, its token not revoked.
+    pub async fn session_role(&self, session: &str) -> Result<Option<Role>, StoreError> {
+        let role: Option<String> = sqlx::query_scalar(
+            "SELECT t.role FROM sessions s JOIN api_tokens t ON t.id = s.token_id \
+             WHERE s.id_hash = $1 AND s.expires_at > $2 AND t.revoked_at IS NULL",
+        )
+        .bind(hash_token(session))
+        .bind(now_ms())
+        .fetch_optional(&self.read)
+        .await?;
+        Ok(role.and_then(|r| Role::parse(&r)))
+    }
+
+    /// End a session (logout); `false` if there was none.
+    pub async fn end_session(&self, session: &str) -> Result<bool, StoreError> {
+        let done = sqlx::query("DELETE FROM sessions WHERE id_hash = $1")
+            .bind(hash_token(session))
+            .execute(&self.pool)
+            .await?;
+        Ok(done.rows_affected() == 1)
     }
 
     /// Revoke a token by id; `false` if there was no such active token.

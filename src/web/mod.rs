@@ -11,13 +11,16 @@
 //! escaped escaping could not run.
 //!
 //! Access follows the API's rules ([`crate::api::auth`]): with tokens off every page is open; with
-//! tokens on a page needs a `read` token and a cancel button `submit`, presented as the
-//! `demcal_token` cookie set by the login form (HttpOnly, SameSite=Strict) or a bearer header.
-//! Every state-changing form (cancel, login, logout) carries a CSRF token — with tokens on or
-//! off, since with tokens off any page could otherwise post to the server on a visitor's behalf:
-//! the HMAC, under a key drawn at start, of a random nonce kept in the `demcal_csrf` cookie
-//! (HttpOnly, SameSite=Strict). A forged form has neither the cookie (SameSite) nor a matching
-//! token (the key), and an `Origin` header from another host is refused as well.
+//! tokens on a page needs a `read` token and a cancel button `submit`, presented as a bearer
+//! header or as the `demcal_session` cookie set by the login form (HttpOnly, SameSite=Strict):
+//! a session id stored hashed, never the token itself, ending at logout, at
+//! `auth.session_hours` or with its token. Every state-changing form (cancel, login, logout)
+//! carries a CSRF token — with tokens on or off, since with tokens off any page could otherwise
+//! post to the server on a visitor's behalf: the HMAC, under a key drawn at start, of a random
+//! nonce kept in the `demcal_csrf` cookie (HttpOnly, SameSite=Strict) and of the login session.
+//! Login and logout draw a new nonce, so a token seen before a login is worthless after it. A
+//! forged form has neither the cookie (SameSite) nor a matching token (the key), and an `Origin`
+//! or `Sec-Fetch-Site` naming another site is refused as well.
 
 mod pages;
 mod templates;
@@ -34,7 +37,7 @@ use sha2::Sha256;
 
 use crate::api::ApiError;
 use crate::api::AppState;
-use crate::api::auth::{TOKEN_COOKIE, cookie};
+use crate::api::auth::{SESSION_COOKIE, bearer, cookie};
 use crate::store::{Role, StoreError};
 
 /// The CSRF nonce cookie.
@@ -210,16 +213,11 @@ impl Viewer {
                 role: Some(Role::Admin),
             });
         }
-        // Pages take the cookie for every method: their forms are CSRF-checked.
-        let token = headers
-            .get(header::AUTHORIZATION)
-            .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "))
-            .map(str::trim)
-            .or_else(|| cookie(headers, TOKEN_COOKIE));
-        let role = match token {
-            Some(t) => web.app.store().token_role(t).await?,
-            None => None,
+        // Pages take the session cookie for every method: their forms are CSRF-checked.
+        let role = match (bearer(headers), cookie(headers, SESSION_COOKIE)) {
+            (Some(t), _) => web.app.store().token_role(t).await?,
+            (None, Some(session)) => web.app.store().session_role(session).await?,
+            (None, None) => None,
         };
         Ok(Viewer {
             auth_on: true,
@@ -247,10 +245,11 @@ impl Viewer {
     }
 }
 
-/// The CSRF state of a request: the nonce (from the cookie, or new), and the cookie to set when
-/// it is new.
+/// The CSRF state of a request: the nonce (from the cookie, or new), the cookie to set when it
+/// is new, and the login session the token is bound to.
 pub struct Csrf {
     nonce: String,
+    session: Option<String>,
     pub set_cookie: Option<HeaderValue>,
 }
 
@@ -260,12 +259,20 @@ fn is_nonce(s: &str) -> bool {
 
 impl Csrf {
     pub fn of(headers: &HeaderMap) -> Csrf {
-        if let Some(n) = cookie(headers, CSRF_COOKIE).filter(|n| is_nonce(n)) {
-            return Csrf {
+        let session = cookie(headers, SESSION_COOKIE).map(str::to_string);
+        match cookie(headers, CSRF_COOKIE).filter(|n| is_nonce(n)) {
+            Some(n) => Csrf {
                 nonce: n.to_string(),
+                session,
                 set_cookie: None,
-            };
+            },
+            None => Csrf::fresh(session),
         }
+    }
+
+    /// A new nonce (and its cookie) for `session`: drawn when a browser has none, and at login
+    /// and logout, so that a token seen before the login is worth nothing after it.
+    pub fn fresh(session: Option<String>) -> Csrf {
         let mut bytes = [0u8; 32];
         rand::rngs::OsRng.fill_bytes(&mut bytes);
         let nonce = hex::encode(bytes);
@@ -273,43 +280,45 @@ impl Csrf {
             "{CSRF_COOKIE}={nonce}; Path=/; HttpOnly; SameSite=Strict"
         ))
         .ok();
-        Csrf { nonce, set_cookie }
+        Csrf {
+            nonce,
+            session,
+            set_cookie,
+        }
     }
 
     /// The token the forms of this page carry.
     pub fn token(&self, web: &Web) -> String {
-        hex::encode(mac(web, &self.nonce).finalize().into_bytes())
+        hex::encode(
+            mac(web, &self.nonce, self.session.as_deref())
+                .finalize()
+                .into_bytes(),
+        )
     }
 }
 
-fn mac(web: &Web, nonce: &str) -> Hmac<Sha256> {
+/// The HMAC of the nonce and the login session (empty when logged out): a token is valid only
+/// with its own nonce cookie *and* its own login.
+fn mac(web: &Web, nonce: &str, session: Option<&str>) -> Hmac<Sha256> {
     // An HMAC accepts keys of any length; a 32-byte key cannot fail.
     let mut m = <Hmac<Sha256> as Mac>::new_from_slice(&web.csrf_key[..])
         .unwrap_or_else(|_| unreachable!("HMAC takes any key length"));
     m.update(nonce.as_bytes());
+    m.update(b"\0");
+    m.update(session.unwrap_or("").as_bytes());
     m
 }
 
-/// Check a submitted form's CSRF token against the request's nonce cookie (constant time), and
-/// that an `Origin` header, when the browser sent one, names this host.
+/// Check a submitted form's CSRF token against the request's nonce cookie and login session
+/// (constant time), and that neither `Origin` nor `Sec-Fetch-Site` says another site.
 pub fn check_csrf(web: &Web, headers: &HeaderMap, submitted: Option<&str>) -> Result<(), WebError> {
     let refuse = |why: &str| {
         WebError::Forbidden(format!(
             "refused: {why}. Reload the page and submit the form again."
         ))
     };
-    if let Some(origin) = headers.get(header::ORIGIN).and_then(|v| v.to_str().ok()) {
-        let host = headers
-            .get(header::HOST)
-            .and_then(|v| v.to_str().ok())
-            .unwrap_or("");
-        let origin_host = origin
-            .split_once("://")
-            .map_or(origin, |(_, rest)| rest)
-            .trim_end_matches('/');
-        if origin_host != host {
-            return Err(refuse("the form was posted from another site"));
-        }
+    if crate::api::guard::foreign_site(headers).is_some() {
+        return Err(refuse("the form was posted from another site"));
     }
     let nonce = cookie(headers, CSRF_COOKIE)
         .filter(|n| is_nonce(n))
@@ -317,7 +326,7 @@ pub fn check_csrf(web: &Web, headers: &HeaderMap, submitted: Option<&str>) -> Re
     let token = submitted
         .and_then(|t| hex::decode(t).ok())
         .ok_or_else(|| refuse("no CSRF token in the form"))?;
-    mac(web, nonce)
+    mac(web, nonce, cookie(headers, SESSION_COOKIE))
         .verify_slice(&token)
         .map_err(|_| refuse("the form's CSRF token does not match"))
 }

@@ -12,7 +12,7 @@ use serde_json::{Value, json};
 
 use super::templates;
 use super::{Csrf, Viewer, Web, WebError, check_csrf};
-use crate::api::auth::TOKEN_COOKIE;
+use crate::api::auth::SESSION_COOKIE;
 use crate::api::extract::ApiPath;
 use crate::jobs::campaign::CampaignPlan;
 use crate::store::{
@@ -113,7 +113,12 @@ fn job_item(j: &JobRow) -> Value {
 }
 
 fn campaign_item(c: &CampaignRow, n: RunCounts) -> Value {
+    // The runs the plan makes in all (the later stages' runs are created as it gets there).
+    let planned = serde_json::from_value::<CampaignPlan>(c.plan.clone())
+        .map_or(0, |p| p.run_count() as i64)
+        .max(n.runs_total);
     json!({
+        "runs_planned": planned,
         "id": c.id, "name": c.name, "kind": c.kind, "status": c.status.as_str(), "stage": c.stage.as_str(),
         "runs_total": n.runs_total, "runs_succeeded": n.runs_succeeded, "created": utc(c.created_at),
         "finished": opt_utc(c.finished_at), "error": c.error,
@@ -796,8 +801,10 @@ async fn login_page(
     Ok(resp)
 }
 
-/// `POST /login` (form: `token`, `csrf`, `next`): a valid token is kept in the HttpOnly,
-/// SameSite=Strict cookie the pages and the event feed read.
+/// `POST /login` (form: `token`, `csrf`, `next`): a valid token starts a session
+/// ([`crate::store::Store::create_session`]) whose id — not the token — is kept in the HttpOnly,
+/// SameSite=Strict cookie the pages and the event feed read; the CSRF nonce is drawn anew, so
+/// the forms of the logged-in pages carry tokens bound to this login.
 pub async fn login(
     State(web): State<Web>,
     headers: HeaderMap,
@@ -806,17 +813,14 @@ pub async fn login(
 ) -> Result<Response, WebError> {
     check_csrf(&web, &headers, form.get("csrf").map(String::as_str))?;
     let token = form.get("token").map(|t| t.trim()).unwrap_or("");
-    let cookie_safe = !token.is_empty()
-        && token.len() <= 200
-        && token
-            .bytes()
-            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
-    let role = if cookie_safe {
-        web.app.store().token_role(token).await?
+    let plausible = !token.is_empty() && token.len() <= 200;
+    let ttl_ms = web.app.config.auth.session_hours as i64 * 3_600_000;
+    let session = if plausible {
+        web.app.store().create_session(token, ttl_ms).await?
     } else {
         None
     };
-    if role.is_none() {
+    let Some((session, _)) = session else {
         let mut q = HashMap::new();
         if let Some(n) = form.get("next") {
             q.insert("next".to_string(), n.clone());
@@ -829,27 +833,40 @@ pub async fn login(
             Some("That token is not valid (unknown or revoked)."),
         )
         .await;
-    }
+    };
     let mut resp = Redirect::to(&safe_next(form.get("next"), "/")).into_response();
     let cookie = HeaderValue::from_str(&format!(
-        "{TOKEN_COOKIE}={token}; Path=/; HttpOnly; SameSite=Strict; Max-Age=2592000"
+        "{SESSION_COOKIE}={session}; Path=/; HttpOnly; SameSite=Strict; Max-Age={}",
+        ttl_ms / 1000
     ))
     .map_err(|e| WebError::Internal(format!("cookie: {e}")))?;
-    resp.headers_mut().append(header::SET_COOKIE, cookie);
+    let h = resp.headers_mut();
+    h.append(header::SET_COOKIE, cookie);
+    if let Some(c) = Csrf::fresh(Some(session)).set_cookie {
+        h.append(header::SET_COOKIE, c);
+    }
     Ok(resp)
 }
 
-/// `POST /logout` (form: `csrf`): forget the token cookie.
+/// `POST /logout` (form: `csrf`): end the session (in the store: the old cookie is worth
+/// nothing after), forget the cookie and draw a new CSRF nonce.
 pub async fn logout(
     State(web): State<Web>,
     headers: HeaderMap,
     Form(form): Form<HashMap<String, String>>,
 ) -> Result<Response, WebError> {
     check_csrf(&web, &headers, form.get("csrf").map(String::as_str))?;
+    if let Some(session) = crate::api::auth::cookie(&headers, SESSION_COOKIE) {
+        web.app.store().end_session(session).await?;
+    }
     let mut resp = Redirect::to("/login").into_response();
-    resp.headers_mut().append(
+    let h = resp.headers_mut();
+    h.append(
         header::SET_COOKIE,
-        HeaderValue::from_static("demcal_token=; Path=/; HttpOnly; SameSite=Strict; Max-Age=0"),
+        HeaderValue::from_static("demcal_session=; Path=/; HttpOnly; SameSite=Strict; Max-Age=0"),
     );
+    if let Some(c) = Csrf::fresh(None).set_cookie {
+        h.append(header::SET_COOKIE, c);
+    }
     Ok(resp)
 }

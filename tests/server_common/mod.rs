@@ -203,6 +203,19 @@ impl TestServer {
         s
     }
 
+    /// A token made as `demcal token create` makes it, in the server's database (the first
+    /// token cannot be created over HTTP without the bootstrap secret).
+    pub async fn create_token(&self, name: &str, role: demcal::store::Role) -> String {
+        let store = demcal::store::Store::open(&demcal::store::StoreOptions::new(
+            self.db_path.display().to_string(),
+        ))
+        .await
+        .expect("store");
+        let (token, _) = store.create_token(name, role).await.expect("token");
+        store.close().await;
+        token
+    }
+
     pub fn url(&self, path: &str) -> String {
         format!("{}{path}", self.base)
     }

@@ -11,7 +11,7 @@ use serde_json::{Value, json};
 use super::Kind;
 use crate::gap::{GapError, GapJob, Observer, SimCache, Simulator, spec_path, svg};
 use crate::lab::{self, Budget, LabError, RunContext};
-use crate::store::{JobRow, NewParameterSet, Store, StoreError};
+use crate::store::{Completion, JobRow, NewParameterSet, StoreError};
 
 /// The `gap` kind, simulating with the lab or with a given [`Simulator`].
 #[derive(Clone)]
@@ -147,36 +147,34 @@ impl Kind for GapKind {
     /// rather than failing a finished analysis.
     async fn on_success(
         &self,
-        store: &Store,
+        tx: &mut Completion,
         _job: &JobRow,
         spec: &GapJob,
         mut result: Value,
-    ) -> Value {
+    ) -> Result<Value, StoreError> {
         let Some(ext) = result
             .get("extended_model")
             .filter(|v| !v.is_null())
             .cloned()
         else {
-            return result;
+            return Ok(result);
         };
-        result["parameter_sets"] = match store_lineage(store, spec, &result, ext).await {
-            Ok(ids) => ids,
-            Err(e) => json!({"error": e.to_string()}),
-        };
-        result
+        result["parameter_sets"] = store_lineage(tx, spec, &result, ext).await?;
+        Ok(result)
     }
 }
 
-/// The baseline (found or stored) and the extended set `ext`, as `{baseline_id, extended_id}`.
+/// The baseline (found or stored) and the extended set `ext`, as `{baseline_id, extended_id}`,
+/// written in the job's completion transaction.
 async fn store_lineage(
-    store: &Store,
+    tx: &mut Completion,
     spec: &GapJob,
     result: &Value,
     ext: Value,
 ) -> Result<Value, StoreError> {
     let stored_baseline = match spec.baseline_parameter_set_id {
-        Some(id) => store.parameter_set(id).await?.map(|s| s.id),
-        None => None,
+        Some(id) if tx.parameter_set_exists(id).await? => Some(id),
+        _ => None,
     };
     let baseline_id = match stored_baseline {
         Some(id) => id,
@@ -187,18 +185,16 @@ async fn store_lineage(
                 .filter(|s| !s.is_empty())
                 .unwrap_or("gap baseline")
                 .to_string();
-            let parent = store.latest_parameter_set(&name).await?.map(|s| s.id);
-            store
-                .insert_parameter_set(&NewParameterSet {
-                    name,
-                    parent_id: parent,
-                    source: "gap".into(),
-                    campaign_id: None,
-                    params: model,
-                    note: Some("baseline of a gap analysis".into()),
-                })
-                .await?
-                .id
+            let parent = tx.latest_parameter_set_id(&name).await?;
+            tx.insert_parameter_set(&NewParameterSet {
+                name,
+                parent_id: parent,
+                source: "gap".into(),
+                campaign_id: None,
+                params: model,
+                note: Some("baseline of a gap analysis".into()),
+            })
+            .await?
         }
     };
     let name = ext["name"].as_str().unwrap_or("gap extended").to_string();
@@ -210,7 +206,7 @@ async fn store_lineage(
             e.to_string()
         }
     });
-    let extended = store
+    let extended_id = tx
         .insert_parameter_set(&NewParameterSet {
             name,
             parent_id: Some(baseline_id),
@@ -220,5 +216,5 @@ async fn store_lineage(
             note,
         })
         .await?;
-    Ok(json!({"baseline_id": baseline_id, "extended_id": extended.id}))
+    Ok(json!({"baseline_id": baseline_id, "extended_id": extended_id}))
 }

@@ -9,7 +9,7 @@
 //!    experiment, so it must never see a spec whose size was not checked first);
 //! 2. the worker ([`super::queue`]): [`Kind::parse`] once more (the store holds JSON), then
 //!    [`Kind::run`] with the job's [`RunContext`] and, after a success, [`Kind::on_success`] with
-//!    the same parsed spec, before the result is stored;
+//!    the same parsed spec, inside the fenced transaction that stores the result;
 //! 3. `GET …/plot.svg` and the dashboard: [`Kind::plot`] on the stored result.
 //!
 //! Where a new kind goes: a module here with a type implementing [`Kind`] (see [`lab`] and
@@ -26,7 +26,7 @@ use std::sync::Arc;
 
 use serde_json::Value;
 
-use crate::store::{JobRow, Store};
+use crate::store::{Completion, JobRow, StoreError};
 
 /// The types every kind's hooks speak, shared with the lab: the cost of a job, its error (bad
 /// input names the field), and the run context (threads, progress, cancellation).
@@ -81,17 +81,19 @@ pub trait Kind: Send + Sync + 'static {
         None
     }
 
-    /// What is kept after a success, before the result is stored: the result as it will be
-    /// stored (a kind may add the ids of what it wrote). Runs on the server's runtime, once per
-    /// success. A failing write should be reported in the result, not fail a finished job.
+    /// What is kept after a success, written through `tx` — the fenced transaction that marks the
+    /// job succeeded and stores the result — and the result as it will be stored (a kind may add
+    /// the ids of what it wrote). Everything commits together or not at all: an error here rolls
+    /// back and fails this attempt, which is retried (the job is never stored as succeeded
+    /// without its side effects, nor are they stored twice).
     fn on_success(
         &self,
-        _store: &Store,
+        _tx: &mut Completion,
         _job: &JobRow,
         _spec: &Self::Spec,
         result: Value,
-    ) -> impl Future<Output = Value> + Send {
-        async move { result }
+    ) -> impl Future<Output = Result<Value, StoreError>> + Send {
+        async move { Ok(result) }
     }
 }
 
@@ -112,10 +114,10 @@ pub trait ParsedJob: Send + Sync {
     fn run(&self, ctx: &RunContext) -> Result<Value, LabError>;
     fn on_success<'a>(
         &'a self,
-        store: &'a Store,
+        tx: &'a mut Completion,
         job: &'a JobRow,
         result: Value,
-    ) -> BoxFuture<'a, Value>;
+    ) -> BoxFuture<'a, Result<Value, StoreError>>;
 }
 
 /// A [`Kind`] as an [`ErasedKind`] (what [`erase`] makes).
@@ -168,10 +170,10 @@ impl<K: Kind> ParsedJob for Parsed<K> {
 
     fn on_success<'a>(
         &'a self,
-        store: &'a Store,
+        tx: &'a mut Completion,
         job: &'a JobRow,
         result: Value,
-    ) -> BoxFuture<'a, Value> {
-        Box::pin(self.kind.on_success(store, job, &self.spec, result))
+    ) -> BoxFuture<'a, Result<Value, StoreError>> {
+        Box::pin(self.kind.on_success(tx, job, &self.spec, result))
     }
 }

@@ -96,7 +96,7 @@
     progressCell(tr, j.progress, 1, pct(j.progress), 'pct');
     var camp = cell(tr, null);
     if (j.campaign_id) { link(camp, '/campaigns/' + encodeURIComponent(j.campaign_id), shortId(j.campaign_id), 'mono'); }
-    cell(tr, utc(j.created_at));
+    cell(tr, utc(j.created_at), 'date');
     cell(tr, j.error || '', 'error');
     var act = cell(tr, null, 'actions');
     if (!TERMINAL[j.status]) { cancelForm(act, table, '/jobs/' + encodeURIComponent(j.id) + '/cancel'); }
@@ -108,9 +108,12 @@
     rows.forEach(function (el) {
       setStatus(el, c.status);
       setText(el, '.stage', c.stage);
+      // Succeeded runs against the plan's runs, not against the runs created so far.
+      var planned = el.querySelector('[data-runs-planned]');
+      var total = Math.max(c.runs_total, planned ? Number(planned.dataset.runsPlanned) || 0 : 0);
       var p = el.querySelector('progress');
-      if (p) { p.max = Math.max(c.runs_total, 1); p.value = c.runs_succeeded; }
-      setText(el, '.runs', c.runs_succeeded + '/' + c.runs_total);
+      if (p) { p.max = Math.max(total, 1); p.value = c.runs_succeeded; }
+      setText(el, '.runs', c.runs_succeeded + '/' + total);
       setText(el, '.error', c.error || '');
       if (c.status !== 'running') {
         el.querySelectorAll('form.cancel').forEach(function (f) { f.remove(); });
@@ -128,7 +131,7 @@
     cell(tr, c.status, 'status s-' + c.status);
     cell(tr, c.stage, 'stage');
     progressCell(tr, c.runs_succeeded, Math.max(c.runs_total, 1), c.runs_succeeded + '/' + c.runs_total, 'runs');
-    cell(tr, utc(c.created_at));
+    cell(tr, utc(c.created_at), 'date');
     cell(tr, c.error || '', 'error');
     var act = cell(tr, null, 'actions');
     if (c.status === 'running') { cancelForm(act, table, '/campaigns/' + encodeURIComponent(c.id) + '/cancel'); }

@@ -82,7 +82,7 @@ fi
 health=$(curl -fsS "$BASE/health")
 echo "      /health: $health"
 check "/health status is ok" test "$(jq -r .status <<<"$health")" = ok
-metrics=$(curl -fsS "$BASE/metrics")
+metrics=$(curl -fsS -H "Authorization: Bearer $TOKEN" "$BASE/metrics")   # a read token once tokens are on
 check "/metrics has demcal_workers and demcal_queue_depth" \
     bash -c 'grep -q "^demcal_workers " <<<"$1" && grep -q "^demcal_queue_depth " <<<"$1"' _ "$metrics"
 code=$(curl -s -o /dev/null -w '%{http_code}' "$BASE/api/v1/jobs")

@@ -1,8 +1,9 @@
 //! Access control over HTTP: once tokens exist, `/api` needs a bearer token of a sufficient role
 //! (no token / unknown token → 401 with `WWW-Authenticate: Bearer`; a read token on POST, a submit
-//! token on token management → 403; the right role → 2xx; a revoked token → 401), `/health` and
-//! `/metrics` stay open; and a non-loopback bind without tokens is refused unless explicitly
-//! allowed (library and the real `demcal serve` binary).
+//! token on token management → 403; the right role → 2xx; a revoked token → 401), `/health`
+//! stays open and `/metrics` needs a read token (or `auth.metrics_need_token = false`); revoking
+//! every token keeps the API closed across a restart; and a non-loopback bind without tokens is
+//! refused unless explicitly allowed (library and the real `demcal serve` binary).
 
 mod server_common;
 
@@ -105,7 +106,9 @@ async fn tokens_and_roles_gate_the_api() {
             201,
         ),
         (M::GET, "/health", None, None, 200),
-        (M::GET, "/metrics", None, None, 200),
+        (M::GET, "/metrics", None, None, 401),
+        (M::GET, "/metrics", Some(&wrong), None, 401),
+        (M::GET, "/metrics", Some(&read), None, 200),
     ];
     for (method, path, token, body, want) in cases {
         let label = format!(
@@ -317,4 +320,48 @@ fn the_binary_refuses_a_remote_bind_without_tokens() {
             file.display()
         );
     }
+}
+
+/// Issue 29, defect 6: "once tokens exist it never turns back" held only within one process — a
+/// restart after every token was revoked opened the API again. The state is the token table now:
+/// closed after the restart too, and `/metrics` with it (unless configured open).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn revoking_every_token_keeps_the_api_closed_across_a_restart() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("p.db");
+    let s = TestServer::start_with(test_config(&db), test_registry()).await;
+    let admin = s.create_token("ops", Role::Admin).await;
+    let (_, list, _) = call(
+        &s,
+        reqwest::Method::GET,
+        "/api/v1/tokens",
+        Some(&admin),
+        None,
+    )
+    .await;
+    let id = list["items"][0]["id"].as_i64().unwrap();
+    let path = format!("/api/v1/tokens/{id}");
+    let (code, _, _) = call(&s, reqwest::Method::DELETE, &path, Some(&admin), None).await;
+    assert_eq!(code, 204);
+    let (code, _, _) = call(&s, reqwest::Method::GET, "/api/v1/jobs", None, None).await;
+    assert_eq!(code, 401, "closed in this process");
+    s.stop().await;
+
+    let s = TestServer::start_with(test_config(&db), test_registry()).await;
+    let (code, _, _) = call(&s, reqwest::Method::GET, "/api/v1/jobs", None, None).await;
+    assert_eq!(code, 401, "closed after the restart");
+    let job = json!({"kind": "sleep", "spec": {"steps": 1}});
+    let (code, _, _) = call(&s, reqwest::Method::POST, "/api/v1/jobs", None, Some(job)).await;
+    assert_eq!(code, 401);
+    let (code, _, _) = call(&s, reqwest::Method::GET, "/metrics", None, None).await;
+    assert_eq!(code, 401);
+    s.stop().await;
+
+    let mut open_metrics = test_config(&db);
+    open_metrics.auth.metrics_need_token = false;
+    let s = TestServer::start_with(open_metrics, test_registry()).await;
+    let (code, _, _) = call(&s, reqwest::Method::GET, "/metrics", None, None).await;
+    assert_eq!(code, 200, "auth.metrics_need_token = false");
+    assert_eq!(s.job_rows().await, 0);
+    s.stop().await;
 }

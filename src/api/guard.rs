@@ -62,7 +62,8 @@ fn has_bearer(headers: &HeaderMap) -> bool {
     headers
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
-        .is_some_and(|v| v.len() > 7 && v[..7].eq_ignore_ascii_case("bearer "))
+        .and_then(|v| v.get(..7))
+        .is_some_and(|p| p.eq_ignore_ascii_case("bearer "))
 }
 
 /// The `Host` header (or an HTTP/2 request's authority), as sent.

@@ -533,10 +533,14 @@ impl Queue {
                     .map(with_engine_source)
             })
         });
+        // Retried for half a lease only: the heartbeat has stopped, and the attempt must be
+        // handed back (below) while the lease is still this worker's.
+        let budget = Duration::from_millis(self.config.lease_ms / 2);
         let mut last_error = String::new();
         let stored = self
             .write_or_last_error(
                 || self.store.complete_job_with(lease, seconds, &effects),
+                budget,
                 &mut last_error,
             )
             .await;
@@ -647,20 +651,26 @@ impl Queue {
         F: Fn() -> Fut,
         Fut: std::future::Future<Output = Result<bool, StoreError>>,
     {
+        let budget = Duration::from_millis(self.config.lease_ms.max(5_000));
         let mut last_error = String::new();
-        self.write_or_last_error(write, &mut last_error)
+        self.write_or_last_error(write, budget, &mut last_error)
             .await
             .unwrap_or(false)
     }
 
-    /// [`Self::write_with_retry`], telling a write that was given up (`None`, the last error in
-    /// `last_error`) from one the fence refused (`Some(false)`).
-    async fn write_or_last_error<F, Fut>(&self, write: F, last_error: &mut String) -> Option<bool>
+    /// [`Self::write_with_retry`] for up to `budget`, telling a write that was given up (`None`,
+    /// the last error in `last_error`) from one the fence refused (`Some(false)`).
+    async fn write_or_last_error<F, Fut>(
+        &self,
+        write: F,
+        budget: Duration,
+        last_error: &mut String,
+    ) -> Option<bool>
     where
         F: Fn() -> Fut,
         Fut: std::future::Future<Output = Result<bool, StoreError>>,
     {
-        let give_up = Instant::now() + Duration::from_millis(self.config.lease_ms.max(5_000));
+        let give_up = Instant::now() + budget;
         let mut attempt = 0u32;
         loop {
             match write().await {

@@ -157,6 +157,23 @@ async fn a_small_real_campaign_runs_the_sequential_stage_to_a_verdict() {
     let (code, report) = get_text(&s, &format!("/api/v1/campaigns/{id}/report")).await;
     assert_eq!(code, 200);
     assert!(report.contains("Sequential stage"));
+    // The dashboard's live view: the page's rows and plot images, and the two routes live.js
+    // re-reads (the rows as JSON, each target's plot as SVG).
+    let (code, page) = get_text(&s, &format!("/campaigns/{id}")).await;
+    assert_eq!(code, 200);
+    assert!(page.contains("data-sequential=\"0\""), "{page}");
+    assert!(page.contains(&format!("/campaigns/{id}/sequential/0/plot.svg")));
+    let (code, rows) = s.get(&format!("/campaigns/{id}/sequential.json")).await;
+    assert_eq!(code, 200, "{rows}");
+    let row = &rows["rows"][0];
+    assert_eq!(row["ended_by"], o["ended_by"], "{rows}");
+    assert_eq!(row["runs"], o["runs_used"].to_string(), "{rows}");
+    assert_eq!(row["actual"].as_array().map_or(0, Vec::len), 3, "{rows}");
+    let (code, svg) = get_text(&s, &format!("/campaigns/{id}/sequential/0/plot.svg")).await;
+    assert_eq!(code, 200);
+    assert!(svg.contains("<svg") && svg.contains("probe means"), "{svg}");
+    let (code, _) = get_text(&s, &format!("/campaigns/{id}/sequential/1/plot.svg")).await;
+    assert_eq!(code, 404, "a target the plan does not have");
     s.stop().await;
 }
 

@@ -69,6 +69,14 @@ pub fn router(app: AppState) -> Router {
         .route("/campaigns/{id}", get(pages::campaign))
         .route("/campaigns/{id}/runs.csv", get(pages::campaign_csv))
         .route("/campaigns/{id}/campaign.json", get(pages::campaign_json))
+        .route(
+            "/campaigns/{id}/sequential.json",
+            get(pages::campaign_sequential_json),
+        )
+        .route(
+            "/campaigns/{id}/sequential/{k}/plot.svg",
+            get(pages::campaign_sequential_plot),
+        )
         .route("/campaigns/{id}/cancel", post(pages::cancel_campaign))
         .route("/parameter-sets", get(pages::parameter_sets))
         .route("/parameter-sets/{id}", get(pages::parameter_set))

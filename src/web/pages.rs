@@ -619,6 +619,69 @@ pub async fn campaign_json(
     ))
 }
 
+/// The campaign's typed state, or a 404 naming what is missing.
+async fn campaign_state(
+    web: &Web,
+    id: &str,
+) -> Result<(CampaignRow, crate::jobs::campaign::state::CampaignState), WebError> {
+    let (c, _, _) = campaign_detail(web, id).await?;
+    let state = crate::jobs::campaign::state::CampaignState::parse(&c.id, &c.state)
+        .map_err(|e| WebError::Internal(e.to_string()))?;
+    Ok((c, state))
+}
+
+/// `/campaigns/{id}/sequential.json`: the sequential stage's table rows as the campaign page
+/// draws them, for `live.js` to refresh in place while the searches run.
+pub async fn campaign_sequential_json(
+    State(web): State<Web>,
+    headers: HeaderMap,
+    uri: Uri,
+    Path(id): Path<String>,
+) -> Result<Response, WebError> {
+    begin(&web, &headers, &uri, Role::Read).await?;
+    let (c, state) = campaign_state(&web, &id).await?;
+    let body = json!({
+        "status": c.status.as_str(),
+        "stage": c.stage,
+        "rows": crate::api::report::sequential_rows(&state),
+    });
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/json"),
+            (header::CACHE_CONTROL, "no-store"),
+        ],
+        body.to_string(),
+    )
+        .into_response())
+}
+
+/// `/campaigns/{id}/sequential/{k}/plot.svg`: target `k`'s search as it stands (probes, local
+/// line, bracket, next probe, verifications).
+pub async fn campaign_sequential_plot(
+    State(web): State<Web>,
+    headers: HeaderMap,
+    uri: Uri,
+    Path((id, k)): Path<(String, usize)>,
+) -> Result<Response, WebError> {
+    begin(&web, &headers, &uri, Role::Read).await?;
+    let (c, state) = campaign_state(&web, &id).await?;
+    let plan: CampaignPlan = serde_json::from_value(c.plan.clone())
+        .map_err(|e| WebError::Internal(format!("stored plan unreadable: {e}")))?;
+    let svg = state
+        .sequential
+        .get(k)
+        .and_then(|s| crate::api::report::sequential_chart(&plan, s))
+        .ok_or_else(|| WebError::NotFound(format!("campaign {id}'s sequential plot {k}")))?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, "image/svg+xml"),
+            (header::CACHE_CONTROL, "no-store"),
+        ],
+        svg,
+    )
+        .into_response())
+}
+
 /// `/parameter-sets`: every set, grouped by name, versions in order.
 pub async fn parameter_sets(
     State(web): State<Web>,

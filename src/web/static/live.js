@@ -103,7 +103,40 @@
     table.tBodies[0].insertBefore(tr, table.tBodies[0].firstChild);
   }
 
+  // The campaign page's sequential stage: on every change of its campaign, re-read the table
+  // rows (JSON, written with textContent) and reload each target's plot image.
+  var seqRuns = null;
+  function refreshSequential(c) {
+    var table = document.querySelector('table.sequential[data-sequential-live]');
+    var page = document.querySelector('table.fields[data-campaign-id]');
+    if (!table || !page || page.dataset.campaignId !== c.id) { return; }
+    var key = c.runs_succeeded + '/' + c.runs_total + '/' + c.stage + '/' + c.status;
+    if (key === seqRuns) { return; }
+    seqRuns = key;
+    fetch(table.dataset.sequentialLive, { credentials: 'same-origin', cache: 'no-store' })
+      .then(function (r) { return r.ok ? r.json() : null; })
+      .then(function (d) {
+        if (!d || !d.rows) { return; }
+        d.rows.forEach(function (row, k) {
+          var tr = table.querySelector('tr[data-sequential="' + k + '"]');
+          if (!tr) { noteChanged(); return; }
+          row.actual.forEach(function (x, i) { setText(tr, '.seq-x' + i, x); });
+          setText(tr, '.seq-mean', row.mean);
+          setText(tr, '.seq-ci', row.ci);
+          setText(tr, '.seq-n', row.n);
+          setText(tr, '.seq-ended', row.ended_by);
+          setText(tr, '.seq-runs', row.runs);
+          setText(tr, '.seq-rounds', String(row.rounds));
+        });
+        document.querySelectorAll('img.live-plot').forEach(function (img) {
+          img.src = img.src.replace(/\?.*$/, '') + '?r=' + encodeURIComponent(key);
+        });
+      })
+      .catch(function () {});
+  }
+
   function onCampaign(c) {
+    refreshSequential(c);
     var rows = document.querySelectorAll('[data-campaign-id="' + CSS.escape(c.id) + '"]');
     rows.forEach(function (el) {
       setStatus(el, c.status);

@@ -11,7 +11,7 @@ use std::fmt::Write;
 use serde_json::Value;
 
 use crate::doe::Term;
-use crate::jobs::campaign::state::CampaignState;
+use crate::jobs::campaign::state::{CampaignState, TargetSearch};
 use crate::jobs::campaign::{CampaignPlan, driver::campaign_fits};
 use crate::plot::{Chart, Contour, Plot, escape, format_value};
 use crate::store::{CampaignRow, DoeRunRow, DoeStage, JobStatus};
@@ -254,6 +254,9 @@ fn fit_section(out: &mut String, response: &str, fit: &Value) {
         num(&fit["adeq_precision"]),
         num(&fit["cv_percent"])
     );
+    if let Some(w) = fit["weighting"].as_str().filter(|w| !w.is_empty()) {
+        let _ = write!(out, "<p>{}</p>", escape(w));
+    }
 }
 
 /// The whole report page.
@@ -430,7 +433,7 @@ pub fn render_body(
         }
     }
     if let Ok(state) = CampaignState::parse(&c.id, &c.state) {
-        sequential_section(&mut out, &plan, &state);
+        sequential_section(&mut out, &c.id, &plan, &state, links);
         infeasible_section(&mut out, &state);
     }
     let ver = of(DoeStage::Verification);
@@ -467,72 +470,182 @@ pub fn render_body(
     out
 }
 
+/// One target's row of the sequential stage's table, formatted for display. The dashboard's
+/// campaign page renders these rows and `GET /campaigns/{id}/sequential.json` serves them, so the
+/// live view updates the very cells the page drew.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SequentialRow {
+    /// The target's name (the plan's response, or one of its `[[targets]]`).
+    pub name: String,
+    /// The measured value the search aims at.
+    pub measured: String,
+    /// The factor settings: the verified point once ended, else the current next probe.
+    pub actual: Vec<String>,
+    /// Mean of the last verification (`–` before one ran).
+    pub mean: String,
+    /// Its 95 % confidence interval.
+    pub ci: String,
+    /// Seeds in that verification.
+    pub n: String,
+    /// `searching`, or what ended the search (verified, budget, unreachable).
+    pub ended_by: String,
+    /// Simulations this target's search has used.
+    pub runs: String,
+    /// Probe rounds run so far.
+    pub rounds: usize,
+}
+
+/// The table rows of every target's search (see [`SequentialRow`]).
+pub fn sequential_rows(state: &CampaignState) -> Vec<SequentialRow> {
+    const NONE: &str = "–";
+    state
+        .sequential
+        .iter()
+        .map(|s| {
+            let actual = match (&s.outcome, &s.proposal) {
+                (Some(o), _) => o.actual.clone(),
+                (None, Some(p)) => {
+                    let mut x = s.start.clone();
+                    if let Some(v) = x.get_mut(s.factor_index) {
+                        *v = p.next;
+                    }
+                    x
+                }
+                (None, None) => s.start.clone(),
+            };
+            let verification = s
+                .outcome
+                .as_ref()
+                .and_then(|o| o.verification.as_ref())
+                .or_else(|| s.rounds.iter().rev().find_map(|r| r.verification.as_ref()));
+            let (mean, ci, n) = verification.map_or_else(
+                || (NONE.to_string(), NONE.to_string(), NONE.to_string()),
+                |v| {
+                    (
+                        format_value(v.mean),
+                        format!("[{}, {}]", format_value(v.ci[0]), format_value(v.ci[1])),
+                        v.n.to_string(),
+                    )
+                },
+            );
+            SequentialRow {
+                name: s.name.clone(),
+                measured: format_value(s.search.target),
+                actual: actual.into_iter().map(format_value).collect(),
+                mean,
+                ci,
+                n,
+                ended_by: s.outcome.as_ref().map_or_else(
+                    || "searching".to_string(),
+                    |o| format!("{:?}", o.ended_by).to_lowercase(),
+                ),
+                runs: s
+                    .outcome
+                    .as_ref()
+                    .map_or(s.runs_used, |o| o.runs_used)
+                    .to_string(),
+                rounds: s.rounds.len(),
+            }
+        })
+        .collect()
+}
+
+/// One target's search as a plot: the probe means with their 95 % intervals, every verification
+/// with its CI, the target line, and while the search runs the local line it steers by (through
+/// the next probe at the target, with the current slope), the bracket and the next probe.
+pub fn sequential_chart(plan: &CampaignPlan, s: &TargetSearch) -> Option<String> {
+    let response = plan.responses.first().map_or("", |r| r.name.as_str());
+    let mut verified = Vec::new();
+    let mut verified_err = Vec::new();
+    for r in &s.rounds {
+        if let Some(v) = &r.verification {
+            verified.push((r.t, v.mean));
+            verified_err.push(v.ci[1] - v.mean);
+        }
+    }
+    let (probes, errors): (Vec<_>, Vec<_>) = s
+        .proposal
+        .iter()
+        .flat_map(|p| &p.probes)
+        .map(|q| ((q.t, q.mean), 1.96 * q.se))
+        .unzip();
+    if probes.is_empty() && verified.is_empty() {
+        return None;
+    }
+    let mut chart = Chart::new(&format!("{}: {} against {}", s.name, response, s.factor))
+        .x_label(&s.factor)
+        .y_label(response)
+        .points_with_errors("probe means (95 %)", &probes, &errors)
+        .hline("target", s.search.target);
+    if !verified.is_empty() {
+        chart = chart.points_with_errors("verifications (95 % CI)", &verified, &verified_err);
+    }
+    if let (None, Some(p)) = (&s.outcome, &s.proposal) {
+        let ts: Vec<f64> = probes.iter().map(|q| q.0).chain([p.next]).collect();
+        let lo = ts.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = ts.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if p.slope.is_finite() && hi > lo {
+            let at = |t: f64| (t, s.search.target + p.slope * (t - p.next));
+            chart = chart.dashed_line("local line", &[at(lo), at(hi)]);
+        }
+        if let Some([a, b]) = p.bracket {
+            chart = chart.vline("bracket", a).vline("bracket", b);
+        }
+        chart = chart.vline("next probe", p.next);
+    }
+    Some(chart.to_svg())
+}
+
 /// Each target's search: the calibrated set beside the measured value, how the search ended, its
-/// verification, the non-uniqueness of one target, and a plot of the probes.
-fn sequential_section(out: &mut String, plan: &CampaignPlan, state: &CampaignState) {
+/// verification, the non-uniqueness of one target, and a plot of the probes. On the dashboard
+/// the plots are images of `/campaigns/{id}/sequential/{k}/plot.svg` and the rows carry
+/// `data-sequential`, so `live.js` redraws both as probes finish.
+fn sequential_section(
+    out: &mut String,
+    campaign_id: &str,
+    plan: &CampaignPlan,
+    state: &CampaignState,
+    links: Links,
+) {
     if state.sequential.is_empty() {
         return;
     }
     let response = plan.responses.first().map_or("", |r| r.name.as_str());
-    out.push_str("<h2>Sequential stage</h2><table><tr><th>target</th><th>measured</th>");
+    let _ = write!(
+        out,
+        "<h2>Sequential stage</h2><table class=\"sequential\" data-sequential-live=\"/campaigns/{}/sequential.json\"><tr><th>target</th><th>measured</th>",
+        escape(campaign_id)
+    );
     for f in &plan.factors {
         let _ = write!(out, "<th>{}</th>", escape(&f.name));
     }
-    out.push_str(
-        "<th>verified mean</th><th>95 % CI</th><th>n</th><th>ended by</th><th>runs</th></tr>",
-    );
-    for s in &state.sequential {
+    out.push_str("<th>verified mean</th><th>95 % CI</th><th>n</th><th>ended by</th><th>runs</th><th>rounds</th></tr>");
+    for (k, row) in sequential_rows(state).iter().enumerate() {
         let _ = write!(
             out,
-            "<tr><td>{}</td><td>{}</td>",
-            escape(&s.name),
-            format_value(s.search.target)
+            "<tr data-sequential=\"{k}\"><td>{}</td><td>{}</td>",
+            escape(&row.name),
+            row.measured
         );
-        let actual = s
-            .outcome
-            .as_ref()
-            .map_or_else(|| s.start.clone(), |o| o.actual.clone());
-        for x in &actual {
-            let _ = write!(out, "<td>{}</td>", format_value(*x));
+        for (i, x) in row.actual.iter().enumerate() {
+            let _ = write!(out, "<td class=\"seq-x{i}\">{x}</td>");
         }
-        match s.outcome.as_ref() {
-            Some(o) => {
-                let (mean, ci, n) = o.verification.as_ref().map_or(
-                    ("–".to_string(), "–".to_string(), "–".to_string()),
-                    |v| {
-                        (
-                            format_value(v.mean),
-                            format!("[{}, {}]", format_value(v.ci[0]), format_value(v.ci[1])),
-                            v.n.to_string(),
-                        )
-                    },
-                );
-                let _ = write!(
-                    out,
-                    "<td>{mean}</td><td>{ci}</td><td>{n}</td><td>{:?}</td><td>{}</td></tr>",
-                    o.ended_by, o.runs_used
-                );
-            }
-            None => {
-                let _ = write!(
-                    out,
-                    "<td>–</td><td>–</td><td>–</td><td>searching</td><td>{}</td></tr>",
-                    s.runs_used
-                );
-            }
-        }
+        let _ = write!(
+            out,
+            "<td class=\"seq-mean\">{}</td><td class=\"seq-ci\">{}</td><td class=\"seq-n\">{}</td><td class=\"seq-ended\">{}</td><td class=\"seq-runs\">{}</td><td class=\"seq-rounds\">{}</td></tr>",
+            row.mean, row.ci, row.n, row.ended_by, row.runs, row.rounds
+        );
     }
     out.push_str("</table>");
-    for s in &state.sequential {
+    for (k, s) in state.sequential.iter().enumerate() {
         let _ = write!(
             out,
-            "<h3>{}: {} = {} along {}</h3><p>one-shot optimum predicted {} there; {} rounds.</p>",
+            "<h3>{}: {} = {} along {}</h3><p>one-shot optimum predicted {} there.</p>",
             escape(&s.name),
             escape(response),
             format_value(s.search.target),
             escape(&s.factor),
             format_value(s.one_shot_prediction),
-            s.rounds.len()
         );
         if let Some(o) = &s.outcome {
             let _ = write!(out, "<p>rule: {}</p>", escape(&o.rule));
@@ -540,34 +653,22 @@ fn sequential_section(out: &mut String, plan: &CampaignPlan, state: &CampaignSta
                 let _ = write!(out, "<p>not unique: {}</p>", escape(&t.summary));
             }
         }
-        let mut probes = Vec::new();
-        let mut errors = Vec::new();
-        let mut verified = Vec::new();
-        let mut verified_err = Vec::new();
-        for r in &s.rounds {
-            if let Some(v) = &r.verification {
-                verified.push((r.t, v.mean));
-                verified_err.push(v.ci[1] - v.mean);
+        match links {
+            Links::Dashboard => {
+                let _ = write!(
+                    out,
+                    "<p><img class=\"plot live-plot\" alt=\"{} search\" src=\"/campaigns/{}/sequential/{k}/plot.svg?r={}\"></p>",
+                    escape(&s.name),
+                    escape(campaign_id),
+                    s.runs_used
+                );
+            }
+            Links::Api => {
+                if let Some(svg) = sequential_chart(plan, s) {
+                    out.push_str(&inline(svg));
+                }
             }
         }
-        if let Some(p) = &s.proposal {
-            for q in &p.probes {
-                probes.push((q.t, q.mean));
-                errors.push(1.96 * q.se);
-            }
-        }
-        if probes.is_empty() && verified.is_empty() {
-            continue;
-        }
-        let mut chart = Chart::new(&format!("{}: {} against {}", s.name, response, s.factor))
-            .x_label(&s.factor)
-            .y_label(response)
-            .points_with_errors("probe means (95 %)", &probes, &errors)
-            .hline("target", s.search.target);
-        if !verified.is_empty() {
-            chart = chart.points_with_errors("verifications (95 % CI)", &verified, &verified_err);
-        }
-        out.push_str(&inline(chart.to_svg()));
     }
 }
 

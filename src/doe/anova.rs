@@ -99,12 +99,20 @@ pub fn replicate_groups(coded_runs: &[Vec<f64>]) -> Vec<Vec<usize>> {
 
 /// Pure-error sum of squares and degrees of freedom (within replicate groups).
 pub fn pure_error(coded_runs: &[Vec<f64>], y: &[f64]) -> (f64, usize) {
+    pure_error_weighted(coded_runs, y, &vec![1.0; y.len()])
+}
+
+/// Pure error with run weights: `Σ wᵢ (yᵢ − ȳ_g)²` within each replicate group, `ȳ_g` the
+/// weighted group mean (all runs of a group share one weight under a variance model of the
+/// factors, so this is the unweighted pure error scaled by the group's weight).
+pub fn pure_error_weighted(coded_runs: &[Vec<f64>], y: &[f64], w: &[f64]) -> (f64, usize) {
     let mut ss = 0.0;
     let mut df = 0;
     for g in replicate_groups(coded_runs) {
         if g.len() > 1 {
-            let mean = g.iter().map(|&i| y[i]).sum::<f64>() / g.len() as f64;
-            ss += g.iter().map(|&i| (y[i] - mean).powi(2)).sum::<f64>();
+            let sw: f64 = g.iter().map(|&i| w[i]).sum();
+            let mean = g.iter().map(|&i| w[i] * y[i]).sum::<f64>() / sw;
+            ss += g.iter().map(|&i| w[i] * (y[i] - mean).powi(2)).sum::<f64>();
             df += g.len() - 1;
         }
     }
@@ -117,9 +125,17 @@ impl Fit {
         let n = self.observed.len();
         let p = self.terms.len();
         let has_intercept = self.terms.contains(&Term::Intercept);
-        let mean = self.observed.iter().sum::<f64>() / n as f64;
+        // Weighted sums of squares for a weighted fit (weights of mean 1; all 1 for OLS).
+        let w = self.weights();
+        let sw: f64 = w.iter().sum();
+        let mean = self.observed.iter().zip(&w).map(|(y, w)| w * y).sum::<f64>() / sw;
         let centre = if has_intercept { mean } else { 0.0 };
-        let total_ss: f64 = self.observed.iter().map(|y| (y - centre).powi(2)).sum();
+        let total_ss: f64 = self
+            .observed
+            .iter()
+            .zip(&w)
+            .map(|(y, w)| w * (y - centre).powi(2))
+            .sum();
         let total_df = if has_intercept { n - 1 } else { n };
         let model_df = if has_intercept { p - 1 } else { p };
         let df_res = self.df_residual;
@@ -151,7 +167,7 @@ impl Fit {
             Source::plain(model_ss, 0)
         };
         let residual = Source::plain(self.sse, df_res);
-        let (pe_ss, pe_df) = pure_error(&self.coded_runs, &self.observed);
+        let (pe_ss, pe_df) = pure_error_weighted(&self.coded_runs, &self.observed, &w);
         let (lack_of_fit, pure_error) = if pe_df > 0 && df_res > pe_df {
             let pe = Source::plain(pe_ss, pe_df);
             let lof = Source::tested(
@@ -170,7 +186,8 @@ impl Fit {
                     .iter()
                     .zip(&self.fitted)
                     .zip(&self.leverage)
-                    .map(|((y, f), h)| ((y - f) / (1.0 - h)).powi(2))
+                    .zip(&w)
+                    .map(|(((y, f), h), w)| w * ((y - f) / (1.0 - h)).powi(2))
                     .sum::<f64>(),
             )
         } else {

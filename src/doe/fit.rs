@@ -17,6 +17,7 @@ use super::error::{DoeError, invalid};
 use super::lsq::least_squares;
 use super::stats::{f_sf, t_crit};
 use super::terms::{Term, quadratic_terms};
+use super::variance::VarianceModel;
 
 /// A fitted response surface.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -38,8 +39,13 @@ pub struct Fit {
     pub df_residual: usize,
     /// Residual mean square, the estimate of σ².
     pub mse: f64,
-    /// `(XᵀX)⁻¹` row by row.
+    /// `(XᵀX)⁻¹` row by row (`(XᵀWX)⁻¹` for a weighted fit).
     pub xtx_inv: Vec<Vec<f64>>,
+    /// The seed-variance model the runs are weighted by ([`super::variance`]); `None` for
+    /// ordinary least squares. A weighted fit's `sse` and `mse` are on the weighted scale
+    /// (`Σ wᵢ rᵢ²`, weights of mean 1), its `observed` and `fitted` on the response's own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub variance: Option<VarianceModel>,
 }
 
 /// A coefficient with its standard error (and, for coded coefficients, its t-test).
@@ -82,13 +88,27 @@ pub fn fit_model(data: &Dataset, response: &str, terms: &[Term]) -> Result<Fit, 
     fit_coded(response, data.factors.clone(), data.coded_runs(), y, terms)
 }
 
-/// Fit from coded runs directly.
+/// Fit from coded runs directly (ordinary least squares).
 pub fn fit_coded(
     response: &str,
     factors: Vec<Factor>,
     coded_runs: Vec<Vec<f64>>,
     observed: Vec<f64>,
     terms: &[Term],
+) -> Result<Fit, DoeError> {
+    fit_coded_weighted(response, factors, coded_runs, observed, terms, None)
+}
+
+/// Fit from coded runs, weighted by `variance` when given: weighted least squares as ordinary
+/// least squares on the whitened rows `√wᵢ·xᵢ`, `√wᵢ·yᵢ` with `wᵢ = 1/σ²(xᵢ)` (so
+/// `b = (XᵀWX)⁻¹XᵀWy`, and the leverages are those of the whitened hat matrix).
+pub fn fit_coded_weighted(
+    response: &str,
+    factors: Vec<Factor>,
+    coded_runs: Vec<Vec<f64>>,
+    observed: Vec<f64>,
+    terms: &[Term],
+    variance: Option<VarianceModel>,
 ) -> Result<Fit, DoeError> {
     let k = factors.len();
     if let Some(t) = terms.iter().find(|t| t.factors().iter().any(|&i| i >= k)) {
@@ -110,7 +130,14 @@ pub fn fit_coded(
     let p = terms.len();
     let x = model_matrix(terms, &coded_runs);
     let names: Vec<String> = terms.iter().map(Term::to_string).collect();
-    let ols = least_squares(&x, &DVector::from_vec(observed.clone()), &names)?;
+    let root_w: Vec<f64> = coded_runs
+        .iter()
+        .map(|c| variance.as_ref().map_or(1.0, |v| v.weight(c).sqrt()))
+        .collect();
+    let xw = DMatrix::from_fn(n, p, |r, c| root_w[r] * x[(r, c)]);
+    let yw = DVector::from_fn(n, |r, _| root_w[r] * observed[r]);
+    let ols = least_squares(&xw, &yw, &names)?;
+    let fitted = &x * &ols.coefficients;
     let df_residual = n - p;
     let mse = ols.sse / df_residual as f64;
     let std_errors = (0..p).map(|i| (mse * ols.xtx_inv[(i, i)]).sqrt()).collect();
@@ -122,7 +149,7 @@ pub fn fit_coded(
         std_errors,
         coded_runs,
         observed,
-        fitted: ols.fitted.iter().copied().collect(),
+        fitted: fitted.iter().copied().collect(),
         leverage: ols.leverage,
         sse: ols.sse,
         df_residual,
@@ -130,6 +157,7 @@ pub fn fit_coded(
         xtx_inv: (0..p)
             .map(|i| ols.xtx_inv.row(i).iter().copied().collect())
             .collect(),
+        variance,
     })
 }
 
@@ -141,6 +169,16 @@ pub fn model_matrix(terms: &[Term], coded_runs: &[Vec<f64>]) -> DMatrix<f64> {
 }
 
 impl Fit {
+    /// The weight of a run at a coded point: 1 for ordinary least squares.
+    pub fn weight_at(&self, coded: &[f64]) -> f64 {
+        self.variance.as_ref().map_or(1.0, |v| v.weight(coded))
+    }
+
+    /// The weight of every fitted run.
+    pub fn weights(&self) -> Vec<f64> {
+        self.coded_runs.iter().map(|c| self.weight_at(c)).collect()
+    }
+
     /// Predicted response at a coded point (no interval).
     pub fn value(&self, coded: &[f64]) -> f64 {
         self.terms
@@ -162,6 +200,8 @@ impl Fit {
 
     /// Prediction at a coded point with intervals at `confidence` (two-sided), the prediction
     /// interval being for the mean of `n_runs` new runs (Design-Expert's confirmation interval).
+    /// A weighted fit's new runs scatter as the variance model says there:
+    /// `MSE·(1/(n·w(x₀)) + fᵀ(XᵀWX)⁻¹f)`.
     pub fn predict_with(
         &self,
         coded: &[f64],
@@ -196,7 +236,7 @@ impl Fit {
         }
         let value = self.value(coded);
         let se_fit = (self.mse * q).sqrt();
-        let se_pred = (self.mse * (1.0 / n_runs as f64 + q)).sqrt();
+        let se_pred = (self.mse * (1.0 / (n_runs as f64 * self.weight_at(coded)) + q)).sqrt();
         let t = t_crit(confidence, self.df_residual as f64);
         Ok(Prediction {
             value,
@@ -318,12 +358,13 @@ impl Fit {
                 .max_by(|a, b| a.2.total_cmp(&b.2));
             let Some((_, term, p)) = candidate else { break };
             let terms: Vec<Term> = fit.terms.iter().copied().filter(|t| *t != term).collect();
-            fit = fit_coded(
+            fit = fit_coded_weighted(
                 &fit.response,
                 fit.factors.clone(),
                 fit.coded_runs.clone(),
                 fit.observed.clone(),
                 &terms,
+                fit.variance.clone(),
             )?;
             removed.push(Removed {
                 term: term.to_string(),

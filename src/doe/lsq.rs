@@ -14,7 +14,6 @@ pub struct Ols {
     pub coefficients: DVector<f64>,
     /// `(XᵀX)⁻¹`, the unscaled covariance of the coefficients.
     pub xtx_inv: DMatrix<f64>,
-    pub fitted: DVector<f64>,
     /// Diagonal of the hat matrix `H = X(XᵀX)⁻¹Xᵀ`.
     pub leverage: Vec<f64>,
     pub sse: f64,
@@ -84,7 +83,6 @@ pub fn least_squares(
     Ok(Ols {
         coefficients,
         xtx_inv,
-        fitted,
         leverage,
         sse,
     })

@@ -49,6 +49,7 @@
 //! | [`optimize`] | desirability optimiser, non-uniqueness of a target |
 //! | [`confirm`](mod@confirm) | confirmation of an optimum by verification runs |
 //! | [`centre`] | centre-point diagnostic: curvature vs a centre offset |
+//! | [`variance`] | seed-variance model from replicated points; weights for the fits |
 //! | [`root`] | the noisy root of a monotone response on one factor (the sequential stage) |
 //! | [`report`] | the `demcal fit` JSON report and text table |
 //! | [`contour`](mod@contour) | SVG contour plot of a fitted response over two factors |
@@ -69,6 +70,7 @@ pub mod report;
 pub mod root;
 mod stats;
 pub mod terms;
+pub mod variance;
 
 pub use anova::{Anova, Source};
 pub use centre::{CentreDiagnostic, centre_diagnostic};
@@ -78,6 +80,7 @@ pub use dataset::{Dataset, Response};
 pub use design::Design;
 pub use error::DoeError;
 pub use fit::{Fit, Prediction, fit_model, fit_quadratic};
+pub use variance::{VarianceFinding, VarianceModel, fit_variance};
 pub use named::Named;
 pub use report::{FitReport, ResponseReport};
 pub use terms::Term;

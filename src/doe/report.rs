@@ -29,6 +29,10 @@ pub struct ResponseReport {
     /// Coefficients of the same polynomial in actual units (term names refer to factor order).
     pub actual_coefficients: Named<f64>,
     pub equation: String,
+    /// How the runs were weighted: by a significant seed-variance trend the replicates measured,
+    /// or equally, and why ([`super::variance`]).
+    #[serde(default)]
+    pub weighting: String,
 }
 
 /// One CSV's report.
@@ -55,7 +59,19 @@ impl ResponseReport {
                 .map(|c| (c.term, c.estimate))
                 .collect(),
             equation: fit.equation(),
+            weighting: weighting(fit),
         }
+    }
+}
+
+fn weighting(fit: &Fit) -> String {
+    use super::variance::{VarianceFinding, fit_variance};
+    match &fit.variance {
+        Some(m) => VarianceFinding::Trend(m.clone()).describe(),
+        None => match fit_variance(&fit.coded_runs, &fit.observed) {
+            VarianceFinding::Trend(_) => "unweighted (ordinary least squares was asked for)".into(),
+            other => other.describe(),
+        },
     }
 }
 

@@ -4,31 +4,46 @@
 //! most of its range over a fraction of the box: the angle of repose rises 13° from γ = 0 to
 //! 0.6 J/m² and the Korla targets lie inside that first step (docs/repose.md).
 //!
-//! The search is a stochastic secant with a bracket, on replicated probes:
+//! The search is a stochastic regula falsi on replicated probes, read through a monotone fit:
 //!
 //! - **Noise.** Each probe is `n` seeds at one setting `t`. The seed variance is pooled over the
 //!   probes' within-probe scatter, shrunk towards a prior `prior_sd` with 2 degrees of freedom
 //!   (`s² = (SS + 2 s₀²)/(dof + 2)`) so that the first probes, with few replicates, neither trust
 //!   a lucky small scatter nor stall without one.
-//! - **Local line.** Around the most target-like probe `c` (smallest |ȳ − target| in standard
-//!   errors) the up to three nearest probes, and the two bracket ends when there is a bracket,
-//!   are fitted by weighted least squares, weights `nᵢ/s²` (the variance of a probe mean). Its
-//!   slope is used when it has the expected sign and is significant (|b| > 2 se(b)); otherwise
-//!   the prior slope of the one-shot fit stands in, through the local probes' means carried to
-//!   `c` along it and averaged (weights nᵢ), so a well-replicated probe is never ignored. The
-//!   next setting is the line's root.
-//! - **Bracket.** Probes whose mean lies below the target and probes above it (a setting where no
-//!   heap formed on any pour counts as above every target: a standing column is steeper than any
-//!   cone) bracket the root; the next setting stays inside the bracket, at least 10 % of its width
-//!   from either end, so the bracket shrinks even when the line is poor (the Illinois safeguard of
-//!   regula falsi). Without a bracket a move is at most `max_step` (a trust region).
-//! - **Ready.** The search asks for verification when the local line puts the target within ±
-//!   the tolerance at the next setting with `confidence` — its confidence half-width there is at
-//!   most the tolerance — and either the root is bracketed or the next setting is a move of at
-//!   most half the tolerance from a probe whose own mean is that precise. Verification
-//!   ([`verify`]) is then a fresh set of seeds at that setting, judged on its own.
+//! - **Monotone fit.** The probe means are smoothed by weighted isotonic regression (pool
+//!   adjacent violators, weights nᵢ) in the response's direction. On a noisy plateau raw means
+//!   run backwards; the fit pools them, so the search sees one flat stretch instead of a
+//!   zig-zag it cannot bracket.
+//! - **Bracket.** The largest setting whose fitted value is below the target and the smallest
+//!   above it (a setting where no heap formed on any pour counts as above every target: a
+//!   standing column is steeper than any cone). The fit is monotone, so whenever both sides
+//!   have probes there is a bracket. Inside it the next setting is the fit's interpolated root,
+//!   at least 10 % of the bracket's width from either end, so the bracket shrinks even when the
+//!   response is poorly known; and when one end has gathered two more probes within a bracket
+//!   width of it than the other (interpolation on a bent response keeps landing on one side,
+//!   regula falsi's known stall), the bracket is bisected instead (the Illinois idea).
+//! - **Beyond the probes.** Without a bracket the search steps from the probe furthest towards
+//!   the target: by the local line's root when its slope is significant, else by the prior slope
+//!   of the one-shot fit but at least half of `max_step` (a flat stretch is crossed in a few
+//!   rounds, not in steps of the noise), never more than `max_step` (a trust region).
+//! - **Local line.** The probes around that setting (two on each side) are fitted by weighted
+//!   least squares, weights `nᵢ/s²`. When its slope has the expected sign and is significant
+//!   (|b| > 2 se(b)) its root refines the setting, inside the bracket. It is trusted for
+//!   verification only through at least three settings and without significant lack of fit
+//!   (χ² of the means about it, p ≥ 0.05): two points cannot show that a climb bends.
+//! - **Ready.** The search asks for verification when a line puts the target within the
+//!   tolerance at the next setting with `confidence`: its confidence half-width there at most the
+//!   tolerance and its value within half the tolerance of the target. Either the local line,
+//!   inside a bracket whose ends' fitted values are at most four tolerances apart (a line across
+//!   the foot and the top of a climb is a line through a bend); or the line through the probes
+//!   the monotone fit puts inside the tolerance band, when the next setting lies among them (a
+//!   stretch flat within noise, or a bracket narrower than the noise can split), whose interval
+//!   carries its slope's uncertainty. Verification ([`verify`]) is then a fresh set of seeds at that
+//!   setting, judged on its own; a failed one joins the probes.
 
 use serde::{Deserialize, Serialize};
+
+use statrs::distribution::{ChiSquared, ContinuousCDF};
 
 use super::error::{DoeError, invalid};
 use super::stats::t_crit;
@@ -95,8 +110,8 @@ pub struct Proposal {
     pub slope_source: SlopeSource,
     /// Settings below and above the root, when probes on both sides exist in order.
     pub bracket: Option<[f64; 2]>,
-    /// Confidence half-width of the local line's value at `next` (with the prior slope: of the
-    /// carried mean of the local probes, valid for the small move it then allows).
+    /// Confidence half-width of the local line's value at `next`, or without a significant line
+    /// of the mean of a probe at `next`; `None` when neither exists.
     pub half_width_at_next: Option<f64>,
     /// Verify at `next`.
     pub ready: bool,
@@ -116,7 +131,10 @@ pub fn propose(search: &Search, probes: &[Probe]) -> Result<Proposal, DoeError> 
         if p.ys.is_empty() {
             continue;
         }
-        match points.iter_mut().find(|(t, _)| *t == p.t) {
+        // Settings closer than a billionth of the range are one (bounds found by bisection
+        // differ in their last bits).
+        let same = 1e-9 * (search.bounds[1] - search.bounds[0]);
+        match points.iter_mut().find(|(t, _)| (*t - p.t).abs() <= same) {
             Some((_, ys)) => ys.extend(&p.ys),
             None => points.push((p.t, p.ys.clone())),
         }
@@ -138,65 +156,148 @@ pub fn propose(search: &Search, probes: &[Probe]) -> Result<Proposal, DoeError> 
             se: sd / (ys.len() as f64).sqrt(),
         })
         .collect();
-    let dir = if search.prior_slope < 0.0 { -1.0 } else { 1.0 };
-    let bracket = bracket(search, &summaries, dir);
-    let c = summaries
-        .iter()
-        .min_by(|a, b| {
-            let za = (a.mean - search.target).abs() / a.se;
-            let zb = (b.mean - search.target).abs() / b.se;
-            za.total_cmp(&zb)
-        })
-        .cloned()
-        .ok_or_else(|| invalid("probes", "no probe"))?;
-    let local = local_points(&summaries, &c, bracket);
-    let line = weighted_line(&local, c.t, sd);
-    // With the prior slope every local probe still counts: each mean is carried to `c` along
-    // that slope and the carried means are averaged with weights nᵢ.
-    let n_local: usize = local.iter().map(|q| q.n).sum();
-    let carried = |b: f64| -> f64 {
-        local
-            .iter()
-            .map(|q| q.n as f64 * (q.mean - b * (q.t - c.t)))
-            .sum::<f64>()
-            / n_local as f64
+    let dir = if search.prior_slope < 0.0 {
+        -1.0
+    } else {
+        1.0
     };
-    let (slope, source, at_c) = match line {
-        Some(l) if l.slope * dir > 0.0 && l.slope.abs() > 2.0 * l.se_slope => {
-            (l.slope, SlopeSource::Probes, l.intercept)
-        }
-        _ => (
-            search.prior_slope,
-            SlopeSource::Prior,
-            carried(search.prior_slope),
-        ),
-    };
-    let slope = if slope == 0.0 { dir * 1e-12 } else { slope };
-    let raw = c.t + (search.target - at_c) / slope;
-    let mut next = match bracket {
-        Some([lo, hi]) => {
-            let w = hi - lo;
-            raw.clamp(lo + 0.1 * w, hi - 0.1 * w)
-        }
-        None => raw.clamp(c.t - search.max_step, c.t + search.max_step),
-    };
+    let monotone = isotonic(&summaries, dir);
+    let bracket = bracket(search, &summaries, &monotone, dir);
     let [blo, bhi] = search.bounds;
-    next = next.clamp(blo, bhi);
-    // With the prior slope the next setting is a small move from `c` or none: the uncertainty
-    // there is that of c's mean (the move's own error is what `small_move` bounds).
-    let dof_total = summaries
-        .iter()
-        .map(|p| p.n)
-        .sum::<usize>()
-        .saturating_sub(1)
-        .max(1);
-    let half_width_at_next = match (source, line) {
-        (SlopeSource::Probes, Some(l)) => Some(l.half_width(next - c.t, search.confidence)),
-        _ => Some(t_crit(search.confidence, dof_total as f64) * sd / (n_local as f64).sqrt()),
+    // The root of the monotone fit: interpolated inside a bracket, else a step beyond the probe
+    // furthest towards the target.
+    let mut bisected = false;
+    let first = match bracket {
+        Some([lo, hi]) => {
+            let at = |t: f64| summaries.iter().position(|q| q.t == t);
+            let root = match (at(lo), at(hi)) {
+                (Some(i), Some(j)) if (monotone[j].value - monotone[i].value) * dir > 0.0 => {
+                    let (yl, yh) = (monotone[i].value, monotone[j].value);
+                    lo + (search.target - yl) / (yh - yl) * (hi - lo)
+                }
+                _ => 0.5 * (lo + hi),
+            };
+            let w = hi - lo;
+            // The Illinois safeguard: when one end has gathered at least two more probes within
+            // a bracket width of it than the other, the other end is stale (interpolation on a
+            // bent response keeps landing on one side) and the bracket is bisected.
+            let count = |a: f64, b: f64| summaries.iter().filter(|q| q.t >= a && q.t <= b).count();
+            let (near_side, far_side) = (count(lo - w, lo), count(hi, hi + w));
+            if near_side.abs_diff(far_side) >= 2 {
+                bisected = true;
+                0.5 * (lo + hi)
+            } else {
+                root.clamp(lo + 0.1 * w, hi - 0.1 * w)
+            }
+        }
+        None => {
+            let below = monotone
+                .iter()
+                .all(|m| (m.value - search.target) * dir < 0.0);
+            let edge = if below {
+                summaries.len() - 1
+            } else {
+                0
+            };
+            let e = &summaries[edge];
+            let local = nearest(&summaries, e.t, 3);
+            let step = match weighted_line(&local, e.t, sd) {
+                Some(l) if l.slope * dir > 0.0 && l.slope.abs() > 2.0 * l.se_slope => {
+                    (search.target - l.intercept) / l.slope
+                }
+                // No slope of its own: the prior's step, but at least half the trust region
+                // (a flat stretch would otherwise be crossed in steps of the noise).
+                Some(_) => {
+                    let s = (search.target - monotone[edge].value) / search.prior_slope;
+                    s.signum() * s.abs().max(0.5 * search.max_step)
+                }
+                None => (search.target - monotone[edge].value) / search.prior_slope,
+            };
+            e.t + step.clamp(-search.max_step, search.max_step)
+        }
+    }
+    .clamp(blo, bhi);
+    // Refine with the weighted line through the probes around that setting (two on each side),
+    // when its slope is significant and its root stays in the bracket (not after a bisection).
+    let local = around(&summaries, first);
+    let line = weighted_line(&local, first, sd).filter(|l| l.slope * dir > 0.0 && l.slope.abs() > 2.0 * l.se_slope);
+    let mut next = first;
+    if let Some(l) = line.filter(|_| !bisected) {
+        let root = first + (search.target - l.intercept) / l.slope;
+        next = match bracket {
+            Some([lo, hi]) => {
+                let w = hi - lo;
+                root.clamp(lo + 0.1 * w, hi - 0.1 * w)
+            }
+            None => root.clamp(first - search.max_step, first + search.max_step),
+        }
+        .clamp(blo, bhi);
+    }
+    let (slope, source) = match line {
+        Some(l) => (l.slope, SlopeSource::Probes),
+        None => (search.prior_slope, SlopeSource::Prior),
     };
-    let small_move = (next - c.t).abs() * slope.abs() <= 0.5 * search.tolerance;
-    let ready = (small_move || bracket.is_some() && source == SlopeSource::Probes)
-        && half_width_at_next.is_some_and(|h| h <= search.tolerance);
+    // Ready: the local line puts the target within the tolerance at `next` with `confidence`;
+    // or, where the response is locally flat within noise, a probe at `next` already has its
+    // mean that close (a plateau near the target is verified, not searched forever).
+    let close = |h: f64, predicted: f64| {
+        h <= search.tolerance && (predicted - search.target).abs() <= 0.5 * search.tolerance
+    };
+    // Inside a bracket a line is trusted only across a short rise: its ends' fitted values at
+    // most four tolerances apart (the foot and the top of a climb are a line through a bend).
+    let short_bracket = bracket.is_some_and(|[lo, hi]| {
+        let at = |t: f64| summaries.iter().position(|q| q.t == t).map(|i| monotone[i].value);
+        match (at(lo), at(hi)) {
+            (Some(a), Some(b)) => (b - a).abs() <= 4.0 * search.tolerance,
+            _ => false,
+        }
+    });
+    let by_line = line.filter(|_| short_bracket).map(|l| {
+        // A straight line is trusted only where it is seen to be one: through at least three
+        // settings without significant lack of fit.
+        let h = l.half_width(next - first, search.confidence);
+        let straight = l.lack_of_fit_p.is_some_and(|p| p >= 0.05);
+        (h, straight && close(h, l.intercept + l.slope * (next - first)))
+    });
+    // The probes the monotone fit puts inside the tolerance band (a stretch flat within noise,
+    // or a bracket narrower than the noise can split) predict `next` by their own weighted
+    // line, significant or not — its interval carries the slope's uncertainty — when `next`
+    // lies among them.
+    let by_band = {
+        let band: Vec<ProbeSummary> = summaries
+            .iter()
+            .zip(&monotone)
+            .filter(|(_, m)| (m.value - search.target).abs() <= search.tolerance)
+            .map(|(q, _)| q.clone())
+            .collect();
+        let margin = 0.05 * search.max_step;
+        let inside = band
+            .first()
+            .zip(band.last())
+            .is_some_and(|(a, b)| a.t - margin <= next && next <= b.t + margin);
+        let n: usize = band.iter().map(|q| q.n).sum();
+        match weighted_line(&band, next, sd) {
+            _ if !inside => None,
+            Some(l) => {
+                let h = l.half_width(0.0, search.confidence);
+                Some((h, close(h, l.intercept)))
+            }
+            None => {
+                let pooled = band.iter().map(|q| q.n as f64 * q.mean).sum::<f64>() / n as f64;
+                let h = t_crit(search.confidence, dof.max(1) as f64) * sd / (n as f64).sqrt();
+                Some((h, close(h, pooled)))
+            }
+        }
+    };
+    let ready = by_line.is_some_and(|b| b.1) || by_band.is_some_and(|b| b.1);
+    let half_width_at_next = [by_line, by_band]
+        .into_iter()
+        .flatten()
+        .find(|b| b.1 == ready)
+        .or(by_line)
+        .or(by_band)
+        .map(|b| b.0)
+        .or_else(|| line.map(|l| l.half_width(next - first, search.confidence)));
     let on_bound = next <= blo || next >= bhi;
     let short = summaries
         .iter()
@@ -217,6 +318,37 @@ pub fn propose(search: &Search, probes: &[Probe]) -> Result<Proposal, DoeError> 
         ready,
         unreachable: bracket.is_none() && on_bound && short,
     })
+}
+
+/// A block of the monotone fit: the pooled mean of adjacent probe settings.
+#[derive(Debug, Clone, Copy)]
+struct Monotone {
+    value: f64,
+}
+
+/// The weighted isotonic regression of the probe means on `t` (pool-adjacent-violators, weights
+/// nᵢ), non-decreasing in `dir · y`: the response as the search assumes it, monotone, with the
+/// seed noise pooled where it makes neighbouring means run backwards. One value per probe.
+fn isotonic(p: &[ProbeSummary], dir: f64) -> Vec<Monotone> {
+    // Blocks of (weighted sum of dir·y, weight, count of probes).
+    let mut blocks: Vec<(f64, f64, usize)> = Vec::new();
+    for q in p {
+        blocks.push((dir * q.mean * q.n as f64, q.n as f64, 1));
+        while blocks.len() >= 2 {
+            let b = blocks[blocks.len() - 1];
+            let a = blocks[blocks.len() - 2];
+            if a.0 / a.1 <= b.0 / b.1 {
+                break;
+            }
+            blocks.pop();
+            blocks.pop();
+            blocks.push((a.0 + b.0, a.1 + b.1, a.2 + b.2));
+        }
+    }
+    blocks
+        .into_iter()
+        .flat_map(|(s, w, k)| std::iter::repeat_n(Monotone { value: dir * s / w }, k))
+        .collect()
 }
 
 fn check(s: &Search) -> Result<(), DoeError> {
@@ -264,15 +396,16 @@ fn pooled_sd(points: &[(f64, Vec<f64>)], prior: f64) -> (f64, usize) {
     )
 }
 
-/// The bracket of the root: the largest setting on the near side of the target (below it for a
-/// rising response, above it for a falling one) and the smallest on the far side, if they are in
-/// order (noise can put a near-side probe past a far-side one; then there is no bracket). An
-/// infeasible setting reads as a response above every target.
-fn bracket(search: &Search, p: &[ProbeSummary], dir: f64) -> Option<[f64; 2]> {
+/// The bracket of the root: the largest setting whose monotone-fit value lies on the near side
+/// of the target (below it for a rising response) and the smallest on the far side. The fit is
+/// monotone, so the two are in order whenever both sides have probes; raw means are not (noise
+/// puts a near-side mean past a far-side one), which is why the bracket is read from the fit.
+/// An infeasible setting reads as a response above every target.
+fn bracket(search: &Search, p: &[ProbeSummary], fit: &[Monotone], dir: f64) -> Option<[f64; 2]> {
     let near = |y: f64| (y - search.target) * dir < 0.0;
     let (mut near_t, mut far_t): (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
-    for q in p {
-        if near(q.mean) {
+    for (q, m) in p.iter().zip(fit) {
+        if near(m.value) {
             near_t.push(q.t);
         } else {
             far_t.push(q.t);
@@ -288,25 +421,25 @@ fn bracket(search: &Search, p: &[ProbeSummary], dir: f64) -> Option<[f64; 2]> {
     (lo.is_finite() && hi.is_finite() && lo < hi).then_some([lo, hi])
 }
 
-/// Up to three probes nearest to `c` in the setting, plus the bracket ends.
-fn local_points(
-    p: &[ProbeSummary],
-    c: &ProbeSummary,
-    bracket: Option<[f64; 2]>,
-) -> Vec<ProbeSummary> {
+/// The `k` probes nearest `t`.
+fn nearest(p: &[ProbeSummary], t: f64, k: usize) -> Vec<ProbeSummary> {
     let mut by_distance: Vec<&ProbeSummary> = p.iter().collect();
-    by_distance.sort_by(|a, b| (a.t - c.t).abs().total_cmp(&(b.t - c.t).abs()));
-    let mut local: Vec<ProbeSummary> = by_distance.into_iter().take(3).cloned().collect();
-    if let Some([lo, hi]) = bracket {
-        for end in [lo, hi] {
-            if !local.iter().any(|q| q.t == end)
-                && let Some(q) = p.iter().find(|q| q.t == end)
-            {
-                local.push(q.clone());
-            }
-        }
-    }
-    local
+    by_distance.sort_by(|a, b| (a.t - t).abs().total_cmp(&(b.t - t).abs()));
+    by_distance.into_iter().take(k).cloned().collect()
+}
+
+/// Up to two probes on each side of `t` (a probe at `t` counts on the lower side): the
+/// neighbourhood a local line through `t` is fitted to.
+fn around(p: &[ProbeSummary], t: f64) -> Vec<ProbeSummary> {
+    let below: Vec<&ProbeSummary> = p.iter().filter(|q| q.t <= t).collect();
+    let above: Vec<&ProbeSummary> = p.iter().filter(|q| q.t > t).collect();
+    below
+        .iter()
+        .rev()
+        .take(2)
+        .chain(above.iter().take(2))
+        .map(|q| (*q).clone())
+        .collect()
 }
 
 /// A weighted straight line `y = intercept + slope · (t − centre)`.
@@ -321,6 +454,9 @@ struct Line {
     xbar: f64,
     sd: f64,
     dof: f64,
+    /// p-value of the lack-of-fit χ² `Σ nᵢ(ȳᵢ − ŷᵢ)²/s²` on (settings − 2) degrees of freedom;
+    /// `None` with two settings, where a line fits any two means.
+    lack_of_fit_p: Option<f64>,
 }
 
 impl Line {
@@ -355,6 +491,21 @@ fn weighted_line(p: &[ProbeSummary], centre: f64, sd: f64) -> Option<Line> {
     let slope = sxy / sxx;
     let intercept = ybar - slope * xbar;
     let n_total: usize = p.iter().map(|q| q.n).sum();
+    let lof: f64 = p
+        .iter()
+        .zip(&x)
+        .map(|(q, x)| q.n as f64 * (q.mean - intercept - slope * x).powi(2))
+        .sum::<f64>()
+        / (sd * sd);
+    let settings = {
+        let mut ts: Vec<f64> = p.iter().map(|q| q.t).collect();
+        ts.sort_by(f64::total_cmp);
+        ts.dedup();
+        ts.len()
+    };
+    let lack_of_fit_p = (settings >= 3).then(|| {
+        ChiSquared::new((settings - 2) as f64).map_or(f64::NAN, |d| d.sf(lof))
+    });
     Some(Line {
         intercept,
         slope,
@@ -364,6 +515,7 @@ fn weighted_line(p: &[ProbeSummary], centre: f64, sd: f64) -> Option<Line> {
         xbar,
         sd,
         dof: (n_total as f64 - 2.0).max(1.0),
+        lack_of_fit_p,
     })
 }
 
@@ -451,29 +603,74 @@ mod tests {
         }
     }
 
-    /// On an exact straight line two probes put the root where the line crosses the target.
+    /// On an exact straight line two probes put the root where the line crosses the target;
+    /// verification waits for more settings, which show the line is straight, around a short
+    /// bracket.
     #[test]
-    fn two_probes_on_a_line_give_its_root() {
+    fn probes_on_a_line_give_its_root_and_more_settings_make_it_ready() {
         // y = 30 + 20 t, target 44 at t = 0.7; probes at 0.5 (40) and 1.0 (50), each ±0.1.
-        let probes = [
-            Probe {
-                t: 0.5,
-                ys: vec![39.9, 40.1, 40.0, 40.0],
-            },
-            Probe {
-                t: 1.0,
-                ys: vec![49.9, 50.1, 50.0, 50.0],
-            },
-        ];
-        let p = propose(&search(), &probes).unwrap();
+        let at = |t: f64| Probe {
+            t,
+            ys: [-0.1, 0.1, 0.0, 0.0].iter().map(|e| 30.0 + 20.0 * t + e).collect(),
+        };
+        let p = propose(&search(), &[at(0.5), at(1.0)]).unwrap();
         assert_eq!(p.bracket, Some([0.5, 1.0]));
         assert_eq!(p.slope_source, SlopeSource::Probes);
         assert!((p.next - 0.7).abs() < 1e-9, "{}", p.next);
+        assert!(!p.ready, "two settings cannot show a bend");
+        // More settings, two of them within four tolerances of each other around the root.
+        let p = propose(&search(), &[at(0.5), at(0.65), at(0.75), at(1.0)]).unwrap();
+        assert_eq!(p.bracket, Some([0.65, 0.75]));
+        assert!((p.next - 0.7).abs() < 1e-9, "{}", p.next);
         assert!(
             p.ready,
-            "a tight line predicts within tolerance: {:?}",
+            "a tight straight line predicts within tolerance: {:?}",
             p.half_width_at_next
         );
+    }
+
+    /// The foot and the top of a climb: the line through them bends (lack of fit), so the
+    /// search probes the interpolated root instead of verifying it.
+    #[test]
+    fn a_line_that_bends_is_not_trusted_for_verification() {
+        let probes = [
+            Probe { t: 0.0, ys: vec![38.0, 38.2, 37.9, 38.1] },
+            Probe { t: 0.5, ys: vec![48.0, 48.2, 47.9, 48.1] },
+            Probe { t: 1.0, ys: vec![49.0, 49.2, 48.9, 49.1] },
+        ];
+        let p = propose(&search(), &probes).unwrap();
+        assert!(p.bracket.is_some_and(|[lo, hi]| lo == 0.0 && hi == 0.5));
+        assert!(!p.ready, "{p:?}");
+        assert!(p.next > 0.05 && p.next < 0.45, "{}", p.next);
+    }
+
+    /// Noise that runs a plateau's means backwards still brackets the root: the bracket is read
+    /// from the monotone fit, and a cluster of probes at the root is verified, not split forever.
+    #[test]
+    fn a_noisy_plateau_is_bracketed_through_the_monotone_fit() {
+        let mut s = search();
+        s.target = 48.0;
+        s.prior_sd = 1.7;
+        let probes = [
+            Probe { t: 0.1, ys: vec![44.0, 45.0, 43.5, 44.5] },
+            Probe { t: 0.3, ys: vec![49.0, 48.5, 49.5, 48.8] },
+            Probe { t: 0.4, ys: vec![47.0, 47.5, 47.2, 47.4] },
+            Probe { t: 0.6, ys: vec![49.2, 48.4, 49.0, 49.6] },
+        ];
+        // Raw means 44.25, 48.95, 47.28, 49.05: no raw bracket (0.4 below, 0.3 above).
+        let p = propose(&s, &probes).unwrap();
+        let [lo, hi] = p.bracket.expect("bracket from the monotone fit");
+        assert!(lo == 0.1 && hi == 0.3, "{lo} {hi}");
+        assert!(p.next > 0.1 && p.next < 0.3);
+        // Many seeds at one setting whose mean is on target: ready there.
+        let cluster = [
+            Probe { t: 0.2, ys: vec![47.5, 48.6, 47.9, 48.3, 48.1, 47.7, 48.4, 47.8] },
+            Probe { t: 0.2, ys: vec![48.2, 47.6, 48.0, 48.5, 47.9, 48.1, 47.7, 48.3] },
+        ];
+        let all: Vec<Probe> = probes.iter().cloned().chain(cluster).collect();
+        let p = propose(&s, &all).unwrap();
+        assert!(p.ready, "{p:?}");
+        assert!((p.next - 0.2).abs() < 0.05, "{}", p.next);
     }
 
     /// One probe: the prior slope and the trust region decide, and nothing is ready.

@@ -269,10 +269,25 @@ fn fit_all(
 /// The full quadratic, or — when infeasible points left the design unable to estimate some
 /// terms (a factor measured at two levels has no curvature) — the quadratic without them, down
 /// to the first-order model. The fit lists its terms, so the report shows which model it is.
+/// Where the replicates show the seed variance changing across the box significantly, the fit
+/// is weighted by it ([`doe::variance`]; `box_behnken.replicates` ≥ 2 gives it the groups).
 fn fit_what_the_runs_allow(data: &Dataset, response: &str) -> Result<Fit, doe::DoeError> {
+    let coded = data.coded_runs();
+    let y = data.response(response)?.to_vec();
+    let variance = doe::fit_variance(&coded, &y).weights().cloned();
+    let fit = |terms: &[doe::Term]| {
+        doe::fit::fit_coded_weighted(
+            response,
+            data.factors.clone(),
+            coded.clone(),
+            y.clone(),
+            terms,
+            variance.clone(),
+        )
+    };
     let mut terms = doe::terms::quadratic_terms(data.factors.len());
     for _ in 0..terms.len() {
-        match doe::fit_model(data, response, &terms) {
+        match fit(&terms) {
             Err(doe::DoeError::Aliased { aliased, .. }) if !aliased.is_empty() => {
                 terms.retain(|t| !aliased.contains(&t.to_string()));
             }
@@ -282,7 +297,7 @@ fn fit_what_the_runs_allow(data: &Dataset, response: &str) -> Result<Fit, doe::D
             other => return other,
         }
     }
-    doe::fit_model(data, response, &terms)
+    fit(&terms)
 }
 
 /// The desirability optimum with the first response aimed at `target`.

@@ -119,6 +119,7 @@ pub(crate) fn start(
             start[j] += step_t;
         }
         start[j] = start[j].clamp(bounds[0], bounds[1]);
+        let bounds = runnable_bounds(step, &start, j, bounds);
         let search = Search {
             target: target.value,
             tolerance,
@@ -172,6 +173,38 @@ pub(crate) fn start(
     state.sequential = searches;
     info!(campaign = %step.c.id, targets = targets.len(), "fitted; searching each target from its one-shot optimum");
     Some(step.go(CampaignStage::Verification, &state, fit_rows, new_runs))
+}
+
+/// The part of `bounds` the experiment accepts along factor `j` from `start`: where an end's
+/// spec fails the experiment's check (γ < 0 J/m² past the design's lower edge), the end moves to
+/// the boundary of what passes, found by bisection. Proposals clamped to it are always runnable,
+/// so a search whose target lies at the edge probes the edge instead of being pulled back
+/// towards its best probe by [`runnable`] round after round.
+fn runnable_bounds(step: &Step, start: &[f64], j: usize, bounds: [f64; 2]) -> [f64; 2] {
+    let passes = |t: f64| {
+        let mut a = start.to_vec();
+        a[j] = t;
+        (step.check)(&step.plan.spec_at(&a, step.plan.seed)).is_ok()
+    };
+    if !passes(start[j]) {
+        return bounds;
+    }
+    let edge = |mut bad: f64| {
+        if passes(bad) {
+            return bad;
+        }
+        let mut good = start[j];
+        for _ in 0..60 {
+            let mid = 0.5 * (good + bad);
+            if passes(mid) {
+                good = mid;
+            } else {
+                bad = mid;
+            }
+        }
+        good
+    };
+    [edge(bounds[0]), edge(bounds[1])]
 }
 
 /// The setting nearest `t` on the way back to `safe` whose spec passes the experiment's check.
@@ -373,6 +406,10 @@ pub(crate) fn after_round(
                         })
                         .map_or(p.next, |b| b.t);
                     let r = (p.next, p.ready, p.unreachable, best);
+                    #[cfg(test)]
+                    if std::env::var("DEMCAL_DEBUG_SEARCH").is_ok() {
+                        eprintln!("DEBUG {} next {:.4} ready {} bracket {:?} slope {:.1} {:?} hw {:?} probes {:?}", s.name, p.next, p.ready, p.bracket, p.slope, p.slope_source, p.half_width_at_next, p.probes.iter().map(|q| (format!("{:.4}", q.t), q.n, format!("{:.2}", q.mean))).collect::<Vec<_>>());
+                    }
                     s.proposal = Some(p);
                     r
                 }

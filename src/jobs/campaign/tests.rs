@@ -326,3 +326,76 @@ fn a_target_out_of_reach_ends_without_a_verified_set() {
         "{o:?}"
     );
 }
+
+/// The response the Korla campaign met on the real heap (docs/perf/campaign.md, 2026-12-25):
+/// along γ with the other factors at the shared optimum it climbs from 38° to 48° within
+/// 0.1 J/m², then rises only ~2.5° per J/m² under a seed sd of 1.7°. Three targets sit on the
+/// climb, the fourth (49.72°) on the plateau.
+fn korla_line(x: &[f64], seed: u64) -> Outcome {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6b6f);
+    let noise: f64 = (0..12).map(|_| rng.r#gen::<f64>()).sum::<f64>() - 6.0;
+    Ok(korla_line_mean(x) + 1.7 * noise)
+}
+
+fn korla_line_mean(x: &[f64]) -> f64 {
+    38.0 + 10.5 * (1.0 - (-x[0].max(0.0) / 0.035).exp()) + 2.5 * x[0] + 4.0 * (x[1] - 0.27)
+        - 20.0 * (x[2] - 0.13)
+}
+
+/// A climb and a noisy plateau on one line: every target is verified within the budget. Before
+/// the bracket was read from a monotone fit, the plateau's noisy means left two of the four
+/// targets without a bracket, probing one setting until the budget ran out (the real run).
+#[test]
+fn a_climb_then_a_noisy_plateau_verifies_every_target() {
+    let mut verified = 0;
+    let mut total = 0;
+    for seed in [1u64, 2, 3, 4, 5] {
+        let plan = plan_json(json!({
+            "seed": seed,
+            "steepest": {"start": [0.0, 0.15, 0.15], "step": [0.6, 0.12, -0.02], "points": 6},
+            "box_behnken": {"centre_points": 5},
+            "sequential": {"max_runs": 60},
+            "responses": [{"name": "angle_deg", "target": 46.97, "tolerance": 1.0}],
+            "targets": [
+                {"name": "0-50", "value": 44.42}, {"name": "50-100", "value": 45.84},
+                {"name": "100-150", "value": 47.90}, {"name": "150-200", "value": 49.72}]}));
+        let (row, _) = simulate(&plan, &korla_line);
+        assert_eq!(row.status, CampaignStatus::Succeeded, "{:?}", row.error);
+        let st = state_of(&row);
+        for s in &st.sequential {
+            total += 1;
+            let o = s.outcome.as_ref().expect("outcome");
+            let truth = korla_line_mean(&o.actual);
+            eprintln!(
+                "seed {seed} {}: {:?} after {} runs at γ {:.4}, true mean {truth:.2}, verified {:?}",
+                s.name,
+                o.ended_by,
+                o.runs_used,
+                o.actual[0],
+                o.verification.as_ref().map(|v| (v.mean, v.ci))
+            );
+            if o.ended_by != EndedBy::Verified {
+                for r in &s.rounds {
+                    eprintln!("    {:?} t {:.4} verification {:?}", r.kind, r.t, r.verification.as_ref().map(|v| v.mean));
+                }
+                if let Some(p) = &s.proposal {
+                    eprintln!("    proposal next {:.4} bracket {:?} slope {:.1} {:?} hw {:?} ready {}", p.next, p.bracket, p.slope, p.slope_source, p.half_width_at_next, p.ready);
+                    for q in &p.probes {
+                        eprintln!("      probe t {:.4} n {} mean {:.2}", q.t, q.n, q.mean);
+                    }
+                }
+            }
+            if o.ended_by == EndedBy::Verified {
+                verified += 1;
+                assert!(
+                    (truth - s.search.target).abs() < 1.5,
+                    "seed {seed} {}: verified where the true mean is {truth}",
+                    s.name
+                );
+            }
+        }
+    }
+    // A verification of 10 seeds at a setting whose true mean is on target passes with
+    // probability ~0.9 (both criteria), and a search gets up to two or three of them.
+    assert!(verified >= 18, "verified {verified} of {total}");
+}

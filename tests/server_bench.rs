@@ -5,6 +5,7 @@
 //! cargo test --release --test server_bench -- --ignored --nocapture
 //! DEMCAL_BENCH_SUBMISSIONS=5000 DEMCAL_BENCH_CLIENTS=16 cargo test --release --test server_bench -- --ignored --nocapture
 //! DEMCAL_BENCH_SIM_NICE=0 cargo test --release --test server_bench -- --ignored --nocapture   # simulations at server priority
+//! DEMCAL_BENCH_DATABASE_URL=postgres://postgres@127.0.0.1:5432/test cargo test --release --test server_bench -- --ignored --nocapture
 //! ```
 //!
 //! Setup: a server on an ephemeral port with a temporary SQLite file and 2 workers, both running
@@ -39,6 +40,11 @@ async fn submission_throughput_and_latency_with_busy_workers() {
     let clients = env_usize("DEMCAL_BENCH_CLIENTS", 8);
     let dir = tempfile::tempdir().unwrap();
     let mut config = test_config(&dir.path().join("demcal.db"));
+    // PostgreSQL instead of the temporary SQLite file, when given.
+    if let Ok(url) = std::env::var("DEMCAL_BENCH_DATABASE_URL") {
+        config.server.database_url = url;
+    }
+    let store = config.server.database_url.clone();
     config.queue.sim_nice = env_usize("DEMCAL_BENCH_SIM_NICE", 10) as i32;
     let nice = config.queue.sim_nice;
     let s = TestServer::start_with(config, test_registry()).await;
@@ -68,6 +74,9 @@ async fn submission_throughput_and_latency_with_busy_workers() {
         s.wait_running(id).await;
     }
 
+    // Jobs already queued in the store (a PostgreSQL database may hold earlier ones).
+    let (_, before) = s.get("/api/v1/jobs?status=queued&limit=1").await;
+    let queued_before = before["total"].as_u64().unwrap_or(0) as usize;
     // Warm-up (connections, SQLite page cache), not measured.
     for i in 0..50 {
         let mut spec = tiny_scene();
@@ -119,10 +128,18 @@ async fn submission_throughput_and_latency_with_busy_workers() {
     let (_, running) = s.get("/api/v1/jobs?status=running").await;
     assert_eq!(running["total"], 2, "both workers must still be simulating");
     let (_, queued) = s.get("/api/v1/jobs?status=queued&limit=1").await;
-    assert_eq!(queued["total"].as_u64().unwrap() as usize, n + 50);
+    assert_eq!(
+        queued["total"].as_u64().unwrap() as usize,
+        queued_before + n + 50
+    );
     println!(
-        "server_bench: {n} submissions from {clients} clients in {wall:.3} s = {rate:.0} submissions/s; \
+        "server_bench ({}): {n} submissions from {clients} clients in {wall:.3} s = {rate:.0} submissions/s; \
          latency ms p50 {p50:.2} p90 {p90:.2} p99 {p99:.2} max {max:.2}; workers busy: 2 of 2 (repose, nice {nice}); load average {}",
+        if store.starts_with("postgres") {
+            "PostgreSQL"
+        } else {
+            "SQLite"
+        },
         std::fs::read_to_string("/proc/loadavg")
             .unwrap_or_default()
             .trim()

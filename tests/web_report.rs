@@ -3,6 +3,7 @@
 //! order, the contour title cut off at the left, and run rows without links to their results.
 
 use demcal::api::report::{Links, render, render_body};
+use demcal::jobs::campaign::Campaign;
 use demcal::plot::{Contour, Plot};
 use demcal::store::{CampaignRow, CampaignStage, CampaignStatus, DoeRunRow, DoeStage, JobStatus};
 use serde_json::{Value, json};
@@ -21,8 +22,8 @@ fn plan() -> Value {
     })
 }
 
-fn campaign(state: Value) -> CampaignRow {
-    CampaignRow {
+fn campaign(state: Value) -> Campaign {
+    Campaign::parse(CampaignRow {
         id: "c-1".into(),
         name: "report-check".into(),
         kind: "surface".into(),
@@ -35,7 +36,8 @@ fn campaign(state: Value) -> CampaignRow {
         created_at: 0,
         updated_at: 0,
         finished_at: None,
-    }
+    })
+    .expect("a stored campaign that parses")
 }
 
 fn run(stage: DoeStage, order: i64, job: &str, status: JobStatus) -> DoeRunRow {

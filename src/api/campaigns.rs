@@ -14,7 +14,7 @@ use super::extract::{
     ApiPath, ApiQuery, Page, idempotency_key, opt_timestamp, submission_body, timestamp,
 };
 use super::state::AppState;
-use crate::jobs::campaign::{check_plan, new_campaign};
+use crate::jobs::campaign::{Campaign, check_plan, new_campaign};
 use crate::store::{CampaignRow, DoeRunRow, JobStatus};
 
 fn summary(c: &CampaignRow) -> Value {
@@ -129,12 +129,13 @@ pub async fn list(
 pub async fn detail(
     state: &AppState,
     id: &str,
-) -> Result<(CampaignRow, Vec<DoeRunRow>, Vec<(String, Value)>), ApiError> {
+) -> Result<(Campaign, Vec<DoeRunRow>, Vec<(String, Value)>), ApiError> {
     let c = state
         .store()
         .campaign(id)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("campaign {id}")))?;
+    let c = Campaign::parse(c).map_err(|e| ApiError::Internal(e.to_string()))?;
     let runs = state.store().doe_runs(id).await?;
     let fits = state.store().fits(id).await?;
     Ok((c, runs, fits))
@@ -145,22 +146,23 @@ pub async fn get(
     ApiPath(id): ApiPath<String>,
 ) -> Result<Json<Value>, ApiError> {
     let (c, runs, fits) = detail(&state, &id).await?;
-    let mut v = summary(&c);
+    let mut v = summary(&c.row);
     let done = runs
         .iter()
         .filter(|r| r.job_status == JobStatus::Succeeded)
         .count();
     v["progress"] = json!({ "runs_total": runs.len(), "runs_succeeded": done });
-    v["plan"] = c.plan.clone();
-    v["steepest"] = c.state.get("steepest").cloned().unwrap_or(Value::Null);
-    v["box_behnken"] = c.state.get("box_behnken").cloned().unwrap_or(Value::Null);
-    v["optimum"] = c.state.get("optimum").cloned().unwrap_or(Value::Null);
-    v["target_set"] = c.state.get("target_set").cloned().unwrap_or(Value::Null);
-    v["verification"] = c.state.get("verification").cloned().unwrap_or(Value::Null);
-    v["no_heap_runs"] = c.state.get("no_heap_runs").cloned().unwrap_or(json!([]));
-    v["infeasible"] = c.state.get("infeasible").cloned().unwrap_or(json!([]));
-    v["replacements"] = c.state.get("replacements").cloned().unwrap_or(json!([]));
-    v["sequential"] = c.state.get("sequential").cloned().unwrap_or(json!([]));
+    v["plan"] = c.row.plan.clone();
+    let st = &c.state;
+    v["steepest"] = json!(st.steepest);
+    v["box_behnken"] = json!(st.box_behnken);
+    v["optimum"] = json!(st.optimum);
+    v["target_set"] = json!(st.target_set);
+    v["verification"] = json!(st.verification);
+    v["no_heap_runs"] = json!(st.no_heap_runs);
+    v["infeasible"] = json!(st.infeasible);
+    v["replacements"] = json!(st.replacements);
+    v["sequential"] = json!(st.sequential);
     v["runs"] = json!(runs.iter().map(run_view).collect::<Vec<_>>());
     v["fits"] = Value::Object(fits.into_iter().collect());
     Ok(Json(v))

@@ -12,9 +12,9 @@ use serde_json::Value;
 
 use crate::doe::Term;
 use crate::jobs::campaign::state::{CampaignState, TargetSearch};
-use crate::jobs::campaign::{CampaignPlan, driver::campaign_fits};
+use crate::jobs::campaign::{Campaign, CampaignPlan, driver::campaign_fits};
 use crate::plot::{Chart, Contour, Plot, escape, format_value};
-use crate::store::{CampaignRow, DoeRunRow, DoeStage, JobStatus};
+use crate::store::{DoeRunRow, DoeStage, JobStatus};
 
 /// Where a run row's links point.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -45,8 +45,8 @@ impl Links {
 
 /// Factor settings as `name = value` pairs with readable numbers (stored vectors hold the
 /// raw floats, e.g. 0.10999999999999999 for a centre reached by steps of −0.02).
-fn named_values(plan: &CampaignPlan, v: &Value, prefix: &str) -> String {
-    let Some(values) = v.as_array() else {
+fn named_values(plan: &CampaignPlan, v: Option<&[f64]>, prefix: &str) -> String {
+    let Some(values) = v else {
         return "–".into();
     };
     values
@@ -57,7 +57,7 @@ fn named_values(plan: &CampaignPlan, v: &Value, prefix: &str) -> String {
                 .factors
                 .get(i)
                 .map_or_else(|| format!("X{}", i + 1), |f| f.name.clone());
-            format!("{} = {prefix}{}", escape(&name), num(x))
+            format!("{} = {prefix}{}", escape(&name), format_value(*x))
         })
         .collect::<Vec<_>>()
         .join(", ")
@@ -260,7 +260,8 @@ fn fit_section(out: &mut String, response: &str, fit: &Value) {
 }
 
 /// The whole report page.
-pub fn render(c: &CampaignRow, runs: &[DoeRunRow], fits: &[(String, Value)]) -> String {
+pub fn render(campaign: &Campaign, runs: &[DoeRunRow], fits: &[(String, Value)]) -> String {
+    let c = &campaign.row;
     let mut out = String::new();
     let _ = write!(
         out,
@@ -282,7 +283,7 @@ pub fn render(c: &CampaignRow, runs: &[DoeRunRow], fits: &[(String, Value)]) -> 
     if let Some(e) = &c.error {
         let _ = write!(out, "<p><b>error:</b> {}</p>", escape(e));
     }
-    out.push_str(&render_body(c, runs, fits, Links::Api));
+    out.push_str(&render_body(campaign, runs, fits, Links::Api));
     out.push_str("</body></html>");
     out
 }
@@ -290,16 +291,14 @@ pub fn render(c: &CampaignRow, runs: &[DoeRunRow], fits: &[(String, Value)]) -> 
 /// The report's sections after the title (targets, path, design, fits with ANOVA, plots,
 /// optimum, verification), as an HTML fragment.
 pub fn render_body(
-    c: &CampaignRow,
+    c: &Campaign,
     runs: &[DoeRunRow],
     fits: &[(String, Value)],
     links: Links,
 ) -> String {
     let mut out = String::new();
-    let Ok(plan) = serde_json::from_value::<CampaignPlan>(c.plan.clone()) else {
-        out.push_str("<p>stored plan unreadable</p>");
-        return out;
-    };
+    let plan = &c.plan;
+    let state = &c.state;
     out.push_str("<h2>Targets</h2><ul>");
     for r in &plan.responses {
         let _ = write!(
@@ -313,9 +312,9 @@ pub fn render_body(
     let of = |s: DoeStage| runs.iter().filter(|r| r.stage == s).collect::<Vec<_>>();
     let path = of(DoeStage::Steepest);
     if !path.is_empty() {
-        let best = c.state["steepest"]["best_point"].as_i64().map(|b| b - 1);
+        let best = state.steepest.as_ref().map(|s| s.best_point as i64 - 1);
         out.push_str("<h2>Steepest path</h2>");
-        runs_table(&mut out, &plan, &path, best, links);
+        runs_table(&mut out, plan, &path, best, links);
         for rp in &plan.responses {
             let pts: Vec<(f64, f64)> = path
                 .iter()
@@ -333,25 +332,31 @@ pub fn render_body(
                 .hline("target", rp.target);
             out.push_str(&inline(chart.to_svg()));
         }
-        missing_points(&mut out, &plan, &path);
+        missing_points(&mut out, plan, &path);
     }
     let bbd = of(DoeStage::BoxBehnken);
     if !bbd.is_empty() {
         let _ = write!(
             out,
             "<h2>Box–Behnken design</h2><p>centre: {} · half ranges: {}</p>",
-            named_values(&plan, &c.state["box_behnken"]["centre"], ""),
-            named_values(&plan, &c.state["box_behnken"]["half_range"], "±")
+            named_values(plan, state.box_behnken.as_ref().map(|b| &b.centre[..]), ""),
+            named_values(
+                plan,
+                state.box_behnken.as_ref().map(|b| &b.half_range[..]),
+                "±"
+            )
         );
-        runs_table(&mut out, &plan, &bbd, None, links);
+        runs_table(&mut out, plan, &bbd, None, links);
     }
     if !fits.is_empty() {
         out.push_str("<h2>Response surfaces</h2>");
         for (name, fit) in fits {
             fit_section(&mut out, name, fit);
         }
-        let optimum_coded: Vec<f64> =
-            serde_json::from_value(c.state["optimum"]["coded"].clone()).unwrap_or_default();
+        let optimum_coded: Vec<f64> = state
+            .optimum
+            .as_ref()
+            .map_or_else(Vec::new, |o| o.coded.clone());
         if let Some(models) = campaign_fits(c, runs) {
             for fit in &models {
                 let observed: Vec<(f64, f64)> = fit
@@ -397,8 +402,7 @@ pub fn render_body(
             }
         }
     }
-    let opt = &c.state["optimum"];
-    if !opt.is_null() {
+    if let Some(opt) = &state.optimum {
         out.push_str(
             "<h2>Optimum</h2><table><tr><th>factor</th><th>coded</th><th>actual</th></tr>",
         );
@@ -407,40 +411,38 @@ pub fn render_body(
                 out,
                 "<tr><td>{}</td><td>{}</td><td>{}</td></tr>",
                 escape(&f.name),
-                num(&opt["coded"][i]),
-                num(&opt["actual"][i])
+                opt.coded.get(i).map_or("–".into(), |x| format_value(*x)),
+                opt.actual.get(i).map_or("–".into(), |x| format_value(*x))
             );
         }
         out.push_str(
             "</table><table><tr><th>response</th><th>predicted</th><th>desirability</th></tr>",
         );
-        for p in opt["predictions"].as_array().into_iter().flatten() {
+        for p in &opt.predictions {
             let _ = write!(
                 out,
                 "<tr><td>{}</td><td>{}</td><td>{}</td></tr>",
-                escape(p["response"].as_str().unwrap_or("")),
-                num(&p["value"]),
-                num(&p["desirability"])
+                escape(&p.response),
+                format_value(p.value),
+                format_value(p.desirability)
             );
         }
         let _ = write!(
             out,
             "</table><p>overall desirability {}</p>",
-            num(&opt["desirability"])
+            format_value(opt.desirability)
         );
-        if let Some(s) = c.state["target_set"]["summary"].as_str() {
-            let _ = write!(out, "<p>non-uniqueness: {}</p>", escape(s));
+        if let Some(t) = &state.target_set {
+            let _ = write!(out, "<p>non-uniqueness: {}</p>", escape(&t.summary));
         }
     }
-    if let Ok(state) = CampaignState::parse(&c.id, &c.state) {
-        sequential_section(&mut out, &c.id, &plan, &state, links);
-        infeasible_section(&mut out, &state);
-    }
+    sequential_section(&mut out, &c.row.id, plan, state, links);
+    infeasible_section(&mut out, state);
     let ver = of(DoeStage::Verification);
     if !ver.is_empty() {
         out.push_str("<h2>Verification</h2>");
-        runs_table(&mut out, &plan, &ver, None, links);
-        if let Some(checks) = c.state["verification"].as_array() {
+        runs_table(&mut out, plan, &ver, None, links);
+        if let Some(checks) = &state.verification {
             out.push_str("<table><tr><th>response</th><th>n</th><th>mean</th><th>sd</th><th>predicted</th><th>prediction interval</th><th>within</th><th>vs prediction %</th><th>target</th><th>vs target %</th></tr>");
             for v in checks {
                 let _ = write!(

@@ -128,7 +128,13 @@ impl Fit {
         // Weighted sums of squares for a weighted fit (weights of mean 1; all 1 for OLS).
         let w = self.weights();
         let sw: f64 = w.iter().sum();
-        let mean = self.observed.iter().zip(&w).map(|(y, w)| w * y).sum::<f64>() / sw;
+        let mean = self
+            .observed
+            .iter()
+            .zip(&w)
+            .map(|(y, w)| w * y)
+            .sum::<f64>()
+            / sw;
         let centre = if has_intercept { mean } else { 0.0 };
         let total_ss: f64 = self
             .observed

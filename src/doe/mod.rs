@@ -80,7 +80,7 @@ pub use dataset::{Dataset, Response};
 pub use design::Design;
 pub use error::DoeError;
 pub use fit::{Fit, Prediction, fit_model, fit_quadratic};
-pub use variance::{VarianceFinding, VarianceModel, fit_variance};
 pub use named::Named;
 pub use report::{FitReport, ResponseReport};
 pub use terms::Term;
+pub use variance::{VarianceFinding, VarianceModel, fit_variance};

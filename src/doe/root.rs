@@ -156,11 +156,7 @@ pub fn propose(search: &Search, probes: &[Probe]) -> Result<Proposal, DoeError> 
             se: sd / (ys.len() as f64).sqrt(),
         })
         .collect();
-    let dir = if search.prior_slope < 0.0 {
-        -1.0
-    } else {
-        1.0
-    };
+    let dir = if search.prior_slope < 0.0 { -1.0 } else { 1.0 };
     let monotone = isotonic(&summaries, dir);
     let bracket = bracket(search, &summaries, &monotone, dir);
     let [blo, bhi] = search.bounds;
@@ -194,11 +190,7 @@ pub fn propose(search: &Search, probes: &[Probe]) -> Result<Proposal, DoeError> 
             let below = monotone
                 .iter()
                 .all(|m| (m.value - search.target) * dir < 0.0);
-            let edge = if below {
-                summaries.len() - 1
-            } else {
-                0
-            };
+            let edge = if below { summaries.len() - 1 } else { 0 };
             let e = &summaries[edge];
             let local = nearest(&summaries, e.t, 3);
             let step = match weighted_line(&local, e.t, sd) {
@@ -220,7 +212,8 @@ pub fn propose(search: &Search, probes: &[Probe]) -> Result<Proposal, DoeError> 
     // Refine with the weighted line through the probes around that setting (two on each side),
     // when its slope is significant and its root stays in the bracket (not after a bisection).
     let local = around(&summaries, first);
-    let line = weighted_line(&local, first, sd).filter(|l| l.slope * dir > 0.0 && l.slope.abs() > 2.0 * l.se_slope);
+    let line = weighted_line(&local, first, sd)
+        .filter(|l| l.slope * dir > 0.0 && l.slope.abs() > 2.0 * l.se_slope);
     let mut next = first;
     if let Some(l) = line.filter(|_| !bisected) {
         let root = first + (search.target - l.intercept) / l.slope;
@@ -246,7 +239,12 @@ pub fn propose(search: &Search, probes: &[Probe]) -> Result<Proposal, DoeError> 
     // Inside a bracket a line is trusted only across a short rise: its ends' fitted values at
     // most four tolerances apart (the foot and the top of a climb are a line through a bend).
     let short_bracket = bracket.is_some_and(|[lo, hi]| {
-        let at = |t: f64| summaries.iter().position(|q| q.t == t).map(|i| monotone[i].value);
+        let at = |t: f64| {
+            summaries
+                .iter()
+                .position(|q| q.t == t)
+                .map(|i| monotone[i].value)
+        };
         match (at(lo), at(hi)) {
             (Some(a), Some(b)) => (b - a).abs() <= 4.0 * search.tolerance,
             _ => false,
@@ -257,7 +255,10 @@ pub fn propose(search: &Search, probes: &[Probe]) -> Result<Proposal, DoeError> 
         // settings without significant lack of fit.
         let h = l.half_width(next - first, search.confidence);
         let straight = l.lack_of_fit_p.is_some_and(|p| p >= 0.05);
-        (h, straight && close(h, l.intercept + l.slope * (next - first)))
+        (
+            h,
+            straight && close(h, l.intercept + l.slope * (next - first)),
+        )
     });
     // The probes the monotone fit puts inside the tolerance band (a stretch flat within noise,
     // or a bracket narrower than the noise can split) predict `next` by their own weighted
@@ -503,9 +504,8 @@ fn weighted_line(p: &[ProbeSummary], centre: f64, sd: f64) -> Option<Line> {
         ts.dedup();
         ts.len()
     };
-    let lack_of_fit_p = (settings >= 3).then(|| {
-        ChiSquared::new((settings - 2) as f64).map_or(f64::NAN, |d| d.sf(lof))
-    });
+    let lack_of_fit_p = (settings >= 3)
+        .then(|| ChiSquared::new((settings - 2) as f64).map_or(f64::NAN, |d| d.sf(lof)));
     Some(Line {
         intercept,
         slope,
@@ -611,7 +611,10 @@ mod tests {
         // y = 30 + 20 t, target 44 at t = 0.7; probes at 0.5 (40) and 1.0 (50), each ±0.1.
         let at = |t: f64| Probe {
             t,
-            ys: [-0.1, 0.1, 0.0, 0.0].iter().map(|e| 30.0 + 20.0 * t + e).collect(),
+            ys: [-0.1, 0.1, 0.0, 0.0]
+                .iter()
+                .map(|e| 30.0 + 20.0 * t + e)
+                .collect(),
         };
         let p = propose(&search(), &[at(0.5), at(1.0)]).unwrap();
         assert_eq!(p.bracket, Some([0.5, 1.0]));
@@ -634,9 +637,18 @@ mod tests {
     #[test]
     fn a_line_that_bends_is_not_trusted_for_verification() {
         let probes = [
-            Probe { t: 0.0, ys: vec![38.0, 38.2, 37.9, 38.1] },
-            Probe { t: 0.5, ys: vec![48.0, 48.2, 47.9, 48.1] },
-            Probe { t: 1.0, ys: vec![49.0, 49.2, 48.9, 49.1] },
+            Probe {
+                t: 0.0,
+                ys: vec![38.0, 38.2, 37.9, 38.1],
+            },
+            Probe {
+                t: 0.5,
+                ys: vec![48.0, 48.2, 47.9, 48.1],
+            },
+            Probe {
+                t: 1.0,
+                ys: vec![49.0, 49.2, 48.9, 49.1],
+            },
         ];
         let p = propose(&search(), &probes).unwrap();
         assert!(p.bracket.is_some_and(|[lo, hi]| lo == 0.0 && hi == 0.5));
@@ -652,10 +664,22 @@ mod tests {
         s.target = 48.0;
         s.prior_sd = 1.7;
         let probes = [
-            Probe { t: 0.1, ys: vec![44.0, 45.0, 43.5, 44.5] },
-            Probe { t: 0.3, ys: vec![49.0, 48.5, 49.5, 48.8] },
-            Probe { t: 0.4, ys: vec![47.0, 47.5, 47.2, 47.4] },
-            Probe { t: 0.6, ys: vec![49.2, 48.4, 49.0, 49.6] },
+            Probe {
+                t: 0.1,
+                ys: vec![44.0, 45.0, 43.5, 44.5],
+            },
+            Probe {
+                t: 0.3,
+                ys: vec![49.0, 48.5, 49.5, 48.8],
+            },
+            Probe {
+                t: 0.4,
+                ys: vec![47.0, 47.5, 47.2, 47.4],
+            },
+            Probe {
+                t: 0.6,
+                ys: vec![49.2, 48.4, 49.0, 49.6],
+            },
         ];
         // Raw means 44.25, 48.95, 47.28, 49.05: no raw bracket (0.4 below, 0.3 above).
         let p = propose(&s, &probes).unwrap();
@@ -664,8 +688,14 @@ mod tests {
         assert!(p.next > 0.1 && p.next < 0.3);
         // Many seeds at one setting whose mean is on target: ready there.
         let cluster = [
-            Probe { t: 0.2, ys: vec![47.5, 48.6, 47.9, 48.3, 48.1, 47.7, 48.4, 47.8] },
-            Probe { t: 0.2, ys: vec![48.2, 47.6, 48.0, 48.5, 47.9, 48.1, 47.7, 48.3] },
+            Probe {
+                t: 0.2,
+                ys: vec![47.5, 48.6, 47.9, 48.3, 48.1, 47.7, 48.4, 47.8],
+            },
+            Probe {
+                t: 0.2,
+                ys: vec![48.2, 47.6, 48.0, 48.5, 47.9, 48.1, 47.7, 48.3],
+            },
         ];
         let all: Vec<Probe> = probes.iter().cloned().chain(cluster).collect();
         let p = propose(&s, &all).unwrap();

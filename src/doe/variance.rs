@@ -13,8 +13,9 @@
 //!   `Var[ln s²] = ψ′(ν/2)` (ψ the digamma, ψ′ the trigamma function), so no scale is estimated;
 //! - the trend is used only when it is significant: the Wald statistic of `c₁ … c_k` against
 //!   χ²_k at level [`TREND_ALPHA`] (1 %: the χ² reading of log variances on 2 dof is liberal,
-//!   2.75 % false trends measured at that level). Without that guard a noise-free design would be weighted by the
-//!   noise of its own variance estimates (a 1-df variance is uncertain by a factor of ~9).
+//!   2.75 % false trends measured at that level). Without that guard a design of equal
+//!   variances would be weighted by the noise of its own variance estimates (a 1-df variance is
+//!   uncertain by a factor of ~9).
 //!
 //! The weights `w(x) = 1/σ²(x)` are normalised to a mean of 1 over the fitted runs, so a
 //! weighted fit's MSE stays in the response's squared units (the variance of a run of average
@@ -244,9 +245,7 @@ mod tests {
     }
 
     fn factors() -> Vec<Factor> {
-        (0..3)
-            .map(|i| Factor::unit(&format!("x{i}")))
-            .collect()
+        (0..3).map(|i| Factor::unit(&format!("x{i}"))).collect()
     }
 
     /// A standard normal draw (Box–Muller).
@@ -328,7 +327,10 @@ mod tests {
             var_of(&wls_b),
             var_of(&ols_b)
         );
-        assert!(found as f64 >= 0.55 * trials as f64, "trend found {found}/{trials}");
+        assert!(
+            found as f64 >= 0.55 * trials as f64,
+            "trend found {found}/{trials}"
+        );
         // ln σ² = const + 1.6 x₁.
         let mean_slope = slope.iter().sum::<f64>() / slope.len() as f64;
         assert!((mean_slope - 1.6).abs() < 0.2, "mean slope {mean_slope}");
@@ -337,8 +339,14 @@ mod tests {
         // the weighted interval at the quiet corner is honest and much narrower.
         let ratio = var_of(&wls_b) / var_of(&ols_b);
         assert!(ratio < 1.1, "var(b1) WLS/OLS = {ratio}");
-        assert!(wls_cover as f64 >= 0.9 * trials as f64, "WLS PI covered {wls_cover}/{trials}");
-        assert!(wls_width < 0.7 * ols_width, "PI width WLS {wls_width} vs OLS {ols_width}");
+        assert!(
+            wls_cover as f64 >= 0.9 * trials as f64,
+            "WLS PI covered {wls_cover}/{trials}"
+        );
+        assert!(
+            wls_width < 0.7 * ols_width,
+            "PI width WLS {wls_width} vs OLS {ols_width}"
+        );
     }
 
     #[test]

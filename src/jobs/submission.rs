@@ -55,7 +55,7 @@ impl Default for Limits {
             max_replicates: 32,
             max_body_bytes: 1 << 20,
             max_page_size: 500,
-            max_campaign_runs: 200,
+            max_campaign_runs: 400,
         }
     }
 }

@@ -14,7 +14,7 @@ use super::templates;
 use super::{Csrf, Viewer, Web, WebError, check_csrf};
 use crate::api::auth::SESSION_COOKIE;
 use crate::api::extract::ApiPath;
-use crate::jobs::campaign::CampaignPlan;
+use crate::jobs::campaign::{Campaign, CampaignPlan};
 use crate::store::{
     CampaignRow, DoeRunRow, JobFilter, JobRow, JobStatus, ParameterSetRow, Role, RunCounts, now_ms,
 };
@@ -112,17 +112,18 @@ fn job_item(j: &JobRow) -> Value {
     })
 }
 
-fn campaign_item(c: &CampaignRow, n: RunCounts) -> Value {
+/// One campaign's row; `plan` is `None` when the stored plan no longer parses (the row still
+/// shows, with what the store says).
+fn campaign_item(c: &CampaignRow, plan: Option<&CampaignPlan>, n: RunCounts) -> Value {
     // The runs the plan makes in all (the later stages' runs are created as it gets there).
-    let planned = serde_json::from_value::<CampaignPlan>(c.plan.clone())
-        .map_or(0, |p| p.run_count() as i64)
-        .max(n.runs_total);
+    let planned = plan.map_or(0, |p| p.run_count() as i64).max(n.runs_total);
+    let note = plan.and_then(|p| p.note.as_deref());
     json!({
         "runs_planned": planned,
         "id": c.id, "name": c.name, "kind": c.kind, "status": c.status.as_str(), "stage": c.stage.as_str(),
         "runs_total": n.runs_total, "runs_succeeded": n.runs_succeeded, "created": utc(c.created_at),
         "finished": opt_utc(c.finished_at), "error": c.error,
-        "note": c.plan.get("note").and_then(Value::as_str),
+        "note": note,
     })
 }
 
@@ -189,7 +190,14 @@ async fn campaign_items(web: &Web, rows: &[CampaignRow]) -> Result<Vec<Value>, W
     let counts = web.app.store().campaign_run_counts(&ids).await?;
     Ok(rows
         .iter()
-        .map(|c| campaign_item(c, counts.get(&c.id).copied().unwrap_or_default()))
+        .map(|c| {
+            let plan = serde_json::from_value::<CampaignPlan>(c.plan.clone()).ok();
+            campaign_item(
+                c,
+                plan.as_ref(),
+                counts.get(&c.id).copied().unwrap_or_default(),
+            )
+        })
         .collect())
 }
 
@@ -484,7 +492,7 @@ pub async fn campaigns(
 async fn campaign_detail(
     web: &Web,
     id: &str,
-) -> Result<(CampaignRow, Vec<DoeRunRow>, Vec<(String, Value)>), WebError> {
+) -> Result<(Campaign, Vec<DoeRunRow>, Vec<(String, Value)>), WebError> {
     Ok(crate::api::campaigns::detail(&web.app, id).await?)
 }
 
@@ -523,27 +531,22 @@ pub async fn campaign(
     let body =
         crate::api::report::render_body(&c, &runs, &fits, crate::api::report::Links::Dashboard);
     let vars = minijinja::context! {
-        c => campaign_item(&c, counts),
+        c => campaign_item(&c.row, Some(&c.plan), counts),
         sets => sets,
         body => minijinja::Value::from_safe_string(body),
     };
-    render(&ctx, "campaign.html", &format!("campaign {}", c.name), vars)
+    render(
+        &ctx,
+        "campaign.html",
+        &format!("campaign {}", c.row.name),
+        vars,
+    )
 }
 
 /// The DOE runs as CSV: one row per run with coded and actual factors, seed, job and responses.
-pub fn runs_csv(c: &CampaignRow, runs: &[DoeRunRow]) -> Result<String, WebError> {
-    let plan: Option<CampaignPlan> = serde_json::from_value(c.plan.clone()).ok();
-    let factors: Vec<String> = plan
-        .as_ref()
-        .map(|p| p.factors.iter().map(|f| f.name.clone()).collect())
-        .unwrap_or_else(|| {
-            let k = runs.first().map_or(0, |r| r.actual.len());
-            (1..=k).map(|i| format!("X{i}")).collect()
-        });
-    let responses: Vec<String> = plan
-        .as_ref()
-        .map(|p| p.responses.iter().map(|r| r.name.clone()).collect())
-        .unwrap_or_default();
+pub fn runs_csv(c: &Campaign, runs: &[DoeRunRow]) -> Result<String, WebError> {
+    let factors: Vec<String> = c.plan.factors.iter().map(|f| f.name.clone()).collect();
+    let responses: Vec<String> = c.plan.responses.iter().map(|r| r.name.clone()).collect();
     let mut w = csv::Writer::from_writer(Vec::new());
     let mut head = vec!["stage".to_string(), "run".into(), "label".into()];
     head.extend(factors.iter().map(|f| format!("{f}_coded")));
@@ -619,17 +622,6 @@ pub async fn campaign_json(
     ))
 }
 
-/// The campaign's typed state, or a 404 naming what is missing.
-async fn campaign_state(
-    web: &Web,
-    id: &str,
-) -> Result<(CampaignRow, crate::jobs::campaign::state::CampaignState), WebError> {
-    let (c, _, _) = campaign_detail(web, id).await?;
-    let state = crate::jobs::campaign::state::CampaignState::parse(&c.id, &c.state)
-        .map_err(|e| WebError::Internal(e.to_string()))?;
-    Ok((c, state))
-}
-
 /// `/campaigns/{id}/sequential.json`: the sequential stage's table rows as the campaign page
 /// draws them, for `live.js` to refresh in place while the searches run.
 pub async fn campaign_sequential_json(
@@ -639,11 +631,11 @@ pub async fn campaign_sequential_json(
     Path(id): Path<String>,
 ) -> Result<Response, WebError> {
     begin(&web, &headers, &uri, Role::Read).await?;
-    let (c, state) = campaign_state(&web, &id).await?;
+    let (c, _, _) = campaign_detail(&web, &id).await?;
     let body = json!({
-        "status": c.status.as_str(),
-        "stage": c.stage,
-        "rows": crate::api::report::sequential_rows(&state),
+        "status": c.row.status.as_str(),
+        "stage": c.row.stage,
+        "rows": crate::api::report::sequential_rows(&c.state),
     });
     Ok((
         [
@@ -664,13 +656,12 @@ pub async fn campaign_sequential_plot(
     Path((id, k)): Path<(String, usize)>,
 ) -> Result<Response, WebError> {
     begin(&web, &headers, &uri, Role::Read).await?;
-    let (c, state) = campaign_state(&web, &id).await?;
-    let plan: CampaignPlan = serde_json::from_value(c.plan.clone())
-        .map_err(|e| WebError::Internal(format!("stored plan unreadable: {e}")))?;
-    let svg = state
+    let (c, _, _) = campaign_detail(&web, &id).await?;
+    let svg = c
+        .state
         .sequential
         .get(k)
-        .and_then(|s| crate::api::report::sequential_chart(&plan, s))
+        .and_then(|s| crate::api::report::sequential_chart(&c.plan, s))
         .ok_or_else(|| WebError::NotFound(format!("campaign {id}'s sequential plot {k}")))?;
     Ok((
         [

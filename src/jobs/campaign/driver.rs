@@ -37,8 +37,8 @@ use crate::store::{
 pub enum CampaignError {
     #[error(transparent)]
     Store(#[from] StoreError),
-    /// The stored plan no longer parses (the database was edited by hand).
-    #[error("stored plan of campaign {0} is unreadable: {1}")]
+    /// The stored plan or state no longer parses (the database was edited by hand).
+    #[error("stored plan or state of campaign {0} is unreadable: {1}")]
     Plan(String, String),
 }
 
@@ -964,10 +964,8 @@ pub fn spawn_driver(
 
 /// The response-surface fits of a campaign, recomputed from its stored Box–Behnken runs (for
 /// plots); `None` before those runs have responses.
-pub fn campaign_fits(c: &CampaignRow, runs: &[DoeRunRow]) -> Option<Vec<Fit>> {
-    let plan: CampaignPlan = serde_json::from_value(c.plan.clone()).ok()?;
-    let state = CampaignState::parse(&c.id, &c.state).ok()?;
-    design_fits(&plan, &state, runs)
+pub fn campaign_fits(c: &super::Campaign, runs: &[DoeRunRow]) -> Option<Vec<Fit>> {
+    design_fits(&c.plan, &c.state, runs)
 }
 
 /// The quadratic fits of the measured Box–Behnken runs.

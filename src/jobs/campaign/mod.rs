@@ -16,3 +16,29 @@ pub const KIND: &str = "campaign";
 
 pub use driver::{CampaignError, advance, new_campaign, response_value, spawn_driver};
 pub use plan::{CampaignPlan, check_plan};
+
+use crate::store::CampaignRow;
+use state::CampaignState;
+
+/// A stored campaign with its plan and state parsed once, where it is read from the store: the
+/// driver, the API, the report and the dashboard read typed fields, never keys of the stored
+/// JSON. The store keeps both as JSON text (its `Any` driver has no typed JSON column), so this
+/// is the one place they are decoded, and a plan or state that no longer parses is an error
+/// naming the campaign and the path inside it.
+#[derive(Debug, Clone)]
+pub struct Campaign {
+    pub row: CampaignRow,
+    pub plan: CampaignPlan,
+    pub state: CampaignState,
+}
+
+impl Campaign {
+    pub fn parse(row: CampaignRow) -> Result<Campaign, CampaignError> {
+        let plan = serde_path_to_error::deserialize(row.plan.clone()).map_err(|e| {
+            CampaignError::Plan(row.id.clone(), format!("{}: {}", e.path(), e.inner()))
+        })?;
+        let state = CampaignState::parse(&row.id, &row.state)
+            .map_err(|e| CampaignError::Plan(row.id.clone(), e))?;
+        Ok(Campaign { row, plan, state })
+    }
+}

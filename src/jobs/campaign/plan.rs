@@ -593,10 +593,16 @@ pub fn check_plan(
         return Err(errors);
     }
     if plan.run_count() > limits.max_campaign_runs {
+        // The field that sets most of the count: the search budget when there is a search.
+        let field = if plan.sequential_enabled() {
+            "sequential.max_runs"
+        } else {
+            "verification.replicates"
+        };
         return Err(vec![FieldError::new(
-            "verification.replicates",
+            field,
             format!(
-                "the plan makes {} runs; this server allows at most {} per campaign",
+                "the plan makes up to {} runs; this server allows at most {} per campaign (limits.max_campaign_runs)",
                 plan.run_count(),
                 limits.max_campaign_runs
             ),

@@ -406,10 +406,6 @@ pub(crate) fn after_round(
                         })
                         .map_or(p.next, |b| b.t);
                     let r = (p.next, p.ready, p.unreachable, best);
-                    #[cfg(test)]
-                    if std::env::var("DEMCAL_DEBUG_SEARCH").is_ok() {
-                        eprintln!("DEBUG {} next {:.4} ready {} bracket {:?} slope {:.1} {:?} hw {:?} probes {:?}", s.name, p.next, p.ready, p.bracket, p.slope, p.slope_source, p.half_width_at_next, p.probes.iter().map(|q| (format!("{:.4}", q.t), q.n, format!("{:.2}", q.mean))).collect::<Vec<_>>());
-                    }
                     s.proposal = Some(p);
                     r
                 }
@@ -515,8 +511,8 @@ fn outcome(
         verification,
         runs_used: s.runs_used,
         rule: format!(
-            "the setting of {} where the mean response meets {} (the root of the local line through \
-             the replicated probes), the other factors held at the one-shot desirability optimum for \
+            "the setting of {} where the mean response meets {} (the root of the monotone fit and \
+             local line through the replicated probes, verified on fresh seeds), the other factors held at the one-shot desirability optimum for \
              this target; of the many settings that meet one target this is the one reached from that \
              optimum along the factor with the largest effect",
             s.factor, s.search.target

@@ -77,6 +77,9 @@ pub struct SteepestOutcome {
 pub struct DesignBox {
     pub centre: Vec<f64>,
     pub half_range: Vec<f64>,
+    /// Where the centre came from (`steepest point 2`, or the plan's own box); empty in states
+    /// stored before it was recorded.
+    #[serde(default)]
     pub from: String,
 }
 

@@ -376,10 +376,18 @@ fn a_climb_then_a_noisy_plateau_verifies_every_target() {
             );
             if o.ended_by != EndedBy::Verified {
                 for r in &s.rounds {
-                    eprintln!("    {:?} t {:.4} verification {:?}", r.kind, r.t, r.verification.as_ref().map(|v| v.mean));
+                    eprintln!(
+                        "    {:?} t {:.4} verification {:?}",
+                        r.kind,
+                        r.t,
+                        r.verification.as_ref().map(|v| v.mean)
+                    );
                 }
                 if let Some(p) = &s.proposal {
-                    eprintln!("    proposal next {:.4} bracket {:?} slope {:.1} {:?} hw {:?} ready {}", p.next, p.bracket, p.slope, p.slope_source, p.half_width_at_next, p.ready);
+                    eprintln!(
+                        "    proposal next {:.4} bracket {:?} slope {:.1} {:?} hw {:?} ready {}",
+                        p.next, p.bracket, p.slope, p.slope_source, p.half_width_at_next, p.ready
+                    );
                     for q in &p.probes {
                         eprintln!("      probe t {:.4} n {} mean {:.2}", q.t, q.n, q.mean);
                     }

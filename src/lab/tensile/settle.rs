@@ -136,7 +136,7 @@ pub(super) fn settle_and_resume(
         damp(world, &reference, keep);
         steps += 1;
         let u_mm = break_mm + speed_m_s * (world.time_s() - t0) * 1e3;
-        if steps % every_steps == 0 || u_mm >= end_mm {
+        if steps.is_multiple_of(every_steps) || u_mm >= end_mm {
             let (force_n, lower_force_n) = build::jaw_forces(world, jaws.lower, jaws.upper);
             curve.push(Sample {
                 displacement_mm: u_mm,

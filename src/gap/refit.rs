@@ -94,7 +94,7 @@ pub struct FitResult {
     pub sse: f64,
     pub n_residuals: usize,
     pub iterations: usize,
-    /// Whether the search ended at a minimum it can resolve ([`converged`]): a fit that stalled
+    /// Whether the search ended at a minimum it can resolve ([`material_decrease`]): a fit that stalled
     /// (the damped steps and coordinate probes all failed while the Gauss–Newton model still
     /// promises a material decrease) or ran out of iterations still descending is not one, and
     /// is never reported as a cause (docs/gap.md, "Naming").

@@ -286,9 +286,13 @@ const empty = [...document.querySelectorAll('main table')].filter(t => {
   const rows = t.querySelectorAll('tr');
   return rows.length && rows[rows.length - 1].textContent.trim() === '';
 }).length;
+// The date text's own height (a cell is as tall as its row, which a long error elsewhere in
+// the row may make several lines tall).
 const wrapped = [...document.querySelectorAll('td.date')].filter(td => {
   const lh = parseFloat(getComputedStyle(td).lineHeight) || 20;
-  return td.getBoundingClientRect().height > 1.8 * lh + 8;
+  const r = document.createRange();
+  r.selectNodeContents(td);
+  return r.getBoundingClientRect().height > 1.8 * lh;
 }).length;
 const runs = document.querySelector('.fields .runs');
 return {offscreen_links: offscreen, links: links.length, empty_last_rows: empty, wrapped_dates: wrapped,

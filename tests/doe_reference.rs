@@ -125,6 +125,7 @@ fn report_keys_are_the_reference_keys_plus_documented_extras() {
         "coded_std_errors",
         "actual_coefficients",
         "equation",
+        "weighting",
     ];
     fn keys(v: &Value, path: &str, out: &mut Vec<String>) {
         if let Value::Object(m) = v {

@@ -177,8 +177,9 @@ async fn assert_report_page(s: &TestServer, id: &str, r: &Value, eid: i64) {
     // Every ranked candidate appears, with its explained share as a percentage.
     for c in r["candidates"].as_array().expect("candidates") {
         let name = c["mechanism"].as_str().unwrap();
+        // A mechanism read through a covariate shows its label first: `label (name)`.
         assert!(
-            page.contains(&format!("<td>{name}</td>")),
+            page.contains(&format!("<td>{name}</td>")) || page.contains(&format!("({name})</td>")),
             "candidate {name} missing"
         );
         let share = format!("{:.1} %", 100.0 * c["explained_fraction"].as_f64().unwrap());

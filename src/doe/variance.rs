@@ -300,10 +300,14 @@ mod tests {
         for _ in 0..trials {
             let y = sample(&runs, sd, &mut rng);
             let finding = fit_variance(&runs, &y);
-            let model = finding.weights().cloned();
-            if let Some(m) = &model {
-                found += 1;
+            // The slope of every fitted model, significant or not (the significant ones alone
+            // are biased away from zero).
+            if let VarianceFinding::Trend(m) | VarianceFinding::NoTrend(m) = &finding {
                 slope.push(m.log_coefficients[1]);
+            }
+            let model = finding.weights().cloned();
+            if model.is_some() {
+                found += 1;
             }
             let ols = fit_coded_weighted("y", factors(), runs.clone(), y.clone(), &terms, None)
                 .expect("ols");
@@ -333,6 +337,10 @@ mod tests {
         );
         // ln σ² = const + 1.6 x₁.
         let mean_slope = slope.iter().sum::<f64>() / slope.len() as f64;
+        eprintln!(
+            "mean log-variance slope over {} fits: {mean_slope:.3} (truth 1.6)",
+            slope.len()
+        );
         assert!((mean_slope - 1.6).abs() < 0.2, "mean slope {mean_slope}");
         // A linear effect is a contrast of both sides of the box, so weighting cannot sharpen it
         // much; it must not lose. Where weighting pays is the prediction where the seeds agree:

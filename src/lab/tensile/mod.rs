@@ -144,7 +144,7 @@ pub fn run_seed(
                 bond: bondp,
                 bonds_formed: formed,
             },
-            analyze(&curve).initial_stiffness_n_mm,
+            settle_stiffness_n_mm(&analyze(&curve), b),
             cfg.settle_time_constants,
             v,
             every,
@@ -198,4 +198,16 @@ pub fn run_config(cfg: &TensileConfig, ctx: &RunContext) -> Result<Value, LabErr
         |cfg, run| Ok(run_json(cfg, &run)),
         |cfg, runs, wall_time_s| Ok(measure::replicates_json(cfg, &runs, wall_time_s)),
     )
+}
+
+/// The strip's stiffness for the settling hold's time constant: the fitted initial stiffness, or
+/// where that fit has no value (a strip that yields or breaks within the first samples) the
+/// secant stiffness, peak force over the travel to fracture. τ depends on it as K^(−1/2), so the
+/// secant (softer than the initial slope) only lengthens the hold.
+fn settle_stiffness_n_mm(a: &measure::CurveAnalysis, break_mm: f64) -> f64 {
+    if a.initial_stiffness_n_mm.is_finite() && a.initial_stiffness_n_mm > 0.0 {
+        a.initial_stiffness_n_mm
+    } else {
+        a.peak_force_n / break_mm
+    }
 }

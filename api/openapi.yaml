@@ -731,7 +731,7 @@ components:
           properties:
             code:
               type: string
-              enum: [malformed_json, invalid, bad_parameter, not_found, method_not_allowed, conflict, payload_too_large, unauthorized, forbidden, internal]
+              enum: [malformed_json, invalid, bad_parameter, not_found, method_not_allowed, conflict, payload_too_large, unauthorized, forbidden, unsupported_media_type, cross_site, bootstrap_required, host_not_allowed, queue_full, busy, internal]
             message: { type: string }
             fields:
               type: array

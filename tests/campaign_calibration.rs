@@ -256,13 +256,14 @@ async fn demo_on_ten_seeds() {
             let c = follow(&s, &id, Duration::from_secs(3 * 3600)).await;
             let o = &c["sequential"][0]["outcome"];
             eprintln!(
-                "seed {seed}: {} in {:.1} min, runs {}, ended by {}, mean {} CI {}",
+                "seed {seed}: {} in {:.1} min, runs {}, ended by {}, mean {} CI {}, seed sd {}",
                 c["status"],
                 started.elapsed().as_secs_f64() / 60.0,
                 runs_by_stage(&c),
                 o["ended_by"],
                 o["verification"]["mean"],
-                o["verification"]["ci"]
+                o["verification"]["ci"],
+                c["sequential"][0]["proposal"]["seed_sd"]
             );
             if c["status"] != "succeeded" {
                 failed.push((seed, c["error"].clone()));

@@ -124,14 +124,6 @@ async fn submission_throughput_and_latency_with_busy_workers() {
         lat[n - 1],
     );
 
-    // The workers were busy throughout.
-    let (_, running) = s.get("/api/v1/jobs?status=running").await;
-    assert_eq!(running["total"], 2, "both workers must still be simulating");
-    let (_, queued) = s.get("/api/v1/jobs?status=queued&limit=1").await;
-    assert_eq!(
-        queued["total"].as_u64().unwrap() as usize,
-        queued_before + n + 50
-    );
     println!(
         "server_bench ({}): {n} submissions from {clients} clients in {wall:.3} s = {rate:.0} submissions/s; \
          latency ms p50 {p50:.2} p90 {p90:.2} p99 {p99:.2} max {max:.2}; workers busy: 2 of 2 (repose, nice {nice}); load average {}",
@@ -143,6 +135,14 @@ async fn submission_throughput_and_latency_with_busy_workers() {
         std::fs::read_to_string("/proc/loadavg")
             .unwrap_or_default()
             .trim()
+    );
+    // The workers were busy throughout.
+    let (_, running) = s.get("/api/v1/jobs?status=running").await;
+    assert_eq!(running["total"], 2, "both workers must still be simulating");
+    let (_, queued) = s.get("/api/v1/jobs?status=queued&limit=1").await;
+    assert_eq!(
+        queued["total"].as_u64().unwrap() as usize,
+        queued_before + n + 50
     );
     for id in &busy_ids {
         let _ = s.delete(&format!("/api/v1/jobs/{id}")).await;

@@ -125,17 +125,22 @@ pub async fn list(
     ))
 }
 
-/// Everything stored about a campaign.
-pub async fn detail(
-    state: &AppState,
-    id: &str,
-) -> Result<(Campaign, Vec<DoeRunRow>, Vec<(String, Value)>), ApiError> {
+/// The stored campaign, plan and state decoded.
+pub async fn load(state: &AppState, id: &str) -> Result<Campaign, ApiError> {
     let c = state
         .store()
         .campaign(id)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("campaign {id}")))?;
-    let c = Campaign::parse(c).map_err(|e| ApiError::Internal(e.to_string()))?;
+    Campaign::parse(c).map_err(|e| ApiError::Internal(e.to_string()))
+}
+
+/// Everything stored about a campaign.
+pub async fn detail(
+    state: &AppState,
+    id: &str,
+) -> Result<(Campaign, Vec<DoeRunRow>, Vec<(String, Value)>), ApiError> {
+    let c = load(state, id).await?;
     let runs = state.store().doe_runs(id).await?;
     let fits = state.store().fits(id).await?;
     Ok((c, runs, fits))

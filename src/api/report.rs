@@ -506,13 +506,7 @@ pub fn sequential_rows(state: &CampaignState) -> Vec<SequentialRow> {
         .map(|s| {
             let actual = match (&s.outcome, &s.proposal) {
                 (Some(o), _) => o.actual.clone(),
-                (None, Some(p)) => {
-                    let mut x = s.start.clone();
-                    if let Some(v) = x.get_mut(s.factor_index) {
-                        *v = p.next;
-                    }
-                    x
-                }
+                (None, Some(p)) => s.actual_at(p.next),
                 (None, None) => s.start.clone(),
             };
             let verification = s

@@ -162,13 +162,14 @@ pub fn propose(search: &Search, probes: &[Probe]) -> Result<Proposal, DoeError> 
     let [blo, bhi] = search.bounds;
     // The root of the monotone fit: interpolated inside a bracket, else a step beyond the probe
     // furthest towards the target.
+    // The fitted values at the bracket's ends (`None` at an infeasible end, which has no probe).
+    let fitted_at = |t: f64| summaries.iter().position(|q| q.t == t).map(|i| monotone[i]);
+    let ends = bracket.map(|[lo, hi]| (fitted_at(lo), fitted_at(hi)));
     let mut bisected = false;
     let first = match bracket {
         Some([lo, hi]) => {
-            let at = |t: f64| summaries.iter().position(|q| q.t == t);
-            let root = match (at(lo), at(hi)) {
-                (Some(i), Some(j)) if (monotone[j].value - monotone[i].value) * dir > 0.0 => {
-                    let (yl, yh) = (monotone[i].value, monotone[j].value);
+            let root = match ends {
+                Some((Some(yl), Some(yh))) if (yh - yl) * dir > 0.0 => {
                     lo + (search.target - yl) / (yh - yl) * (hi - lo)
                 }
                 _ => 0.5 * (lo + hi),
@@ -187,23 +188,19 @@ pub fn propose(search: &Search, probes: &[Probe]) -> Result<Proposal, DoeError> 
             }
         }
         None => {
-            let below = monotone
-                .iter()
-                .all(|m| (m.value - search.target) * dir < 0.0);
+            let below = monotone.iter().all(|m| (m - search.target) * dir < 0.0);
             let edge = if below { summaries.len() - 1 } else { 0 };
             let e = &summaries[edge];
             let local = nearest(&summaries, e.t, 3);
             let step = match weighted_line(&local, e.t, sd) {
-                Some(l) if l.slope * dir > 0.0 && l.slope.abs() > 2.0 * l.se_slope => {
-                    (search.target - l.intercept) / l.slope
-                }
+                Some(l) if l.rises_significantly(dir) => (search.target - l.intercept) / l.slope,
                 // No slope of its own: the prior's step, but at least half the trust region
                 // (a flat stretch would otherwise be crossed in steps of the noise).
                 Some(_) => {
-                    let s = (search.target - monotone[edge].value) / search.prior_slope;
+                    let s = (search.target - monotone[edge]) / search.prior_slope;
                     s.signum() * s.abs().max(0.5 * search.max_step)
                 }
-                None => (search.target - monotone[edge].value) / search.prior_slope,
+                None => (search.target - monotone[edge]) / search.prior_slope,
             };
             e.t + step.clamp(-search.max_step, search.max_step)
         }
@@ -212,8 +209,7 @@ pub fn propose(search: &Search, probes: &[Probe]) -> Result<Proposal, DoeError> 
     // Refine with the weighted line through the probes around that setting (two on each side),
     // when its slope is significant and its root stays in the bracket (not after a bisection).
     let local = around(&summaries, first);
-    let line = weighted_line(&local, first, sd)
-        .filter(|l| l.slope * dir > 0.0 && l.slope.abs() > 2.0 * l.se_slope);
+    let line = weighted_line(&local, first, sd).filter(|l| l.rises_significantly(dir));
     let mut next = first;
     if let Some(l) = line.filter(|_| !bisected) {
         let root = first + (search.target - l.intercept) / l.slope;
@@ -230,26 +226,15 @@ pub fn propose(search: &Search, probes: &[Probe]) -> Result<Proposal, DoeError> 
         Some(l) => (l.slope, SlopeSource::Probes),
         None => (search.prior_slope, SlopeSource::Prior),
     };
-    // Ready: the local line puts the target within the tolerance at `next` with `confidence`;
-    // or, where the response is locally flat within noise, a probe at `next` already has its
-    // mean that close (a plateau near the target is verified, not searched forever).
+    // Ready: a line puts the target within the tolerance at `next` with `confidence` (the
+    // module header: the local line inside a short bracket, or the tolerance band's line).
     let close = |h: f64, predicted: f64| {
         h <= search.tolerance && (predicted - search.target).abs() <= 0.5 * search.tolerance
     };
     // Inside a bracket a line is trusted only across a short rise: its ends' fitted values at
     // most four tolerances apart (the foot and the top of a climb are a line through a bend).
-    let short_bracket = bracket.is_some_and(|[lo, hi]| {
-        let at = |t: f64| {
-            summaries
-                .iter()
-                .position(|q| q.t == t)
-                .map(|i| monotone[i].value)
-        };
-        match (at(lo), at(hi)) {
-            (Some(a), Some(b)) => (b - a).abs() <= 4.0 * search.tolerance,
-            _ => false,
-        }
-    });
+    let short_bracket =
+        matches!(ends, Some((Some(a), Some(b))) if (b - a).abs() <= 4.0 * search.tolerance);
     let by_line = line.filter(|_| short_bracket).map(|l| {
         // A straight line is trusted only where it is seen to be one: through at least three
         // settings without significant lack of fit.
@@ -268,7 +253,7 @@ pub fn propose(search: &Search, probes: &[Probe]) -> Result<Proposal, DoeError> 
         let band: Vec<ProbeSummary> = summaries
             .iter()
             .zip(&monotone)
-            .filter(|(_, m)| (m.value - search.target).abs() <= search.tolerance)
+            .filter(|(_, m)| (*m - search.target).abs() <= search.tolerance)
             .map(|(q, _)| q.clone())
             .collect();
         let margin = 0.05 * search.max_step;
@@ -321,16 +306,10 @@ pub fn propose(search: &Search, probes: &[Probe]) -> Result<Proposal, DoeError> 
     })
 }
 
-/// A block of the monotone fit: the pooled mean of adjacent probe settings.
-#[derive(Debug, Clone, Copy)]
-struct Monotone {
-    value: f64,
-}
-
 /// The weighted isotonic regression of the probe means on `t` (pool-adjacent-violators, weights
 /// nᵢ), non-decreasing in `dir · y`: the response as the search assumes it, monotone, with the
 /// seed noise pooled where it makes neighbouring means run backwards. One value per probe.
-fn isotonic(p: &[ProbeSummary], dir: f64) -> Vec<Monotone> {
+fn isotonic(p: &[ProbeSummary], dir: f64) -> Vec<f64> {
     // Blocks of (weighted sum of dir·y, weight, count of probes).
     let mut blocks: Vec<(f64, f64, usize)> = Vec::new();
     for q in p {
@@ -348,7 +327,7 @@ fn isotonic(p: &[ProbeSummary], dir: f64) -> Vec<Monotone> {
     }
     blocks
         .into_iter()
-        .flat_map(|(s, w, k)| std::iter::repeat_n(Monotone { value: dir * s / w }, k))
+        .flat_map(|(s, w, k)| std::iter::repeat_n(dir * s / w, k))
         .collect()
 }
 
@@ -402,11 +381,11 @@ fn pooled_sd(points: &[(f64, Vec<f64>)], prior: f64) -> (f64, usize) {
 /// monotone, so the two are in order whenever both sides have probes; raw means are not (noise
 /// puts a near-side mean past a far-side one), which is why the bracket is read from the fit.
 /// An infeasible setting reads as a response above every target.
-fn bracket(search: &Search, p: &[ProbeSummary], fit: &[Monotone], dir: f64) -> Option<[f64; 2]> {
+fn bracket(search: &Search, p: &[ProbeSummary], fit: &[f64], dir: f64) -> Option<[f64; 2]> {
     let near = |y: f64| (y - search.target) * dir < 0.0;
     let (mut near_t, mut far_t): (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
-    for (q, m) in p.iter().zip(fit) {
-        if near(m.value) {
+    for (q, &m) in p.iter().zip(fit) {
+        if near(m) {
             near_t.push(q.t);
         } else {
             far_t.push(q.t);
@@ -461,6 +440,11 @@ struct Line {
 }
 
 impl Line {
+    /// The slope has the response's direction and is significant (|b| > 2 se(b)).
+    fn rises_significantly(&self, dir: f64) -> bool {
+        self.slope * dir > 0.0 && self.slope.abs() > 2.0 * self.se_slope
+    }
+
     /// Confidence half-width of the line's value at `x` (offset from the centre).
     fn half_width(&self, x: f64, confidence: f64) -> f64 {
         let se = self.sd * (1.0 / self.sw + (x - self.xbar).powi(2) / self.sxx).sqrt();

@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{Store, StoreError, jobs::Lease, now_ms};
+use super::{JobStatus, Store, StoreError, jobs::Lease};
 
 /// The cause of a failed job, by what a consumer may do about it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -48,21 +48,7 @@ impl Store {
         error: &str,
         failure: &JobFailure,
     ) -> Result<bool, StoreError> {
-        let now = now_ms();
-        let done = sqlx::query(
-            "UPDATE jobs SET status = 'failed', error = $1, failure = $2, lease_expires_at = NULL, \
-             finished_at = $3, updated_at = $4 \
-             WHERE id = $5 AND lease_owner = $6 AND attempt = $7 AND status = 'running'",
-        )
-        .bind(error)
-        .bind(failure.to_column())
-        .bind(now)
-        .bind(now)
-        .bind(&lease.id)
-        .bind(&lease.owner)
-        .bind(lease.attempt)
-        .execute(&self.pool)
-        .await?;
-        Ok(done.rows_affected() == 1)
+        self.end_running_job(lease, JobStatus::Failed, Some(error), Some(failure))
+            .await
     }
 }

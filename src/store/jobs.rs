@@ -566,14 +566,28 @@ impl Store {
         status: JobStatus,
         error: Option<&str>,
     ) -> Result<bool, StoreError> {
+        self.end_running_job(lease, status, error, None).await
+    }
+
+    /// End a running job under its lease as `failed` or `cancelled`, with its reason and, when
+    /// given, the typed failure ([`Store::fail_job`]); `false` if the lease was lost.
+    pub(crate) async fn end_running_job(
+        &self,
+        lease: &Lease,
+        status: JobStatus,
+        error: Option<&str>,
+        failure: Option<&super::JobFailure>,
+    ) -> Result<bool, StoreError> {
         debug_assert!(matches!(status, JobStatus::Failed | JobStatus::Cancelled));
         let now = now_ms();
         let done = sqlx::query(
-            "UPDATE jobs SET status = $1, error = $2, lease_expires_at = NULL, finished_at = $3, updated_at = $4 \
-             WHERE id = $5 AND lease_owner = $6 AND attempt = $7 AND status = 'running'",
+            "UPDATE jobs SET status = $1, error = $2, failure = COALESCE($3, failure), \
+             lease_expires_at = NULL, finished_at = $4, updated_at = $5 \
+             WHERE id = $6 AND lease_owner = $7 AND attempt = $8 AND status = 'running'",
         )
         .bind(status.as_str())
         .bind(error)
+        .bind(failure.map(|f| f.to_column()))
         .bind(now)
         .bind(now)
         .bind(&lease.id)

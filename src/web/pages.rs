@@ -366,6 +366,18 @@ pub async fn job(
     render(&ctx, "job.html", &format!("job {}", short(&id)), vars)
 }
 
+/// A body the live view re-reads while a campaign runs: never served from a cache.
+fn uncached(content_type: &'static str, body: String) -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, content_type),
+            (header::CACHE_CONTROL, "no-store"),
+        ],
+        body,
+    )
+        .into_response()
+}
+
 fn attachment(content_type: &'static str, filename: &str, body: String) -> Response {
     let disposition = HeaderValue::from_str(&format!("attachment; filename=\"{filename}\""))
         .unwrap_or_else(|_| HeaderValue::from_static("attachment"));
@@ -631,20 +643,13 @@ pub async fn campaign_sequential_json(
     Path(id): Path<String>,
 ) -> Result<Response, WebError> {
     begin(&web, &headers, &uri, Role::Read).await?;
-    let (c, _, _) = campaign_detail(&web, &id).await?;
+    let c = crate::api::campaigns::load(&web.app, &id).await?;
     let body = json!({
         "status": c.row.status.as_str(),
         "stage": c.row.stage,
         "rows": crate::api::report::sequential_rows(&c.state),
     });
-    Ok((
-        [
-            (header::CONTENT_TYPE, "application/json"),
-            (header::CACHE_CONTROL, "no-store"),
-        ],
-        body.to_string(),
-    )
-        .into_response())
+    Ok(uncached("application/json", body.to_string()))
 }
 
 /// `/campaigns/{id}/sequential/{k}/plot.svg`: target `k`'s search as it stands (probes, local
@@ -656,21 +661,14 @@ pub async fn campaign_sequential_plot(
     Path((id, k)): Path<(String, usize)>,
 ) -> Result<Response, WebError> {
     begin(&web, &headers, &uri, Role::Read).await?;
-    let (c, _, _) = campaign_detail(&web, &id).await?;
+    let c = crate::api::campaigns::load(&web.app, &id).await?;
     let svg = c
         .state
         .sequential
         .get(k)
         .and_then(|s| crate::api::report::sequential_chart(&c.plan, s))
         .ok_or_else(|| WebError::NotFound(format!("campaign {id}'s sequential plot {k}")))?;
-    Ok((
-        [
-            (header::CONTENT_TYPE, "image/svg+xml"),
-            (header::CACHE_CONTROL, "no-store"),
-        ],
-        svg,
-    )
-        .into_response())
+    Ok(uncached("image/svg+xml", svg))
 }
 
 /// `/parameter-sets`: every set, grouped by name, versions in order.

@@ -184,7 +184,7 @@ fn runnable_bounds(step: &Step, start: &[f64], j: usize, bounds: [f64; 2]) -> [f
     let passes = |t: f64| {
         let mut a = start.to_vec();
         a[j] = t;
-        (step.check)(&step.plan.spec_at(&a, step.plan.seed)).is_ok()
+        passes_check(step, &a)
     };
     if !passes(start[j]) {
         return bounds;
@@ -207,11 +207,16 @@ fn runnable_bounds(step: &Step, start: &[f64], j: usize, bounds: [f64; 2]) -> [f
     [edge(bounds[0]), edge(bounds[1])]
 }
 
+/// Whether the experiment's check accepts the template at these factor values.
+fn passes_check(step: &Step, actual: &[f64]) -> bool {
+    (step.check)(&step.plan.spec_at(actual, step.plan.seed)).is_ok()
+}
+
 /// The setting nearest `t` on the way back to `safe` whose spec passes the experiment's check.
 fn runnable(step: &Step, s: &TargetSearch, t: f64, safe: f64) -> Option<f64> {
     let mut t = t;
     for _ in 0..30 {
-        if (step.check)(&step.plan.spec_at(&s.actual_at(t), step.plan.seed)).is_ok() {
+        if passes_check(step, &s.actual_at(t)) {
             return Some(t);
         }
         t = 0.5 * (t + safe);
@@ -512,8 +517,8 @@ fn outcome(
         runs_used: s.runs_used,
         rule: format!(
             "the setting of {} where the mean response meets {} (the root of the monotone fit and \
-             local line through the replicated probes, verified on fresh seeds), the other factors held at the one-shot desirability optimum for \
-             this target; of the many settings that meet one target this is the one reached from that \
+             local line through the replicated probes, verified on fresh seeds), the other factors \
+             held at the one-shot desirability optimum for this target; of the many settings that meet one target this is the one reached from that \
              optimum along the factor with the largest effect",
             s.factor, s.search.target
         ),
